@@ -1,0 +1,1 @@
+//! wingman-sitl: a fleet of simulated fixed-wing UAVs that speak MAVLink 2.

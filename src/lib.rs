@@ -1,0 +1,13 @@
+//! wingman: Differential-Evolution receding-horizon control (Zhang & Duan 2010) that flies a
+//! formation of UAVs from one shape into another over MAVLink.
+//!
+//! The core ([`model`], [`cost`], [`de`], [`rhc`]) is plain synchronous Rust: it takes time as an
+//! argument and never touches a socket, the clock or a MAVLink type. [`link`] is the only module
+//! that speaks MAVLink; the controller sees vehicles through [`vehicle`]'s own types.
+
+pub mod frames;
+pub mod link;
+pub mod model;
+pub mod plot;
+pub mod record;
+pub mod vehicle;

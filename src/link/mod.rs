@@ -1,0 +1,1 @@
+//! The MAVLink link layer: the only module that speaks MAVLink.

@@ -1,0 +1,1 @@
+//! SVG figures of a run record (the paper's figures 8-13).
