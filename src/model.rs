@@ -171,119 +171,129 @@ impl AircraftParams {
     }
 }
 
+/// Wrap an angle to (-pi, pi].
+#[inline]
+pub fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let mut r = a.rem_euclid(TAU); // [0, 2pi)
+    if r > PI {
+        r -= TAU;
+    }
+    r
+}
+
 /// The closed-form trajectory of one aircraft under one constant control: everything that does
 /// not depend on the time is computed once here, so sampling it many times is cheap.
 #[derive(Debug, Clone, Copy)]
 pub struct Arc {
+    /// The motion until the speed meets the floor (or for ever).
+    first: Segment,
+    /// Time at which the speed meets the floor (infinite if never).
+    t_floor: f64,
+    /// The constant-speed motion at the floor after `t_floor`.
+    tail: Option<Segment>,
+}
+
+/// Closed form of the model without the floor, from one initial state.
+#[derive(Debug, Clone, Copy)]
+struct Segment {
     v0: f64,
     psi0: f64,
     x0: f64,
     y0: f64,
-    /// Acceleration until the floor is met.
+    /// Acceleration.
     a: f64,
     /// Turn-law numerator.
     c: f64,
-    /// Speed floor.
-    v_min: f64,
-    /// Time at which the speed meets the floor (infinite if never).
-    t_floor: f64,
-    /// `1 / (2a + ic)` as (re, im), or NaN if the series is used.
+    /// `c / a`, or `c / v0` when `a == 0` (then psi is linear in t).
+    k: f64,
+    /// `1 / (2a + ic)` as (re, im); `series` when `|2a + ic|` is too small to divide by.
     inv_re: f64,
     inv_im: f64,
-    /// `v0^2 e^{i psi0}`.
-    w0_re: f64,
-    w0_im: f64,
+    series: bool,
+    /// `e^{i psi0}`.
+    cos0: f64,
+    sin0: f64,
 }
 
-/// Below this `|2a + ic|` the closed form's division loses precision; use the series.
+/// Below this `|2a + ic|` the closed form's division loses precision; the series is used.
+/// The division's rounding error is about `v^2 * 1e-16 / |2a + ic|` m, the series' truncation
+/// error about `|a c| t^3` m: both stay below 1e-9 m for the speeds this model flies.
 const SERIES_EPS: f64 = 1e-6;
 
-impl Arc {
-    pub fn new(p: &AircraftParams, s: &State, u: &Control) -> Self {
-        let v0 = s.v_mps.max(p.speed_min_mps);
-        let a = p.accel(u.thrust_n);
-        let c = p.turn_numerator(u.roll_rad);
-        let t_floor = if a < 0.0 { ((p.speed_min_mps - v0) / a).max(0.0) } else { f64::INFINITY };
-        let (sn, cs) = s.psi_rad.sin_cos();
+impl Segment {
+    fn new(v0: f64, psi0: f64, x0: f64, y0: f64, a: f64, c: f64) -> Self {
+        let (sin0, cos0) = psi0.sin_cos();
         let den = 4.0 * a * a + c * c;
-        let (inv_re, inv_im) = if den.sqrt() < SERIES_EPS {
-            (f64::NAN, f64::NAN)
-        } else {
-            (2.0 * a / den, -c / den)
-        };
-        Self {
-            v0,
-            psi0: s.psi_rad,
-            x0: s.x_m,
-            y0: s.y_m,
-            a,
-            c,
-            v_min: p.speed_min_mps,
-            t_floor,
-            inv_re,
-            inv_im,
-            w0_re: v0 * v0 * cs,
-            w0_im: v0 * v0 * sn,
-        }
+        let series = den < SERIES_EPS * SERIES_EPS;
+        let (inv_re, inv_im) = if series { (0.0, 0.0) } else { (2.0 * a / den, -c / den) };
+        let k = if a == 0.0 { c / v0 } else { c / a };
+        Self { v0, psi0, x0, y0, a, c, k, inv_re, inv_im, series, cos0, sin0 }
     }
 
-    /// State at time `t` (s) after the start of the arc.
     #[inline]
-    pub fn at(&self, t: f64) -> State {
-        if t <= self.t_floor {
-            self.accelerating(t)
-        } else {
-            // Flying at the floor speed after t_floor: a constant-speed turn from there.
-            let s1 = self.accelerating(self.t_floor);
-            let tail = Arc {
-                v0: self.v_min,
-                psi0: s1.psi_rad,
-                x0: s1.x_m,
-                y0: s1.y_m,
-                a: 0.0,
-                c: self.c,
-                v_min: self.v_min,
-                t_floor: f64::INFINITY,
-                inv_re: if self.c.abs() < SERIES_EPS { f64::NAN } else { 0.0 },
-                inv_im: if self.c.abs() < SERIES_EPS { f64::NAN } else { -1.0 / self.c },
-                w0_re: self.v_min * self.v_min * s1.psi_rad.cos(),
-                w0_im: self.v_min * self.v_min * s1.psi_rad.sin(),
-            };
-            tail.accelerating(t - self.t_floor)
-        }
-    }
-
-    /// The closed form without the floor (valid for `t <= t_floor`).
-    #[inline]
-    fn accelerating(&self, t: f64) -> State {
+    fn at(&self, t: f64) -> State {
         let v = self.v0 + self.a * t;
-        let dpsi = if self.a == 0.0 {
-            self.c * t / self.v0
-        } else {
-            (self.c / self.a) * (v / self.v0).ln()
-        };
+        let dpsi = if self.a == 0.0 { self.k * t } else { self.k * (v / self.v0).ln() };
         let psi = self.psi0 + dpsi;
-        if self.inv_re.is_nan() {
+        if self.series {
             // |2a + ic| tiny: z' = v e^{i psi} with psi - psi0 ~ c t / v0, to second order.
-            let (sn, cs) = self.psi0.sin_cos();
             let along = self.v0 * t + 0.5 * self.a * t * t;
             let across = 0.5 * self.c * t * t;
             return State::new(
                 v,
                 psi,
-                self.x0 + along * cs - across * sn,
-                self.y0 + along * sn + across * cs,
+                self.x0 + along * self.cos0 - across * self.sin0,
+                self.y0 + along * self.sin0 + across * self.cos0,
             );
         }
         let (sn, cs) = psi.sin_cos();
-        let num_re = v * v * cs - self.w0_re;
-        let num_im = v * v * sn - self.w0_im;
+        let v2 = v * v;
+        let w2 = self.v0 * self.v0;
+        let num_re = v2 * cs - w2 * self.cos0;
+        let num_im = v2 * sn - w2 * self.sin0;
         State::new(
             v,
             psi,
             self.x0 + num_re * self.inv_re - num_im * self.inv_im,
             self.y0 + num_re * self.inv_im + num_im * self.inv_re,
         )
+    }
+}
+
+impl Arc {
+    pub fn new(p: &AircraftParams, s: &State, u: &Control) -> Self {
+        let v0 = s.v_mps.max(p.speed_min_mps);
+        let mut a = p.accel(u.thrust_n);
+        let c = p.turn_numerator(u.roll_rad);
+        if a < 0.0 && v0 <= p.speed_min_mps {
+            a = 0.0; // already at the floor: it stays there
+        }
+        let first = Segment::new(v0, s.psi_rad, s.x_m, s.y_m, a, c);
+        if a < 0.0 {
+            let t_floor = (p.speed_min_mps - v0) / a;
+            let at_floor = first.at(t_floor);
+            let tail = Segment::new(
+                p.speed_min_mps,
+                at_floor.psi_rad,
+                at_floor.x_m,
+                at_floor.y_m,
+                0.0,
+                c,
+            );
+            Self { first, t_floor, tail: Some(tail) }
+        } else {
+            Self { first, t_floor: f64::INFINITY, tail: None }
+        }
+    }
+
+    /// State at time `t` (s) after the start of the arc.
+    #[inline]
+    pub fn at(&self, t: f64) -> State {
+        match &self.tail {
+            Some(tail) if t > self.t_floor => tail.at(t - self.t_floor),
+            _ => self.first.at(t),
+        }
     }
 }
 
@@ -308,4 +318,113 @@ pub fn integrate_rk4(p: &AircraftParams, s: &State, u: &Control, dt_s: f64, h_s:
         x[0] = x[0].max(p.speed_min_mps);
     }
     State::from_array(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use std::f64::consts::PI;
+
+    fn close(a: &State, b: &State, pos_tol: f64, ang_tol: f64) -> bool {
+        (a.x_m - b.x_m).abs() <= pos_tol
+            && (a.y_m - b.y_m).abs() <= pos_tol
+            && (a.v_mps - b.v_mps).abs() <= pos_tol
+            && (a.psi_rad - b.psi_rad).abs() <= ang_tol
+    }
+
+    #[test]
+    fn closed_form_matches_rk4_over_one_horizon() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for law in [TurnLaw::Sin, TurnLaw::Tan] {
+            let p = AircraftParams { turn_law: law, ..Default::default() };
+            for _ in 0..300 {
+                let s = State::new(
+                    rng.random_range(0.5..20.0),
+                    rng.random_range(-PI..PI),
+                    rng.random_range(-50.0..50.0),
+                    rng.random_range(-50.0..50.0),
+                );
+                let u = Control::new(
+                    rng.random_range(0.0..6000.0),
+                    rng.random_range(-PI / 3.0..PI / 3.0),
+                );
+                let exact = p.propagate(&s, &u, 1.0);
+                let reference = integrate_rk4(&p, &s, &u, 1.0, 1e-3);
+                let floored = p.accel(u.thrust_n) < 0.0
+                    && s.v_mps + p.accel(u.thrust_n) * 1.0 < p.speed_min_mps;
+                let (pt, at) = if floored { (1e-3, 1e-3) } else { (1e-6, 1e-8) };
+                assert!(
+                    close(&exact, &reference, pt, at),
+                    "{law:?} s={s:?} u={u:?}\n exact={exact:?}\n   rk4={reference:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn special_cases_are_exact() {
+        let p = AircraftParams::default();
+        let s = State::new(2.0, 0.3, 1.0, -1.0);
+        // T = D, phi = 0: a straight line at constant speed.
+        let e = p.propagate(&s, &Control::new(2000.0, 0.0), 2.0);
+        assert!((e.x_m - (1.0 + 4.0 * 0.3f64.cos())).abs() < 1e-12);
+        assert!((e.y_m - (-1.0 + 4.0 * 0.3f64.sin())).abs() < 1e-12);
+        // T = D, phi != 0: a circle of radius v^2 / (g sin phi) at constant speed.
+        let u = Control::new(2000.0, 0.5);
+        let r = 4.0 / (9.8 * 0.5f64.sin());
+        for t in [0.1, 0.7, 3.0] {
+            let e = p.propagate(&s, &u, t);
+            let rk = integrate_rk4(&p, &s, &u, t, 1e-3);
+            assert!(close(&e, &rk, 1e-6, 1e-8), "{e:?} {rk:?}");
+            // Distance from the turn centre (to the right of the heading) stays r.
+            let cx = 1.0 - r * 0.3f64.sin();
+            let cy = -1.0 + r * 0.3f64.cos();
+            assert!(((e.x_m - cx).hypot(e.y_m - cy) - r).abs() < 1e-9);
+        }
+        // Nearly T = D and phi = 0 (the series branch) agrees with RK4 too.
+        let u = Control::new(2000.0 + 1e-5, 1e-8);
+        let e = p.propagate(&s, &u, 1.0);
+        let rk = integrate_rk4(&p, &s, &u, 1.0, 1e-3);
+        assert!(close(&e, &rk, 1e-6, 1e-8), "{e:?} {rk:?}");
+    }
+
+    #[test]
+    fn speed_never_goes_below_the_floor() {
+        let p = AircraftParams::default();
+        let s = State::new(2.0, 0.0, 0.0, 0.0);
+        let u = Control::new(0.0, 0.4);
+        for t in [0.1, 0.5, 1.0, 3.0] {
+            let e = p.propagate(&s, &u, t);
+            assert!(e.v_mps >= p.speed_min_mps - 1e-12, "{e:?}");
+            let rk = integrate_rk4(&p, &s, &u, t, 1e-3);
+            assert!(close(&e, &rk, 1e-3, 1e-3), "{e:?} {rk:?}");
+        }
+        // Starting at the floor with thrust below drag: stays at the floor.
+        let s = State::new(0.5, 0.0, 0.0, 0.0);
+        let e = p.propagate(&s, &Control::new(0.0, 0.0), 1.0);
+        assert_eq!(e.v_mps, 0.5);
+        assert!((e.x_m - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn positive_roll_turns_right() {
+        let p = AircraftParams::default();
+        let s = State::new(10.0, 0.0, 0.0, 0.0); // heading North
+        let e = p.propagate(&s, &Control::new(2000.0, 0.3), 1.0);
+        assert!(e.psi_rad > 0.0 && e.y_m > 0.0, "{e:?}");
+    }
+
+    #[test]
+    fn wrap_pi_range() {
+        for (a, w) in [(0.0, 0.0), (PI, PI), (-PI, PI), (3.0 * PI, PI), (2.5 * PI, 0.5 * PI)] {
+            assert!((wrap_pi(a) - w).abs() < 1e-12, "{a} -> {}", wrap_pi(a));
+        }
+        assert!((wrap_pi(-0.5 * PI) + 0.5 * PI).abs() < 1e-12);
+        assert!((wrap_pi(1.5 * PI) + 0.5 * PI).abs() < 1e-12);
+        for i in -100..100 {
+            let w = wrap_pi(i as f64 * 0.37);
+            assert!(w > -PI && w <= PI);
+        }
+    }
 }
