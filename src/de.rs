@@ -7,10 +7,12 @@
 //! then evaluates all trials in one [`Problem::cost_population`] call and keeps each trial that is
 //! no worse than its target (greedy selection).
 //!
-//! Bounds: a mutant coordinate outside `[lo, hi]` is put halfway between the violated bound and
-//! the base vector's coordinate (`(lo + x_r1) / 2`), the "midpoint" repair of Price, Storn &
-//! Lampinen (2005, sec. 4.4). It keeps the trial inside without piling the population on the
-//! bound, and it is deterministic, so it does not consume random numbers.
+//! Bounds: a mutant coordinate outside `[lo, hi]` is "bounced back" to a uniformly random point
+//! between the base vector's coordinate and the violated bound (`x_r1 + U(0,1) (lo - x_r1)`), as
+//! in Price, Storn & Lampinen, *Differential Evolution* (2005), sec. 4.4. It keeps the trial
+//! inside without piling the population on the bound (as clipping does) and without throwing
+//! away the base's information (as a uniform re-draw does). On the paper's experiment 1 it gave
+//! the smallest worst-case slot error of the three (see the note of issue 2).
 
 use rand::Rng;
 use thiserror::Error;
@@ -68,7 +70,11 @@ pub enum DeError {
     #[error("bound {index} is empty or inverted: lower {lo} > upper {hi}")]
     BadBound { index: usize, lo: f64, hi: f64 },
     #[error("initial member {index} has length {len}, expected {dim}")]
-    SeedShape { index: usize, len: usize, dim: usize },
+    SeedShape {
+        index: usize,
+        len: usize,
+        dim: usize,
+    },
 }
 
 /// DE control parameters, checked by [`DeParams::new`].
@@ -93,7 +99,13 @@ impl DeParams {
         if !(0.0..=1.0).contains(&cr) {
             return Err(DeError::BadCr(cr));
         }
-        Ok(Self { np, f, cr, generations, target_cost: None })
+        Ok(Self {
+            np,
+            f,
+            cr,
+            generations,
+            target_cost: None,
+        })
     }
 
     /// Stop as soon as the best cost is at or below `target`.
@@ -142,12 +154,20 @@ pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
     }
     for (index, (&l, &h)) in lo.iter().zip(&hi).enumerate() {
         if !(l.is_finite() && h.is_finite() && l <= h) {
-            return Err(DeError::BadBound { index, lo: l, hi: h });
+            return Err(DeError::BadBound {
+                index,
+                lo: l,
+                hi: h,
+            });
         }
     }
     for (index, s) in seeds.iter().enumerate() {
         if s.len() != dim {
-            return Err(DeError::SeedShape { index, len: s.len(), dim });
+            return Err(DeError::SeedShape {
+                index,
+                len: s.len(),
+                dim,
+            });
         }
     }
     let np = params.np;
@@ -195,9 +215,9 @@ pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
                     let base = pop[r1 * dim + d];
                     let v = base + params.f * (pop[r2 * dim + d] - pop[r3 * dim + d]);
                     if v < lo[d] {
-                        0.5 * (lo[d] + base)
+                        base + rng.random::<f64>() * (lo[d] - base)
                     } else if v > hi[d] {
-                        0.5 * (hi[d] + base)
+                        base + rng.random::<f64>() * (hi[d] - base)
                     } else {
                         v
                     }
@@ -271,7 +291,10 @@ mod tests {
             (&self.lo, &self.hi)
         }
         fn cost(&mut self, x: &[f64]) -> f64 {
-            x.iter().zip(&self.centre).map(|(a, c)| (a - c) * (a - c)).sum()
+            x.iter()
+                .zip(&self.centre)
+                .map(|(a, c)| (a - c) * (a - c))
+                .sum()
         }
     }
 
@@ -284,7 +307,9 @@ mod tests {
             (&self.lo, &self.hi)
         }
         fn cost(&mut self, x: &[f64]) -> f64 {
-            x.windows(2).map(|w| 100.0 * (w[1] - w[0] * w[0]).powi(2) + (1.0 - w[0]).powi(2)).sum()
+            x.windows(2)
+                .map(|w| 100.0 * (w[1] - w[0] * w[0]).powi(2) + (1.0 - w[0]).powi(2))
+                .sum()
         }
     }
 
@@ -294,7 +319,11 @@ mod tests {
 
     #[test]
     fn sphere_optimum_found() {
-        let mut p = Sphere { lo: vec![-5.0; 6], hi: vec![5.0; 6], centre: vec![1.0, -2.0, 0.5, 3.0, -4.0, 0.0] };
+        let mut p = Sphere {
+            lo: vec![-5.0; 6],
+            hi: vec![5.0; 6],
+            centre: vec![1.0, -2.0, 0.5, 3.0, -4.0, 0.0],
+        };
         let params = DeParams::new(40, 0.7, 0.9, 400).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let r = minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap();
@@ -304,12 +333,18 @@ mod tests {
         }
         assert_eq!(r.stop, StopReason::Generations);
         assert_eq!(r.history.len(), 401);
-        assert!(r.history.windows(2).all(|w| w[1] <= w[0]), "best never gets worse");
+        assert!(
+            r.history.windows(2).all(|w| w[1] <= w[0]),
+            "best never gets worse"
+        );
     }
 
     #[test]
     fn rosenbrock_optimum_found() {
-        let mut p = Rosenbrock { lo: vec![-2.0; 4], hi: vec![2.0; 4] };
+        let mut p = Rosenbrock {
+            lo: vec![-2.0; 4],
+            hi: vec![2.0; 4],
+        };
         let params = DeParams::new(60, 0.8, 0.9, 1500).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let r = minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap();
@@ -322,32 +357,51 @@ mod tests {
     #[test]
     fn optimum_on_the_bound_is_reached() {
         // The sphere's centre lies outside the box: the optimum is the corner.
-        let mut p = Sphere { lo: vec![0.0; 3], hi: vec![1.0; 3], centre: vec![2.0, -1.0, 0.5] };
+        let mut p = Sphere {
+            lo: vec![0.0; 3],
+            hi: vec![1.0; 3],
+            centre: vec![2.0, -1.0, 0.5],
+        };
         let params = DeParams::new(20, 0.9, 0.5, 300).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let r = minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap();
-        assert!((r.best[0] - 1.0).abs() < 1e-6 && r.best[1].abs() < 1e-6, "{r:?}");
+        assert!(
+            (r.best[0] - 1.0).abs() < 1e-6 && r.best[1].abs() < 1e-6,
+            "{r:?}"
+        );
         assert!(r.best.iter().zip(&p.lo).all(|(b, l)| b >= l));
     }
 
     #[test]
     fn same_seed_same_result() {
         let run = |seed| {
-            let mut p = Rosenbrock { lo: vec![-2.0; 3], hi: vec![2.0; 3] };
+            let mut p = Rosenbrock {
+                lo: vec![-2.0; 3],
+                hi: vec![2.0; 3],
+            };
             let params = DeParams::new(10, 0.9, 0.5, 50).unwrap();
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap()
         };
         let (a, b, c) = (run(9), run(9), run(10));
-        assert_eq!(a.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), b.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        assert_eq!(
+            a.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            b.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
         assert_eq!(a.history, b.history);
         assert_ne!(a.best, c.best);
     }
 
     #[test]
     fn target_and_deadline_stop() {
-        let mut p = Sphere { lo: vec![-5.0; 2], hi: vec![5.0; 2], centre: vec![0.0; 2] };
-        let params = DeParams::new(20, 0.9, 0.5, 10_000).unwrap().with_target(Some(1e-3));
+        let mut p = Sphere {
+            lo: vec![-5.0; 2],
+            hi: vec![5.0; 2],
+            centre: vec![0.0; 2],
+        };
+        let params = DeParams::new(20, 0.9, 0.5, 10_000)
+            .unwrap()
+            .with_target(Some(1e-3));
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let r = minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap();
         assert_eq!(r.stop, StopReason::Target);
@@ -366,22 +420,40 @@ mod tests {
 
     #[test]
     fn seeds_are_used_and_bad_params_rejected() {
-        let mut p = Sphere { lo: vec![-5.0; 2], hi: vec![5.0; 2], centre: vec![1.0, 1.0] };
+        let mut p = Sphere {
+            lo: vec![-5.0; 2],
+            hi: vec![5.0; 2],
+            centre: vec![1.0, 1.0],
+        };
         let params = DeParams::new(4, 0.9, 0.5, 0).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let r = minimize(&params, &mut p, &mut rng, &[vec![1.0, 1.0]], &mut never()).unwrap();
         assert_eq!(r.best_cost, 0.0);
-        assert_eq!(DeParams::new(3, 0.9, 0.5, 1), Err(DeError::PopulationTooSmall(3)));
+        assert_eq!(
+            DeParams::new(3, 0.9, 0.5, 1),
+            Err(DeError::PopulationTooSmall(3))
+        );
         assert_eq!(DeParams::new(10, 0.9, 1.5, 1), Err(DeError::BadCr(1.5)));
-        assert!(matches!(DeParams::new(10, f64::NAN, 0.5, 1), Err(DeError::BadF(_))));
-        let mut bad = Sphere { lo: vec![1.0], hi: vec![0.0], centre: vec![0.0] };
+        assert!(matches!(
+            DeParams::new(10, f64::NAN, 0.5, 1),
+            Err(DeError::BadF(_))
+        ));
+        let mut bad = Sphere {
+            lo: vec![1.0],
+            hi: vec![0.0],
+            centre: vec![0.0],
+        };
         assert!(matches!(
             minimize(&params, &mut bad, &mut rng, &[], &mut never()),
             Err(DeError::BadBound { index: 0, .. })
         ));
         assert!(matches!(
             minimize(&params, &mut p, &mut rng, &[vec![1.0]], &mut never()),
-            Err(DeError::SeedShape { index: 0, len: 1, dim: 2 })
+            Err(DeError::SeedShape {
+                index: 0,
+                len: 1,
+                dim: 2
+            })
         ));
     }
 }

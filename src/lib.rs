@@ -5,10 +5,15 @@
 //! argument and never touches a socket, the clock or a MAVLink type. [`link`] is the only module
 //! that speaks MAVLink; the controller sees vehicles through [`vehicle`]'s own types.
 
+pub mod bench;
+pub mod config;
+pub mod cost;
 pub mod de;
 pub mod frames;
 pub mod link;
 pub mod model;
+pub mod plan;
 pub mod plot;
 pub mod record;
+pub mod rhc;
 pub mod vehicle;

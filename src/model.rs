@@ -55,7 +55,12 @@ pub struct State {
 
 impl State {
     pub const fn new(v_mps: f64, psi_rad: f64, x_m: f64, y_m: f64) -> Self {
-        Self { v_mps, psi_rad, x_m, y_m }
+        Self {
+            v_mps,
+            psi_rad,
+            x_m,
+            y_m,
+        }
     }
 
     /// `[v, psi, x, y]`, the paper's ordering.
@@ -226,15 +231,36 @@ impl Segment {
         let (sin0, cos0) = psi0.sin_cos();
         let den = 4.0 * a * a + c * c;
         let series = den < SERIES_EPS * SERIES_EPS;
-        let (inv_re, inv_im) = if series { (0.0, 0.0) } else { (2.0 * a / den, -c / den) };
+        let (inv_re, inv_im) = if series {
+            (0.0, 0.0)
+        } else {
+            (2.0 * a / den, -c / den)
+        };
         let k = if a == 0.0 { c / v0 } else { c / a };
-        Self { v0, psi0, x0, y0, a, c, k, inv_re, inv_im, series, cos0, sin0 }
+        Self {
+            v0,
+            psi0,
+            x0,
+            y0,
+            a,
+            c,
+            k,
+            inv_re,
+            inv_im,
+            series,
+            cos0,
+            sin0,
+        }
     }
 
     #[inline]
     fn at(&self, t: f64) -> State {
         let v = self.v0 + self.a * t;
-        let dpsi = if self.a == 0.0 { self.k * t } else { self.k * (v / self.v0).ln() };
+        let dpsi = if self.a == 0.0 {
+            self.k * t
+        } else {
+            self.k * (v / self.v0).ln()
+        };
         let psi = self.psi0 + dpsi;
         if self.series {
             // |2a + ic| tiny: z' = v e^{i psi} with psi - psi0 ~ c t / v0, to second order.
@@ -281,9 +307,17 @@ impl Arc {
                 0.0,
                 c,
             );
-            Self { first, t_floor, tail: Some(tail) }
+            Self {
+                first,
+                t_floor,
+                tail: Some(tail),
+            }
         } else {
-            Self { first, t_floor: f64::INFINITY, tail: None }
+            Self {
+                first,
+                t_floor: f64::INFINITY,
+                tail: None,
+            }
         }
     }
 
@@ -305,7 +339,12 @@ pub fn integrate_rk4(p: &AircraftParams, s: &State, u: &Control, dt_s: f64, h_s:
     let mut x = s.to_array();
     let f = |x: [f64; 4]| p.derivative(&State::from_array(x), u);
     let add = |x: [f64; 4], k: [f64; 4], w: f64| {
-        [x[0] + w * k[0], x[1] + w * k[1], x[2] + w * k[2], x[3] + w * k[3]]
+        [
+            x[0] + w * k[0],
+            x[1] + w * k[1],
+            x[2] + w * k[2],
+            x[3] + w * k[3],
+        ]
     };
     for _ in 0..steps {
         let k1 = f(x);
@@ -337,7 +376,10 @@ mod tests {
     fn closed_form_matches_rk4_over_one_horizon() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for law in [TurnLaw::Sin, TurnLaw::Tan] {
-            let p = AircraftParams { turn_law: law, ..Default::default() };
+            let p = AircraftParams {
+                turn_law: law,
+                ..Default::default()
+            };
             for _ in 0..300 {
                 let s = State::new(
                     rng.random_range(0.5..20.0),
@@ -417,7 +459,13 @@ mod tests {
 
     #[test]
     fn wrap_pi_range() {
-        for (a, w) in [(0.0, 0.0), (PI, PI), (-PI, PI), (3.0 * PI, PI), (2.5 * PI, 0.5 * PI)] {
+        for (a, w) in [
+            (0.0, 0.0),
+            (PI, PI),
+            (-PI, PI),
+            (3.0 * PI, PI),
+            (2.5 * PI, 0.5 * PI),
+        ] {
             assert!((wrap_pi(a) - w).abs() < 1e-12, "{a} -> {}", wrap_pi(a));
         }
         assert!((wrap_pi(-0.5 * PI) + 0.5 * PI).abs() < 1e-12);

@@ -1,0 +1,416 @@
+//! Typed configuration of the controller, shared by `wingman plan` (offline, against the model)
+//! and `wingman run` (live). Every section has paper defaults, unknown keys are rejected, and
+//! [`ControllerConfig::validate`] checks the values once, naming the key and the value.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::cost::CostParams;
+use crate::de::DeParams;
+use crate::model::AircraftParams;
+use crate::rhc::{PlannerParams, Tolerances};
+
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("{path}: `{key}` = {value}: {message}")]
+    Invalid {
+        path: String,
+        key: String,
+        value: String,
+        message: String,
+    },
+}
+
+/// A rejected value, before the file path is known.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Invalid {
+    pub key: String,
+    pub value: String,
+    pub message: String,
+}
+
+impl Invalid {
+    pub fn new(key: &str, value: impl std::fmt::Debug, message: &str) -> Self {
+        Self {
+            key: key.to_string(),
+            value: format!("{value:?}"),
+            message: message.to_string(),
+        }
+    }
+    pub fn at(self, path: &str) -> ConfigError {
+        ConfigError::Invalid {
+            path: path.to_string(),
+            key: self.key,
+            value: self.value,
+            message: self.message,
+        }
+    }
+}
+
+/// `[controller]`: the receding horizon and the cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RhcSection {
+    /// Length of one horizon (control held constant), s.
+    pub horizon_s: f64,
+    /// Prediction length p, in horizons.
+    pub prediction_steps: usize,
+    /// Horizons applied per solve, m (0 < m <= p).
+    pub apply_steps: usize,
+    /// Distance samples per horizon for the penalty integral (>= 10).
+    pub samples_per_horizon: usize,
+    /// Diagonal of Q for (v, psi, x, y).
+    pub q_diag: [f64; 4],
+    /// Penalty weight omega.
+    pub omega: f64,
+    /// Safe anti-collision distance Dsafe, m.
+    pub d_safe_m: f64,
+    /// Communication distance Dcom, m.
+    pub d_com_m: f64,
+}
+
+impl Default for RhcSection {
+    fn default() -> Self {
+        Self {
+            horizon_s: 1.0,
+            prediction_steps: 1,
+            apply_steps: 1,
+            samples_per_horizon: 10,
+            q_diag: [1.0; 4],
+            omega: 1e10,
+            d_safe_m: 5.0,
+            d_com_m: 50.0,
+        }
+    }
+}
+
+/// `[solver]`: Differential Evolution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSection {
+    /// Population size NP.
+    pub population: usize,
+    /// Generations NC.
+    pub generations: usize,
+    /// Mutation factor F.
+    pub f: f64,
+    /// Crossover rate CR.
+    pub cr: f64,
+    /// RNG seed.
+    pub seed: u64,
+    /// Stop a solve early once the best fitness is at or below this.
+    pub target_fitness: Option<f64>,
+}
+
+impl Default for SolverSection {
+    fn default() -> Self {
+        Self {
+            population: 100,
+            generations: 100,
+            f: 0.9,
+            cr: 0.5,
+            seed: 1,
+            target_fitness: None,
+        }
+    }
+}
+
+/// `[tolerance]`: when the formation counts as reached.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ToleranceSection {
+    /// Largest distance from every UAV to its slot, m.
+    pub tolerance_m: f64,
+    /// Largest speed difference from the slot's, m/s.
+    pub speed_tolerance_mps: f64,
+    /// Largest heading difference from the slot's, rad.
+    pub heading_tolerance_rad: f64,
+    /// Give up after this many horizons.
+    pub max_horizons: usize,
+}
+
+impl Default for ToleranceSection {
+    fn default() -> Self {
+        Self {
+            tolerance_m: 2.0,
+            speed_tolerance_mps: f64::INFINITY,
+            heading_tolerance_rad: f64::INFINITY,
+            max_horizons: 20,
+        }
+    }
+}
+
+impl ToleranceSection {
+    pub fn tolerances(&self) -> Tolerances {
+        Tolerances {
+            position_m: self.tolerance_m,
+            speed_mps: self.speed_tolerance_mps,
+            heading_rad: self.heading_tolerance_rad,
+        }
+    }
+}
+
+/// The controller as a whole: aircraft, horizon, solver.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    pub aircraft: AircraftParams,
+    pub controller: RhcSection,
+    pub solver: SolverSection,
+    pub tolerance: ToleranceSection,
+}
+
+fn positive(key: &str, v: f64) -> Result<(), Invalid> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Invalid::new(key, v, "must be a finite number > 0"))
+    }
+}
+
+impl ControllerConfig {
+    /// Check every value; the first problem found is returned.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let a = &self.aircraft;
+        positive("aircraft.g_mps2", a.g_mps2)?;
+        positive("aircraft.weight_n", a.weight_n)?;
+        if !a.drag_n.is_finite() || a.drag_n < 0.0 {
+            return Err(Invalid::new(
+                "aircraft.drag_n",
+                a.drag_n,
+                "must be finite and >= 0",
+            ));
+        }
+        if !(a.thrust_min_n.is_finite() && a.thrust_max_n.is_finite())
+            || a.thrust_min_n >= a.thrust_max_n
+        {
+            return Err(Invalid::new(
+                "aircraft.thrust_max_n",
+                (a.thrust_min_n, a.thrust_max_n),
+                "thrust bounds [thrust_min_n, thrust_max_n] are empty or inverted",
+            ));
+        }
+        if a.thrust_min_n < 0.0 {
+            return Err(Invalid::new(
+                "aircraft.thrust_min_n",
+                a.thrust_min_n,
+                "must be >= 0",
+            ));
+        }
+        if !(a.roll_max_rad > 0.0 && a.roll_max_rad < std::f64::consts::FRAC_PI_2) {
+            return Err(Invalid::new(
+                "aircraft.roll_max_rad",
+                a.roll_max_rad,
+                "must be in (0, pi/2)",
+            ));
+        }
+        positive("aircraft.speed_min_mps", a.speed_min_mps)?;
+        let c = &self.controller;
+        positive("controller.horizon_s", c.horizon_s)?;
+        if c.prediction_steps == 0 {
+            return Err(Invalid::new(
+                "controller.prediction_steps",
+                c.prediction_steps,
+                "must be >= 1",
+            ));
+        }
+        if c.apply_steps == 0 || c.apply_steps > c.prediction_steps {
+            return Err(Invalid::new(
+                "controller.apply_steps",
+                c.apply_steps,
+                "must satisfy 0 < apply_steps <= prediction_steps",
+            ));
+        }
+        if c.samples_per_horizon < 10 {
+            return Err(Invalid::new(
+                "controller.samples_per_horizon",
+                c.samples_per_horizon,
+                "must be >= 10",
+            ));
+        }
+        if c.q_diag.iter().any(|q| !q.is_finite() || *q < 0.0) {
+            return Err(Invalid::new(
+                "controller.q_diag",
+                c.q_diag,
+                "weights must be finite and >= 0",
+            ));
+        }
+        if !c.omega.is_finite() || c.omega < 0.0 {
+            return Err(Invalid::new(
+                "controller.omega",
+                c.omega,
+                "must be finite and >= 0",
+            ));
+        }
+        positive("controller.d_safe_m", c.d_safe_m)?;
+        positive("controller.d_com_m", c.d_com_m)?;
+        if c.d_safe_m >= c.d_com_m {
+            return Err(Invalid::new(
+                "controller.d_safe_m",
+                c.d_safe_m,
+                &format!("must be below d_com_m = {}", c.d_com_m),
+            ));
+        }
+        let s = &self.solver;
+        DeParams::new(s.population, s.f, s.cr, s.generations).map_err(|e| {
+            let (key, value) = match e {
+                crate::de::DeError::PopulationTooSmall(v) => ("solver.population", v as f64),
+                crate::de::DeError::BadF(v) => ("solver.f", v),
+                _ => ("solver.cr", s.cr),
+            };
+            Invalid::new(key, value, &e.to_string())
+        })?;
+        let t = &self.tolerance;
+        positive("tolerance.tolerance_m", t.tolerance_m)?;
+        if t.speed_tolerance_mps.is_nan() || t.speed_tolerance_mps <= 0.0 {
+            return Err(Invalid::new(
+                "tolerance.speed_tolerance_mps",
+                t.speed_tolerance_mps,
+                "must be > 0",
+            ));
+        }
+        if t.heading_tolerance_rad.is_nan() || t.heading_tolerance_rad <= 0.0 {
+            return Err(Invalid::new(
+                "tolerance.heading_tolerance_rad",
+                t.heading_tolerance_rad,
+                "must be > 0",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The planner's parameters (call after [`validate`](Self::validate)).
+    pub fn planner_params(&self) -> Result<PlannerParams, Invalid> {
+        self.validate()?;
+        let c = &self.controller;
+        let s = &self.solver;
+        let de = DeParams::new(s.population, s.f, s.cr, s.generations)
+            .map_err(|e| Invalid::new("solver", s.population, &e.to_string()))?
+            .with_target(s.target_fitness);
+        Ok(PlannerParams {
+            aircraft: self.aircraft,
+            cost: CostParams {
+                horizon_s: c.horizon_s,
+                prediction_steps: c.prediction_steps,
+                samples_per_step: c.samples_per_horizon,
+                q_diag: c.q_diag,
+                omega: c.omega,
+                d_safe_m: c.d_safe_m,
+                d_com_m: c.d_com_m,
+            },
+            apply_steps: c.apply_steps,
+            de,
+            seed: s.seed,
+        })
+    }
+}
+
+/// `[fleet]` of an offline plan: initial states, slots and the leader.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FleetSection {
+    /// The leader, numbered from 1 in the order of `initial_states` (the paper's "UAV 3").
+    pub leader: usize,
+    /// `[v, psi, x, y]` of each UAV at the start (m/s, rad, m North, m East).
+    pub initial_states: Vec<[f64; 4]>,
+    /// Target slot `[v, psi, x, y]` of each UAV relative to the leader, in the earth frame.
+    pub slots: Vec<[f64; 4]>,
+}
+
+impl FleetSection {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let n = self.initial_states.len();
+        if n == 0 {
+            return Err(Invalid::new(
+                "fleet.initial_states",
+                n,
+                "the fleet is empty",
+            ));
+        }
+        if self.slots.len() != n {
+            return Err(Invalid::new(
+                "fleet.slots",
+                self.slots.len(),
+                &format!("has {} slots for a fleet of {n}", self.slots.len()),
+            ));
+        }
+        if self.leader == 0 || self.leader > n {
+            return Err(Invalid::new(
+                "fleet.leader",
+                self.leader,
+                &format!("must be between 1 and {n} (UAVs are numbered from 1)"),
+            ));
+        }
+        for (i, s) in self.initial_states.iter().enumerate() {
+            if s.iter().any(|v| !v.is_finite()) {
+                return Err(Invalid::new(
+                    &format!("fleet.initial_states[{i}]"),
+                    s,
+                    "must be finite",
+                ));
+            }
+        }
+        for (i, s) in self.slots.iter().enumerate() {
+            if s.iter().any(|v| !v.is_finite()) {
+                return Err(Invalid::new(
+                    &format!("fleet.slots[{i}]"),
+                    s,
+                    "must be finite",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The whole `wingman plan` config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanConfig {
+    #[serde(default)]
+    pub aircraft: AircraftParams,
+    #[serde(default)]
+    pub controller: RhcSection,
+    #[serde(default)]
+    pub solver: SolverSection,
+    #[serde(default)]
+    pub tolerance: ToleranceSection,
+    pub fleet: FleetSection,
+}
+
+impl PlanConfig {
+    pub fn controller_config(&self) -> ControllerConfig {
+        ControllerConfig {
+            aircraft: self.aircraft,
+            controller: self.controller.clone(),
+            solver: self.solver.clone(),
+            tolerance: self.tolerance.clone(),
+        }
+    }
+
+    pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_string(),
+            message: e.to_string(),
+        })?;
+        cfg.controller_config().validate().map_err(|e| e.at(path))?;
+        cfg.fleet.validate().map_err(|e| e.at(path))?;
+        Ok(cfg)
+    }
+
+    pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: p.clone(),
+            source,
+        })?;
+        Self::from_toml(&text, &p)
+    }
+}

@@ -1,0 +1,253 @@
+//! The receding-horizon cost of the paper (eqs. 6 and 9) for one horizon, as a DE [`Problem`].
+//!
+//! At horizon k with prediction length p and leader L:
+//!
+//! ```text
+//! J = sum_{j=1..p} sum_i e_ij' Q e_ij,   e_ij = xref_i - (x_i(k+j|k) - x_L(k+j|k))
+//!   + omega * integral over the p predicted steps of
+//!     sum_{i != j} [ max(0, Dsafe - d_ij(t)) + max(0, d_ij(t) - Dcom) ] dt
+//! ```
+//!
+//! The heading component of `e` is wrapped to (-pi, pi]. The integral is sampled at
+//! `samples_per_step` instants per step, each standing for `h / samples_per_step` seconds; at
+//! each sample interval the Dsafe term uses the *closest approach* of the straight segment
+//! between the two sampled relative positions, so two aircraft that pass through each other
+//! between samples are still caught (the Dcom term uses the interval's end, since the largest
+//! distance over a straight segment is at one of its ends). The sum over `i != j` counts every
+//! unordered pair twice, as the paper writes it.
+//!
+//! The candidate vector is the whole control sequence: `[T_1, phi_1, ..., T_N, phi_N]` for each
+//! predicted step in turn, `2 N p` numbers.
+
+use crate::de::Problem;
+use crate::model::{wrap_pi, AircraftParams, Arc, Control, State};
+
+/// Weights and limits of the cost.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CostParams {
+    /// Step length h, s (the paper's horizon, 1 s).
+    pub horizon_s: f64,
+    /// Prediction length p (steps).
+    pub prediction_steps: usize,
+    /// Distance samples per step (>= 10).
+    pub samples_per_step: usize,
+    /// Diagonal of Q for (v, psi, x, y).
+    pub q_diag: [f64; 4],
+    /// Penalty weight omega.
+    pub omega: f64,
+    pub d_safe_m: f64,
+    pub d_com_m: f64,
+}
+
+/// The formation cost of one horizon: the fleet's current states, slots and leader.
+pub struct FormationCost {
+    aircraft: AircraftParams,
+    params: CostParams,
+    start: Vec<State>,
+    slots: Vec<[f64; 4]>,
+    leader: usize,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    // Scratch, reused by every candidate so that evaluation allocates nothing.
+    states: Vec<State>,
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+}
+
+/// What a control sequence does, for reporting (not used while optimizing).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Breakdown {
+    pub tracking: f64,
+    pub penalty_integral: f64,
+    pub total: f64,
+    /// Smallest and largest pair distance over the sampled instants (and segments, for the min).
+    pub min_pair_m: f64,
+    pub max_pair_m: f64,
+}
+
+impl FormationCost {
+    /// `start[i]` and `slots[i]` per UAV; `leader` indexes them. The caller validates shapes.
+    pub fn new(
+        aircraft: AircraftParams,
+        params: CostParams,
+        start: Vec<State>,
+        slots: Vec<[f64; 4]>,
+        leader: usize,
+    ) -> Self {
+        let n = start.len();
+        assert_eq!(slots.len(), n, "one slot per UAV");
+        assert!(leader < n, "leader index in range");
+        assert!(params.samples_per_step >= 1 && params.prediction_steps >= 1);
+        let dim = 2 * n * params.prediction_steps;
+        let mut lo = vec![0.0; dim];
+        let mut hi = vec![0.0; dim];
+        for k in 0..n * params.prediction_steps {
+            lo[2 * k] = aircraft.thrust_min_n;
+            hi[2 * k] = aircraft.thrust_max_n;
+            lo[2 * k + 1] = -aircraft.roll_max_rad;
+            hi[2 * k + 1] = aircraft.roll_max_rad;
+        }
+        let stride = params.samples_per_step + 1;
+        Self {
+            aircraft,
+            params,
+            start,
+            slots,
+            leader,
+            lo,
+            hi,
+            states: vec![State::default(); n],
+            xs: vec![0.0; n * stride],
+            ys: vec![0.0; n * stride],
+        }
+    }
+
+    pub fn fleet_size(&self) -> usize {
+        self.start.len()
+    }
+
+    /// The controls of candidate `x` as `[step][uav]`.
+    pub fn decode(&self, x: &[f64]) -> Vec<Vec<Control>> {
+        let n = self.fleet_size();
+        (0..self.params.prediction_steps)
+            .map(|j| {
+                (0..n)
+                    .map(|i| Control::new(x[2 * (j * n + i)], x[2 * (j * n + i) + 1]))
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The candidate vector of `controls[step][uav]`.
+    pub fn encode(controls: &[Vec<Control>]) -> Vec<f64> {
+        controls
+            .iter()
+            .flatten()
+            .flat_map(|u| [u.thrust_n, u.roll_rad])
+            .collect()
+    }
+
+    /// Cost and its parts, with distance statistics.
+    pub fn breakdown(&mut self, x: &[f64]) -> Breakdown {
+        let (tracking, pen, min, max) = self.evaluate(x);
+        Breakdown {
+            tracking,
+            penalty_integral: pen,
+            total: tracking + self.params.omega * pen,
+            min_pair_m: min,
+            max_pair_m: max,
+        }
+    }
+
+    /// Sample every UAV's arc for one step into `xs`/`ys` (index 0 = step start) and advance
+    /// `states` to the step's end.
+    fn sample_step(&mut self, x: &[f64], step: usize) {
+        let n = self.fleet_size();
+        let s_count = self.params.samples_per_step;
+        let stride = s_count + 1;
+        let dt = self.params.horizon_s / s_count as f64;
+        for i in 0..n {
+            let k = 2 * (step * n + i);
+            let u = Control::new(x[k], x[k + 1]);
+            let s = &self.states[i];
+            let arc = Arc::new(&self.aircraft, s, &u);
+            let xs = &mut self.xs[i * stride..(i + 1) * stride];
+            let ys = &mut self.ys[i * stride..(i + 1) * stride];
+            xs[0] = s.x_m;
+            ys[0] = s.y_m;
+            let mut end = *s;
+            for q in 1..=s_count {
+                end = arc.at(q as f64 * dt);
+                xs[q] = end.x_m;
+                ys[q] = end.y_m;
+            }
+            self.states[i] = end;
+        }
+    }
+
+    /// (tracking, penalty integral, min pair distance, max pair distance).
+    fn evaluate(&mut self, x: &[f64]) -> (f64, f64, f64, f64) {
+        let n = self.fleet_size();
+        let p = self.params;
+        let stride = p.samples_per_step + 1;
+        let dt = p.horizon_s / p.samples_per_step as f64;
+        let safe2 = p.d_safe_m * p.d_safe_m;
+        let com2 = p.d_com_m * p.d_com_m;
+        self.states.copy_from_slice(&self.start);
+        let mut tracking = 0.0;
+        let mut penalty = 0.0;
+        let mut min2 = f64::INFINITY;
+        let mut max2 = 0.0f64;
+        for step in 0..p.prediction_steps {
+            self.sample_step(x, step);
+            let lead = self.states[self.leader];
+            for (s, slot) in self.states.iter().zip(&self.slots) {
+                let e = [
+                    slot[0] - (s.v_mps - lead.v_mps),
+                    wrap_pi(slot[1] - (s.psi_rad - lead.psi_rad)),
+                    slot[2] - (s.x_m - lead.x_m),
+                    slot[3] - (s.y_m - lead.y_m),
+                ];
+                tracking += p.q_diag[0] * e[0] * e[0]
+                    + p.q_diag[1] * e[1] * e[1]
+                    + p.q_diag[2] * e[2] * e[2]
+                    + p.q_diag[3] * e[3] * e[3];
+            }
+            for a in 0..n {
+                for b in a + 1..n {
+                    let (xa, ya) = (
+                        &self.xs[a * stride..(a + 1) * stride],
+                        &self.ys[a * stride..(a + 1) * stride],
+                    );
+                    let (xb, yb) = (
+                        &self.xs[b * stride..(b + 1) * stride],
+                        &self.ys[b * stride..(b + 1) * stride],
+                    );
+                    let mut rx0 = xa[0] - xb[0];
+                    let mut ry0 = ya[0] - yb[0];
+                    for q in 1..stride {
+                        let rx1 = xa[q] - xb[q];
+                        let ry1 = ya[q] - yb[q];
+                        let d2 = rx1 * rx1 + ry1 * ry1;
+                        max2 = max2.max(d2);
+                        if d2 > com2 {
+                            penalty += 2.0 * (d2.sqrt() - p.d_com_m) * dt;
+                        }
+                        // Closest approach on the segment from r0 to r1.
+                        let (dx, dy) = (rx1 - rx0, ry1 - ry0);
+                        let len2 = dx * dx + dy * dy;
+                        let t = if len2 > 0.0 {
+                            (-(rx0 * dx + ry0 * dy) / len2).clamp(0.0, 1.0)
+                        } else {
+                            1.0
+                        };
+                        let (cx, cy) = (rx0 + t * dx, ry0 + t * dy);
+                        let c2 = cx * cx + cy * cy;
+                        min2 = min2.min(c2);
+                        if c2 < safe2 {
+                            penalty += 2.0 * (p.d_safe_m - c2.sqrt()) * dt;
+                        }
+                        rx0 = rx1;
+                        ry0 = ry1;
+                    }
+                }
+            }
+        }
+        if n < 2 {
+            min2 = f64::NAN;
+            max2 = f64::NAN;
+        }
+        (tracking, penalty, min2.sqrt(), max2.sqrt())
+    }
+}
+
+impl Problem for FormationCost {
+    fn bounds(&self) -> (&[f64], &[f64]) {
+        (&self.lo, &self.hi)
+    }
+
+    fn cost(&mut self, x: &[f64]) -> f64 {
+        let (tracking, penalty, _, _) = self.evaluate(x);
+        tracking + self.params.omega * penalty
+    }
+}

@@ -1,0 +1,187 @@
+//! The receding-horizon step (paper section 2.3 and step 3 of section 4): build the horizon's
+//! cost from the fleet's current states, warm-start DE from the previous horizon's solution, solve,
+//! and hand back the control sequence. Pure: the caller supplies the states and a stop test, and
+//! applies the first `m` of the `p` optimized steps to the vehicles (or to the model).
+//!
+//! The planner keeps the previous solution per UAV (by fleet index), so the warm start still
+//! works when a UAV drops out of a horizon or rejoins: the missing ones start from trim.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::cost::{CostParams, FormationCost};
+use crate::de::{self, DeError, DeParams, StopReason};
+use crate::model::{wrap_pi, AircraftParams, Control, State};
+
+/// Everything a horizon's solve needs besides the states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannerParams {
+    pub aircraft: AircraftParams,
+    pub cost: CostParams,
+    /// Steps applied per horizon, m (0 < m <= p).
+    pub apply_steps: usize,
+    pub de: DeParams,
+    /// Seed of the planner's RNG: the same seed and inputs give bit-identical plans.
+    pub seed: u64,
+}
+
+/// One horizon's solution.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// `controls[step][uav]` for all `p` predicted steps, UAVs in the order given to `solve`.
+    pub controls: Vec<Vec<Control>>,
+    pub best_fitness: f64,
+    /// Best fitness per generation (index 0 = initial population).
+    pub history: Vec<f64>,
+    pub stop: StopReason,
+    pub evaluations: usize,
+    /// Predicted min and max pair distance over the whole prediction.
+    pub min_pair_m: f64,
+    pub max_pair_m: f64,
+}
+
+/// The DE-RHC planner of one fleet of `fleet_size` UAVs.
+pub struct Planner {
+    params: PlannerParams,
+    rng: ChaCha8Rng,
+    /// Previous horizon's full control sequence per fleet index.
+    previous: Vec<Option<Vec<Control>>>,
+}
+
+impl Planner {
+    pub fn new(params: PlannerParams, fleet_size: usize) -> Self {
+        let rng = ChaCha8Rng::seed_from_u64(params.seed);
+        Self {
+            params,
+            rng,
+            previous: vec![None; fleet_size],
+        }
+    }
+
+    pub fn params(&self) -> &PlannerParams {
+        &self.params
+    }
+
+    /// Solve one horizon for the UAVs `ids` (fleet indices) at `states`, with `slots` relative
+    /// to the UAV at position `leader` of these lists. `should_stop` is asked once per
+    /// generation.
+    pub fn solve(
+        &mut self,
+        ids: &[usize],
+        states: &[State],
+        slots: &[[f64; 4]],
+        leader: usize,
+        should_stop: &mut dyn FnMut() -> bool,
+    ) -> Result<Plan, DeError> {
+        let p = self.params.cost.prediction_steps;
+        let m = self.params.apply_steps;
+        let trim = Control::new(self.params.aircraft.trim_thrust_n(), 0.0);
+        let mut problem = FormationCost::new(
+            self.params.aircraft,
+            self.params.cost,
+            states.to_vec(),
+            slots.to_vec(),
+            leader,
+        );
+        // Warm start: the previous solution shifted by m, its last step repeated; half of the
+        // population are copies of it, the other half uniform (paper, section 4 step 3).
+        let mut seeds = Vec::new();
+        if ids
+            .iter()
+            .any(|&id| self.previous.get(id).is_some_and(|s| s.is_some()))
+        {
+            let warm: Vec<Vec<Control>> = (0..p)
+                .map(|j| {
+                    ids.iter()
+                        .map(|&id| match self.previous.get(id).and_then(|s| s.as_ref()) {
+                            Some(seq) => seq[(j + m).min(seq.len() - 1)],
+                            None => trim,
+                        })
+                        .collect()
+                })
+                .collect();
+            let seed = FormationCost::encode(&warm);
+            seeds = vec![seed; self.params.de.np() / 2];
+        }
+        let result = de::minimize(
+            &self.params.de,
+            &mut problem,
+            &mut self.rng,
+            &seeds,
+            should_stop,
+        )?;
+        let controls = problem.decode(&result.best);
+        let breakdown = problem.breakdown(&result.best);
+        for (col, &id) in ids.iter().enumerate() {
+            if let Some(slot) = self.previous.get_mut(id) {
+                *slot = Some(controls.iter().map(|step| step[col]).collect());
+            }
+        }
+        Ok(Plan {
+            controls,
+            best_fitness: result.best_cost,
+            history: result.history,
+            stop: result.stop,
+            evaluations: result.evaluations,
+            min_pair_m: breakdown.min_pair_m,
+            max_pair_m: breakdown.max_pair_m,
+        })
+    }
+
+    /// Forget a UAV's previous solution (e.g. it was lost).
+    pub fn forget(&mut self, id: usize) {
+        if let Some(s) = self.previous.get_mut(id) {
+            *s = None;
+        }
+    }
+}
+
+/// How far each UAV is from its slot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlotError {
+    pub position_m: f64,
+    pub speed_mps: f64,
+    pub heading_rad: f64,
+}
+
+/// Slot errors of every UAV relative to the leader at position `leader`.
+pub fn slot_errors(states: &[State], slots: &[[f64; 4]], leader: usize) -> Vec<SlotError> {
+    let l = states[leader];
+    states
+        .iter()
+        .zip(slots)
+        .map(|(s, slot)| SlotError {
+            position_m: (slot[2] - (s.x_m - l.x_m)).hypot(slot[3] - (s.y_m - l.y_m)),
+            speed_mps: (slot[0] - (s.v_mps - l.v_mps)).abs(),
+            heading_rad: wrap_pi(slot[1] - (s.psi_rad - l.psi_rad)).abs(),
+        })
+        .collect()
+}
+
+/// Tolerances for "formation reached".
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerances {
+    pub position_m: f64,
+    pub speed_mps: f64,
+    pub heading_rad: f64,
+}
+
+impl Tolerances {
+    pub fn reached(&self, errors: &[SlotError]) -> bool {
+        errors.iter().all(|e| {
+            e.position_m <= self.position_m
+                && e.speed_mps <= self.speed_mps
+                && e.heading_rad <= self.heading_rad
+        })
+    }
+}
+
+/// Re-express slots relative to a new reference UAV (when the leader is lost, its successor
+/// takes over): every remaining UAV keeps its place in the same formation.
+pub fn rebase_slots(slots: &[[f64; 4]], new_leader: usize) -> Vec<[f64; 4]> {
+    let r = slots[new_leader];
+    slots
+        .iter()
+        .map(|s| [s[0] - r[0], s[1] - r[1], s[2] - r[2], s[3] - r[3]])
+        .collect()
+}

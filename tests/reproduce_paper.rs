@@ -1,0 +1,89 @@
+//! Reproduction of the paper's two experiments with its own parameters, over 20 seeds: the
+//! largest slot error after 4 horizons (experiment 1) and 5 horizons (experiment 2), and the
+//! Dsafe/Dcom constraints at every sampled instant. Also the shipped fast config's tighter bar.
+
+use wingman::config::PlanConfig;
+use wingman::plan;
+
+const SEEDS: u64 = 20;
+
+/// Run `horizons` horizons of `path` with each seed; returns the sorted final slot errors and the
+/// extreme sampled pair distances.
+fn errors_after(path: &str, horizons: usize) -> (Vec<f64>, f64, f64) {
+    let mut cfg = PlanConfig::load(std::path::Path::new(path)).expect("shipped config loads");
+    cfg.tolerance.tolerance_m = 1e-9; // run exactly `horizons` horizons
+    cfg.tolerance.max_horizons = horizons;
+    let mut errors = Vec::new();
+    let mut min_d = f64::INFINITY;
+    let mut max_d = 0.0f64;
+    for seed in 1..=SEEDS {
+        cfg.solver.seed = seed;
+        let r = plan::run(&cfg, &mut |_| {}).expect("plan runs");
+        assert_eq!(r.horizons.len(), horizons);
+        errors.push(r.horizons[horizons - 1].max_slot_error_m);
+        let (lo, hi) = plan_extremes(&r);
+        min_d = min_d.min(lo);
+        max_d = max_d.max(hi);
+    }
+    errors.sort_by(f64::total_cmp);
+    (errors, min_d, max_d)
+}
+
+/// Smallest and largest pair distance over every recorded sample.
+fn plan_extremes(r: &wingman::record::RunRecord) -> (f64, f64) {
+    let mut lo = f64::INFINITY;
+    let mut hi = 0.0f64;
+    for s in &r.samples {
+        let states: Vec<_> = s.states.iter().flatten().copied().collect();
+        let (a, b) = plan::pair_range(&states);
+        lo = lo.min(a);
+        hi = hi.max(b);
+    }
+    (lo, hi)
+}
+
+fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+    }
+}
+
+fn check(path: &str, horizons: usize, median_max: f64, worst_max: f64) {
+    let (e, min_d, max_d) = errors_after(path, horizons);
+    let (med, worst) = (median(&e), e[e.len() - 1]);
+    eprintln!("{path}: after {horizons} horizons over {SEEDS} seeds: median {med:.3} m, worst {worst:.3} m, pair distances {min_d:.2}..{max_d:.2} m; all {e:.2?}");
+    assert!(
+        med <= median_max,
+        "{path}: median slot error {med:.3} m > {median_max} m"
+    );
+    assert!(
+        worst <= worst_max,
+        "{path}: worst slot error {worst:.3} m > {worst_max} m"
+    );
+    assert!(
+        min_d >= 5.0,
+        "{path}: a sampled pair distance {min_d:.3} m fell below Dsafe"
+    );
+    assert!(
+        max_d <= 50.0,
+        "{path}: a sampled pair distance {max_d:.3} m exceeded Dcom"
+    );
+}
+
+#[test]
+fn experiment_1_reaches_the_v_in_four_horizons() {
+    check("configs/paper_exp1.toml", 4, 2.5, 3.5);
+}
+
+#[test]
+fn experiment_2_reaches_the_v_in_five_horizons() {
+    check("configs/paper_exp2.toml", 5, 2.5, 3.5);
+}
+
+#[test]
+fn fast_config_beats_the_paper_on_experiment_1() {
+    check("configs/v_shape_fast.toml", 4, 1.5, 2.0);
+}
