@@ -1,0 +1,224 @@
+//! MAVLink framing: a resynchronising byte-stream parser and a MAVLink 2 encoder.
+//!
+//! The parser accepts MAVLink 2 (and MAVLink 1, so that a pymavlink or MAVProxy peer that starts in
+//! v1 is still heard) frames anywhere in the input. Garbage between frames is skipped; a candidate
+//! with a bad CRC, unsupported incompatibility flags or an unparsable payload is counted as bad and
+//! the search resumes one byte after its start marker, so a real frame hidden behind a truncated
+//! one is not lost. A frame with a valid CRC but an unknown message id is skipped whole. Over UDP
+//! each datagram is parsed on its own ([`FrameParser::finish`] drops a truncated tail); over TCP
+//! the parser keeps the partial frame until the next read. Signatures are skipped, not verified.
+
+use mavlink::dialects::common::MavMessage;
+use mavlink::{MavHeader, MavlinkVersion, Message};
+
+const STX_V1: u8 = 0xFE;
+const STX_V2: u8 = 0xFD;
+const V1_HEADER: usize = 6;
+const V2_HEADER: usize = 10;
+const SIGNATURE_LEN: usize = 13;
+const IFLAG_SIGNED: u8 = 0x01;
+/// More than this many buffered bytes without a frame means the peer sends junk: keep the tail.
+const MAX_BUFFER: usize = 4096;
+
+/// What the parser found in the input.
+#[derive(Debug)]
+pub enum Parsed {
+    Message(MavHeader, MavMessage),
+    /// A CRC-valid frame whose message id this dialect does not know.
+    Unknown(u32),
+    /// A candidate frame that failed its checks (bad CRC, truncated, undecodable).
+    Bad,
+}
+
+/// Incremental parser for one byte stream (one TCP connection, or one UDP datagram at a time).
+#[derive(Debug, Default)]
+pub struct FrameParser {
+    buf: Vec<u8>,
+}
+
+impl FrameParser {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Appends `bytes` and appends every complete frame found to `out`.
+    pub fn push(&mut self, bytes: &[u8], out: &mut Vec<Parsed>) {
+        self.buf.extend_from_slice(bytes);
+        let mut pos = 0;
+        loop {
+            let Some(off) = self.buf[pos..]
+                .iter()
+                .position(|&b| b == STX_V2 || b == STX_V1)
+            else {
+                pos = self.buf.len();
+                break;
+            };
+            pos += off;
+            match decode_at(&self.buf[pos..]) {
+                Decode::NeedMore => break,
+                Decode::Reject => {
+                    out.push(Parsed::Bad);
+                    pos += 1;
+                }
+                Decode::Frame(len, parsed) => {
+                    out.push(parsed);
+                    pos += len;
+                }
+            }
+        }
+        self.buf.drain(..pos);
+        if self.buf.len() > MAX_BUFFER {
+            // Cannot happen with a sane length byte (max frame 280 B); defensive against bugs.
+            let cut = self.buf.len() - MAX_BUFFER;
+            self.buf.drain(..cut);
+        }
+    }
+
+    /// Ends a datagram: a buffered partial frame is truncated, counted bad, and retried byte by
+    /// byte for frames hidden inside it.
+    pub fn finish(&mut self, out: &mut Vec<Parsed>) {
+        while !self.buf.is_empty() {
+            if self.buf[0] == STX_V1 || self.buf[0] == STX_V2 {
+                out.push(Parsed::Bad);
+            }
+            let rest = self.buf.split_off(1);
+            self.buf.clear();
+            self.push(&rest, out);
+        }
+    }
+}
+
+enum Decode {
+    NeedMore,
+    Reject,
+    Frame(usize, Parsed),
+}
+
+fn decode_at(b: &[u8]) -> Decode {
+    let v2 = b[0] == STX_V2;
+    let header = if v2 { V2_HEADER } else { V1_HEADER };
+    if b.len() < header {
+        return Decode::NeedMore;
+    }
+    let payload_len = usize::from(b[1]);
+    let mut total = header + payload_len + 2;
+    if v2 {
+        let incompat = b[2];
+        if incompat & !IFLAG_SIGNED != 0 {
+            return Decode::Reject;
+        }
+        if incompat & IFLAG_SIGNED != 0 {
+            total += SIGNATURE_LEN;
+        }
+    }
+    if b.len() < total {
+        return Decode::NeedMore;
+    }
+    let (msg_id, sys, comp, seq) = if v2 {
+        (
+            u32::from(b[7]) | (u32::from(b[8]) << 8) | (u32::from(b[9]) << 16),
+            b[5],
+            b[6],
+            b[4],
+        )
+    } else {
+        (u32::from(b[5]), b[3], b[4], b[2])
+    };
+    let crc_end = header + payload_len;
+    let crc = u16::from_le_bytes([b[crc_end], b[crc_end + 1]]);
+    let extra = MavMessage::extra_crc(msg_id);
+    if mavlink::calculate_crc(&b[1..crc_end], extra) != crc {
+        return Decode::Reject;
+    }
+    let version = if v2 {
+        MavlinkVersion::V2
+    } else {
+        MavlinkVersion::V1
+    };
+    let header_out = MavHeader {
+        system_id: u32::from(sys),
+        component_id: comp,
+        sequence: seq,
+    };
+    match MavMessage::parse(version, msg_id, &b[header..crc_end]) {
+        Ok(msg) => Decode::Frame(total, Parsed::Message(header_out, msg)),
+        Err(mavlink::error::ParserError::UnknownMessage { id }) => {
+            Decode::Frame(total, Parsed::Unknown(id))
+        }
+        Err(_) => Decode::Reject,
+    }
+}
+
+/// Encodes `msg` as one MAVLink 2 frame from (`sys_id`, component 1) with sequence `seq`.
+pub fn encode(sys_id: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
+    let header = MavHeader {
+        system_id: u32::from(sys_id),
+        component_id: 1,
+        sequence: seq,
+    };
+    let mut out = Vec::with_capacity(64);
+    // Writing into a Vec cannot fail.
+    if mavlink::write_v2_msg(&mut out, header, msg).is_err() {
+        out.clear();
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::common::{MavAutopilot, MavModeFlag, MavState, MavType, HEARTBEAT_DATA};
+
+    fn hb() -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 2,
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    fn count(out: &[Parsed]) -> (usize, usize) {
+        let good = out
+            .iter()
+            .filter(|p| matches!(p, Parsed::Message(..)))
+            .count();
+        let bad = out.iter().filter(|p| matches!(p, Parsed::Bad)).count();
+        (good, bad)
+    }
+
+    #[test]
+    fn garbage_truncated_and_bad_crc_are_skipped() {
+        let f = encode(7, 0, &hb());
+        let mut bytes = vec![0x00, 0xFD, 0x13, 0x37];
+        bytes.extend_from_slice(&f[..f.len() - 3]); // truncated
+        bytes.extend_from_slice(&f);
+        let mut bad_crc = f.clone();
+        let n = bad_crc.len();
+        bad_crc[n - 1] ^= 0xFF;
+        bytes.extend_from_slice(&bad_crc);
+        bytes.extend_from_slice(&f);
+        let mut p = FrameParser::new();
+        let mut out = Vec::new();
+        p.push(&bytes, &mut out);
+        p.finish(&mut out);
+        let (good, bad) = count(&out);
+        assert_eq!(good, 2);
+        assert!(bad >= 2);
+    }
+
+    #[test]
+    fn frames_split_across_reads() {
+        let f = encode(7, 0, &hb());
+        let mut stream = f.clone();
+        stream.extend_from_slice(&f);
+        let mut p = FrameParser::new();
+        let mut out = Vec::new();
+        for chunk in stream.chunks(5) {
+            p.push(chunk, &mut out);
+        }
+        assert_eq!(count(&out), (2, 0));
+    }
+}

@@ -1,0 +1,136 @@
+//! Decoding SET_ATTITUDE_TARGET into a (roll, thrust fraction) setpoint.
+//!
+//! Roll comes from the quaternion `q = [w, x, y, z]` (MAVLink order) by ZYX Euler decomposition,
+//! so a quaternion that also carries a yaw (or pitch) still yields its roll. Thrust is the
+//! normalised 0..1 value. `type_mask` is honoured as common.xml defines it: ATTITUDE_IGNORE (128)
+//! keeps the last roll, THROTTLE_IGNORE (64) keeps the last thrust; body-rate bits are irrelevant
+//! to this model. A non-finite value, a quaternion whose norm is off by more than 1e-3, or a
+//! thrust outside [0, 1] rejects the whole message (the last valid setpoint stays).
+
+use mavlink::dialects::common::{AttitudeTargetTypemask, SET_ATTITUDE_TARGET_DATA};
+
+/// Largest accepted deviation of |q| from 1.
+pub const QUATERNION_NORM_TOLERANCE: f64 = 1.0e-3;
+
+/// Why a setpoint was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SetpointError {
+    NonFiniteQuaternion,
+    NonUnitQuaternion { norm: f64 },
+    NonFiniteThrust,
+    ThrustOutOfRange { thrust: f32 },
+}
+
+impl std::fmt::Display for SetpointError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NonFiniteQuaternion => write!(f, "quaternion has a non-finite component"),
+            Self::NonUnitQuaternion { norm } => write!(f, "quaternion norm {norm} is not 1"),
+            Self::NonFiniteThrust => write!(f, "thrust is not finite"),
+            Self::ThrustOutOfRange { thrust } => write!(f, "thrust {thrust} outside [0, 1]"),
+        }
+    }
+}
+
+/// Roll (rad) of `q = [w, x, y, z]` by ZYX Euler decomposition.
+pub fn roll_from_quaternion(q: [f32; 4]) -> f64 {
+    let [w, x, y, z] = q.map(f64::from);
+    (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y))
+}
+
+/// Quaternion `[w, x, y, z]` from ZYX Euler angles (a helper for clients and tests).
+pub fn quaternion_from_euler(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
+    let (sr, cr) = (roll / 2.0).sin_cos();
+    let (sp, cp) = (pitch / 2.0).sin_cos();
+    let (sy, cy) = (yaw / 2.0).sin_cos();
+    [
+        (cr * cp * cy + sr * sp * sy) as f32,
+        (sr * cp * cy - cr * sp * sy) as f32,
+        (cr * sp * cy + sr * cp * sy) as f32,
+        (cr * cp * sy - sr * sp * cy) as f32,
+    ]
+}
+
+/// The new (roll rad, thrust fraction) from a message and the last valid setpoint.
+pub fn decode(
+    d: &SET_ATTITUDE_TARGET_DATA,
+    last_roll_rad: f64,
+    last_thrust_frac: f64,
+) -> Result<(f64, f64), SetpointError> {
+    let mut roll = last_roll_rad;
+    let mut thrust = last_thrust_frac;
+    if !d
+        .type_mask
+        .contains(AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
+    {
+        if d.q.iter().any(|c| !c.is_finite()) {
+            return Err(SetpointError::NonFiniteQuaternion);
+        }
+        let norm =
+            d.q.iter()
+                .map(|&c| f64::from(c).powi(2))
+                .sum::<f64>()
+                .sqrt();
+        if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+            return Err(SetpointError::NonUnitQuaternion { norm });
+        }
+        roll = roll_from_quaternion(d.q);
+    }
+    if !d
+        .type_mask
+        .contains(AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
+    {
+        if !d.thrust.is_finite() {
+            return Err(SetpointError::NonFiniteThrust);
+        }
+        if !(0.0..=1.0).contains(&d.thrust) {
+            return Err(SetpointError::ThrustOutOfRange { thrust: d.thrust });
+        }
+        thrust = f64::from(d.thrust);
+    }
+    Ok((roll, thrust))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn msg(q: [f32; 4], thrust: f32, mask: u8) -> SET_ATTITUDE_TARGET_DATA {
+        SET_ATTITUDE_TARGET_DATA {
+            q,
+            thrust,
+            type_mask: AttitudeTargetTypemask::from_bits_retain(mask),
+            ..SET_ATTITUDE_TARGET_DATA::default()
+        }
+    }
+
+    #[test]
+    fn roll_survives_yaw() {
+        let q = quaternion_from_euler(0.5, 0.0, 2.0);
+        assert!((roll_from_quaternion(q) - 0.5).abs() < 1e-6);
+        let q = quaternion_from_euler(-0.3, 0.1, -2.5);
+        assert!((roll_from_quaternion(q) + 0.3).abs() < 1e-6);
+    }
+
+    #[test]
+    fn masks_and_rejects() {
+        let q = quaternion_from_euler(0.4, 0.0, 0.0);
+        assert_eq!(decode(&msg(q, 0.5, 0), 0.0, 0.1).map(|r| r.1), Ok(0.5));
+        let (r, t) = decode(&msg(q, 0.5, 64), 0.0, 0.1).unwrap_or((9.0, 9.0));
+        assert!((r - 0.4).abs() < 1e-6 && (t - 0.1).abs() < 1e-12);
+        let (r, t) = decode(&msg([2.0, 0.0, 0.0, 0.0], 0.5, 128), 0.2, 0.1).unwrap_or((9.0, 9.0));
+        assert!((r - 0.2).abs() < 1e-12 && (t - 0.5).abs() < 1e-12);
+        assert!(matches!(
+            decode(&msg([1.1, 0.0, 0.0, 0.0], 0.5, 0), 0.0, 0.0),
+            Err(SetpointError::NonUnitQuaternion { .. })
+        ));
+        assert!(matches!(
+            decode(&msg(q, 1.5, 0), 0.0, 0.0),
+            Err(SetpointError::ThrustOutOfRange { .. })
+        ));
+        assert!(matches!(
+            decode(&msg([f32::NAN, 0.0, 0.0, 0.0], 0.5, 0), 0.0, 0.0),
+            Err(SetpointError::NonFiniteQuaternion)
+        ));
+    }
+}

@@ -1,0 +1,292 @@
+//! One simulated vehicle without any I/O: plant, autopilot modes, setpoints, telemetry schedule.
+//!
+//! The vehicle task feeds it time ([`VehicleSim::advance_to`]) and decoded messages
+//! ([`VehicleSim::handle`]) and sends whatever messages it returns. The plant is stepped at the
+//! fixed `physics_dt_s`; the vehicle's own time is always a whole number of steps, and telemetry
+//! is stamped with that time.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use mavlink::dialects::common::MavMessage;
+use mavlink::MavHeader;
+
+use crate::config::{FleetConfig, PlantConfig, VehicleConfig};
+use crate::geo::TangentPlane;
+use crate::observe::{Mode, TrueState, VehicleStats};
+use crate::plant::Plant;
+use crate::setpoint;
+use crate::telemetry::{self, Snapshot, Stream, Streams};
+
+/// A vehicle's simulation state.
+#[derive(Debug)]
+pub struct VehicleSim {
+    pub(crate) sys_id: u8,
+    pub(crate) plant: Plant,
+    pub(crate) streams: Streams,
+    pub(crate) mode: Mode,
+    pub(crate) armed: bool,
+    pub(crate) require_arming: bool,
+    setpoint_timeout_s: f64,
+    /// Last valid guided setpoint: roll rad, thrust fraction 0..1.
+    roll_sp_rad: f64,
+    thrust_sp_frac: f64,
+    last_setpoint_s: f64,
+    steps: u64,
+    dt_s: f64,
+    altitude_m: f64,
+    origin_alt_m: f64,
+    plane: TangentPlane,
+    position_noise: Option<Normal<f64>>,
+    heading_noise: Option<Normal<f64>>,
+    pub(crate) rng: ChaCha8Rng,
+    pub(crate) stats: VehicleStats,
+}
+
+fn normal(std: f64) -> Option<Normal<f64>> {
+    if std > 0.0 {
+        Normal::new(0.0, std).ok()
+    } else {
+        None
+    }
+}
+
+impl VehicleSim {
+    pub fn new(fleet: &FleetConfig, v: &VehicleConfig) -> Self {
+        let plant = Plant::new(fleet.aircraft_of(v), fleet.plant_options(), v.state);
+        let PlantConfig {
+            position_noise_std_m,
+            heading_noise_std_rad,
+            ..
+        } = fleet.plant;
+        let mut sim = Self {
+            sys_id: v.sys_id,
+            thrust_sp_frac: plant.trim_thrust_n() / plant.aircraft().thrust_max_n,
+            plant,
+            streams: Streams::new(&fleet.rates_hz),
+            mode: Mode::Cruise,
+            armed: !fleet.require_arming,
+            require_arming: fleet.require_arming,
+            setpoint_timeout_s: fleet.setpoint_timeout_s,
+            roll_sp_rad: 0.0,
+            last_setpoint_s: 0.0,
+            steps: 0,
+            dt_s: fleet.physics_dt_s,
+            altitude_m: v.altitude_m,
+            origin_alt_m: fleet.origin.alt_m,
+            plane: TangentPlane::new(fleet.origin.lat_deg, fleet.origin.lon_deg),
+            position_noise: normal(position_noise_std_m),
+            heading_noise: normal(heading_noise_std_rad),
+            rng: ChaCha8Rng::seed_from_u64(fleet.seed ^ (u64::from(v.sys_id) << 32)),
+            stats: VehicleStats::default(),
+        };
+        sim.apply_mode_command();
+        sim
+    }
+
+    /// The vehicle's own simulated time (a whole number of physics steps).
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * self.dt_s
+    }
+
+    /// Steps the plant until the next step would pass `t`.
+    pub fn advance_to(&mut self, t: f64) {
+        while (self.steps + 1) as f64 * self.dt_s <= t + 1e-9 {
+            if self.mode == Mode::Guided
+                && self.time_s() - self.last_setpoint_s >= self.setpoint_timeout_s - 1e-9
+            {
+                tracing::info!(
+                    sys_id = self.sys_id,
+                    t = self.time_s(),
+                    "setpoint timeout: GUIDED -> CRUISE"
+                );
+                self.stats.setpoint_timeouts += 1;
+                self.set_mode(Mode::Cruise);
+            }
+            self.plant.step(self.dt_s);
+            self.steps += 1;
+        }
+    }
+
+    /// The next simulated time something happens on its own (telemetry, setpoint timeout).
+    pub fn next_event_s(&self) -> Option<f64> {
+        let timeout = (self.mode == Mode::Guided)
+            .then(|| self.last_setpoint_s + self.setpoint_timeout_s + self.dt_s);
+        [self.streams.next_due_s(), timeout]
+            .into_iter()
+            .flatten()
+            .reduce(f64::min)
+    }
+
+    /// Appends the telemetry due now.
+    pub fn telemetry_due(&mut self, out: &mut Vec<MavMessage>) {
+        let mut due = Vec::new();
+        self.streams.take_due(self.time_s(), &mut due);
+        if due.is_empty() {
+            return;
+        }
+        let snap = self.snapshot();
+        out.extend(due.into_iter().map(|s| telemetry::build(s, &snap)));
+    }
+
+    /// One message now, for MAV_CMD_REQUEST_MESSAGE.
+    pub(crate) fn message_now(&mut self, s: Stream) -> MavMessage {
+        let snap = self.snapshot();
+        telemetry::build(s, &snap)
+    }
+
+    fn snapshot(&mut self) -> Snapshot {
+        let st = self.plant.state;
+        let (mut x, mut y) = (st.x_m, st.y_m);
+        if let Some(n) = self.position_noise {
+            x += n.sample(&mut self.rng);
+            y += n.sample(&mut self.rng);
+        }
+        let mut heading = st.psi_rad;
+        if let Some(n) = self.heading_noise {
+            heading += n.sample(&mut self.rng);
+        }
+        let (lat_deg, lon_deg) = self.plane.to_geodetic(x, y);
+        let (vn, ve) = self.plant.ground_velocity();
+        let d = self.plant.derivative_now();
+        Snapshot {
+            time_s: self.time_s(),
+            lat_deg,
+            lon_deg,
+            x_m: x,
+            y_m: y,
+            altitude_m: self.altitude_m,
+            origin_alt_m: self.origin_alt_m,
+            vn_mps: vn,
+            ve_mps: ve,
+            airspeed_mps: st.v_mps,
+            heading_rad: heading,
+            roll_rad: st.roll_rad,
+            roll_rate_rps: d.roll,
+            yaw_rate_rps: d.psi,
+            throttle_frac: st.thrust_n / self.plant.aircraft().thrust_max_n,
+            mode: self.mode,
+            armed: self.armed,
+        }
+    }
+
+    /// Ground truth now.
+    pub fn true_state(&self) -> TrueState {
+        let s = self.plant.state;
+        TrueState {
+            v_mps: s.v_mps,
+            psi_rad: s.psi_rad,
+            x_m: s.x_m,
+            y_m: s.y_m,
+            roll_rad: s.roll_rad,
+            thrust_n: s.thrust_n,
+            mode: self.mode,
+            sim_time_s: self.time_s(),
+        }
+    }
+
+    pub fn stats(&self) -> VehicleStats {
+        self.stats
+    }
+
+    /// Whether a message with this target system is for us.
+    pub(crate) fn addressed(&self, target_system: u8) -> bool {
+        target_system == 0 || target_system == self.sys_id
+    }
+
+    /// Changes mode; entering GUIDED starts from the current command and restarts the timeout.
+    pub(crate) fn set_mode(&mut self, mode: Mode) {
+        if mode == Mode::Guided && self.mode != Mode::Guided {
+            self.last_setpoint_s = self.time_s();
+            self.roll_sp_rad = self.plant.roll_cmd_rad();
+            self.thrust_sp_frac = self.plant.thrust_cmd_n() / self.plant.aircraft().thrust_max_n;
+        }
+        self.mode = mode;
+        self.apply_mode_command();
+    }
+
+    fn apply_mode_command(&mut self) {
+        match self.mode {
+            Mode::Cruise => {
+                let trim = self.plant.trim_thrust_n();
+                self.plant.command(0.0, trim);
+            }
+            Mode::Guided => {
+                let t = self.thrust_sp_frac * self.plant.aircraft().thrust_max_n;
+                self.plant.command(self.roll_sp_rad, t);
+            }
+        }
+    }
+
+    /// Handles one decoded message at the vehicle's current time; replies go to `out`.
+    /// SET_MODE is deprecated in common.xml but still sent by some ground stations.
+    #[allow(deprecated)]
+    pub fn handle(&mut self, _header: &MavHeader, msg: &MavMessage, out: &mut Vec<MavMessage>) {
+        match msg {
+            MavMessage::SET_ATTITUDE_TARGET(d) if self.addressed(d.target_system) => {
+                self.on_setpoint(d)
+            }
+            MavMessage::COMMAND_LONG(d)
+                if self.addressed(d.target_system) && addressed_comp(d.target_component) =>
+            {
+                self.stats.commands += 1;
+                let p = [
+                    d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7,
+                ];
+                let result = self.command(d.command, p, out);
+                out.push(crate::commands::ack(d.command, result));
+            }
+            MavMessage::COMMAND_INT(d)
+                if self.addressed(d.target_system) && addressed_comp(d.target_component) =>
+            {
+                self.stats.commands += 1;
+                out.push(crate::commands::ack(
+                    d.command,
+                    mavlink::dialects::common::MavResult::MAV_RESULT_UNSUPPORTED,
+                ));
+            }
+            MavMessage::SET_MODE(d) if d.target_system == self.sys_id => {
+                self.stats.commands += 1;
+                let result =
+                    self.set_mode_request(f32::from(d.base_mode.bits()), d.custom_mode as f32);
+                out.push(crate::commands::ack(
+                    mavlink::dialects::common::MavCmd::MAV_CMD_DO_SET_MODE,
+                    result,
+                ));
+            }
+            _ => {}
+        }
+    }
+
+    /// Whether a SET_ATTITUDE_TARGET is for this vehicle (counted even while lost).
+    pub fn is_setpoint_for_me(&self, msg: &MavMessage) -> bool {
+        matches!(msg, MavMessage::SET_ATTITUDE_TARGET(d) if self.addressed(d.target_system))
+    }
+
+    fn on_setpoint(&mut self, d: &mavlink::dialects::common::SET_ATTITUDE_TARGET_DATA) {
+        if self.mode != Mode::Guided || !self.armed {
+            self.stats.setpoints_rejected += 1;
+            self.stats.setpoints_rejected_not_guided += 1;
+            tracing::debug!(sys_id = self.sys_id, "setpoint ignored: not in GUIDED");
+            return;
+        }
+        match setpoint::decode(d, self.roll_sp_rad, self.thrust_sp_frac) {
+            Ok((roll, thrust)) => {
+                self.stats.setpoints_accepted += 1;
+                self.roll_sp_rad = roll;
+                self.thrust_sp_frac = thrust;
+                self.last_setpoint_s = self.time_s();
+                self.apply_mode_command();
+            }
+            Err(e) => {
+                self.stats.setpoints_rejected += 1;
+                tracing::warn!(sys_id = self.sys_id, error = %e, "SET_ATTITUDE_TARGET rejected, keeping last setpoint");
+            }
+        }
+    }
+}
+
+fn addressed_comp(target_component: u8) -> bool {
+    target_component == 0 || target_component == 1
+}

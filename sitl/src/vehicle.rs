@@ -1,0 +1,212 @@
+//! The task that runs one vehicle: wakes at the next simulated event (telemetry due, setpoint
+//! timeout, delayed packet, loss-window edge) or when bytes arrive, steps the simulation to the
+//! fleet clock, applies fault injection and moves frames between the link and the simulation.
+//! After every wake it publishes the ground truth and counters for `Fleet`.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+
+use mavlink::dialects::common::MavMessage;
+use mavlink::MavHeader;
+use rand::Rng;
+use tokio::sync::watch;
+
+use crate::clock::SimClock;
+use crate::faults::{Faults, LossWindow};
+use crate::frame::{self, Parsed};
+use crate::link::{Link, Peer, Received};
+use crate::observe::{TrueState, VehicleStats};
+use crate::sim::VehicleSim;
+
+/// Longest sleep between wakes, simulated seconds (keeps snapshots and fault changes fresh).
+const MAX_SLEEP_S: f64 = 0.1;
+
+/// What the fleet handle and the task share.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Shared {
+    pub true_state: TrueState,
+    pub stats: VehicleStats,
+    pub faults: Faults,
+}
+
+pub(crate) fn lock(shared: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
+    shared
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+pub(crate) struct VehicleTask {
+    pub sim: VehicleSim,
+    pub link: Link,
+    pub clock: SimClock,
+    pub shared: Arc<Mutex<Shared>>,
+    pub window: LossWindow,
+    seq: u8,
+    faults: Faults,
+    inbox: VecDeque<(f64, MavHeader, MavMessage)>,
+    outbox: VecDeque<(f64, Peer, Vec<u8>)>,
+}
+
+impl VehicleTask {
+    pub fn new(
+        sim: VehicleSim,
+        link: Link,
+        clock: SimClock,
+        shared: Arc<Mutex<Shared>>,
+        window: LossWindow,
+    ) -> Self {
+        let faults = lock(&shared).faults;
+        Self {
+            sim,
+            link,
+            clock,
+            shared,
+            window,
+            seq: 0,
+            faults,
+            inbox: VecDeque::new(),
+            outbox: VecDeque::new(),
+        }
+    }
+
+    pub async fn run(mut self, mut shutdown: watch::Receiver<bool>) {
+        loop {
+            let now = self.clock.now_s();
+            self.tick(now);
+            let next = self.next_wake_s(now);
+            let deadline = self.clock.instant_at(next);
+            tokio::select! {
+                _ = shutdown.changed() => break,
+                r = self.link.recv() => {
+                    if let Some(r) = r {
+                        let now = self.clock.now_s();
+                        self.tick(now);
+                        self.on_receive(r, now);
+                    }
+                }
+                _ = tokio::time::sleep_until(deadline) => {}
+            }
+        }
+    }
+
+    fn lost(&self, t: f64) -> bool {
+        self.faults.lost || self.window.covers(t)
+    }
+
+    /// Brings everything up to simulated time `now` and publishes the snapshot.
+    fn tick(&mut self, now: f64) {
+        self.faults = lock(&self.shared).faults;
+        // Delayed incoming messages take effect at their own time.
+        while self.inbox.front().is_some_and(|(due, ..)| *due <= now) {
+            if let Some((due, h, m)) = self.inbox.pop_front() {
+                self.sim.advance_to(due);
+                self.deliver(&h, &m);
+            }
+        }
+        self.sim.advance_to(now);
+        let lost = self.lost(now);
+        while self.outbox.front().is_some_and(|(due, ..)| *due <= now) {
+            if let Some((_, peer, bytes)) = self.outbox.pop_front() {
+                if !lost && self.link.send(peer, &bytes) {
+                    self.sim.stats.frames_out += 1;
+                }
+            }
+        }
+        let mut msgs = Vec::new();
+        self.sim.telemetry_due(&mut msgs);
+        self.send_all(&msgs);
+        let mut s = lock(&self.shared);
+        s.true_state = self.sim.true_state();
+        s.stats = self.sim.stats();
+    }
+
+    fn next_wake_s(&self, now: f64) -> f64 {
+        let candidates = [
+            self.sim.next_event_s(),
+            self.inbox.front().map(|x| x.0),
+            self.outbox.front().map(|x| x.0),
+            self.window.next_edge_after(now),
+            Some(now + MAX_SLEEP_S),
+        ];
+        candidates
+            .into_iter()
+            .flatten()
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn deliver(&mut self, h: &MavHeader, m: &MavMessage) {
+        let mut replies = Vec::new();
+        self.sim.handle(h, m, &mut replies);
+        self.send_all(&replies);
+    }
+
+    /// Encodes and sends (or delays / drops) messages to every peer.
+    fn send_all(&mut self, msgs: &[MavMessage]) {
+        if msgs.is_empty() {
+            return;
+        }
+        let now = self.sim.time_s();
+        if self.lost(now) {
+            return;
+        }
+        let peers = self.link.peers();
+        if peers.is_empty() {
+            return;
+        }
+        for m in msgs {
+            let bytes = frame::encode(self.sim.sys_id, self.seq, m);
+            self.seq = self.seq.wrapping_add(1);
+            for &peer in &peers {
+                if self.faults.drop_out_fraction > 0.0
+                    && self.sim.rng.random::<f64>() < self.faults.drop_out_fraction
+                {
+                    self.sim.stats.dropped_out += 1;
+                } else if self.faults.latency_s > 0.0 {
+                    self.outbox
+                        .push_back((now + self.faults.latency_s, peer, bytes.clone()));
+                } else if self.link.send(peer, &bytes) {
+                    self.sim.stats.frames_out += 1;
+                }
+            }
+        }
+    }
+
+    fn on_receive(&mut self, r: Received, now: f64) {
+        let lost = self.lost(now);
+        if !lost {
+            self.link.learn(r.peer);
+        }
+        let mut parsed = Vec::new();
+        self.link.parse(&r, &mut parsed);
+        for p in parsed {
+            match p {
+                Parsed::Bad => self.sim.stats.frames_bad += 1,
+                Parsed::Unknown(id) => {
+                    tracing::debug!(sys_id = self.sim.sys_id, id, "unknown message id skipped");
+                    self.sim.stats.frames_unknown += 1;
+                }
+                Parsed::Message(h, m) => {
+                    self.sim.stats.messages_in += 1;
+                    if self.sim.is_setpoint_for_me(&m) {
+                        self.sim.stats.setpoints_received += 1;
+                    }
+                    if lost {
+                        continue;
+                    }
+                    if self.faults.drop_in_fraction > 0.0
+                        && self.sim.rng.random::<f64>() < self.faults.drop_in_fraction
+                    {
+                        self.sim.stats.dropped_in += 1;
+                    } else if self.faults.latency_s > 0.0 {
+                        self.inbox.push_back((now + self.faults.latency_s, h, m));
+                    } else {
+                        self.deliver(&h, &m);
+                    }
+                }
+            }
+        }
+        let mut s = lock(&self.shared);
+        s.true_state = self.sim.true_state();
+        s.stats = self.sim.stats();
+    }
+}
