@@ -114,6 +114,13 @@ impl Plant {
         let rmax = self.aircraft.roll_max_rad;
         self.roll_cmd_rad = roll_rad.clamp(-rmax, rmax);
         self.thrust_cmd_n = thrust_n.clamp(0.0, self.aircraft.thrust_max_n);
+        // Without lag the actuators follow at once.
+        if self.options.roll_tau_s <= 0.0 {
+            self.state.roll_rad = self.roll_cmd_rad;
+        }
+        if self.options.thrust_tau_s <= 0.0 {
+            self.state.thrust_n = self.thrust_cmd_n;
+        }
     }
 
     pub fn roll_cmd_rad(&self) -> f64 {

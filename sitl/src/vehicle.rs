@@ -115,6 +115,10 @@ impl VehicleTask {
         let mut msgs = Vec::new();
         self.sim.telemetry_due(&mut msgs);
         self.send_all(&msgs);
+        self.publish();
+    }
+
+    fn publish(&self) {
         let mut s = lock(&self.shared);
         s.true_state = self.sim.true_state();
         s.stats = self.sim.stats();
@@ -137,6 +141,8 @@ impl VehicleTask {
     fn deliver(&mut self, h: &MavHeader, m: &MavMessage) {
         let mut replies = Vec::new();
         self.sim.handle(h, m, &mut replies);
+        // Publish before answering, so a client that saw the answer sees its effect.
+        self.publish();
         self.send_all(&replies);
     }
 
@@ -205,8 +211,6 @@ impl VehicleTask {
                 }
             }
         }
-        let mut s = lock(&self.shared);
-        s.true_state = self.sim.true_state();
-        s.stats = self.sim.stats();
+        self.publish();
     }
 }

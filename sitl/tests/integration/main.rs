@@ -1,0 +1,9 @@
+//! Integration tests of wingman-sitl over real loopback sockets (one test binary, several
+//! modules). Simulated time is accelerated (speedup) so the suite runs in seconds.
+
+mod common;
+mod config_errors;
+mod guided;
+mod interop;
+mod robustness;
+mod telemetry;
