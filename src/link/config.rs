@@ -1,0 +1,314 @@
+//! Typed link config: the companion's identity and rates, the telemetry checks, and each
+//! vehicle's link (system id, connection string, autopilot profile, control limits). Every struct
+//! is serde with `deny_unknown_fields`, units are in the field names, and [`LinkConfig::validate`]
+//! names the field and value that is wrong.
+
+use std::collections::HashSet;
+
+use serde::{Deserialize, Serialize};
+
+use super::conn::Connection;
+use super::error::LinkError;
+use crate::vehicle::SysId;
+
+/// How a vehicle's autopilot reads SET_ATTITUDE_TARGET and DO_SET_MODE.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, Hash)]
+#[serde(rename_all = "kebab-case")]
+pub enum Profile {
+    /// common.xml semantics (and the bundled `wingman-sitl`): type_mask 7, thrust = T / T_max,
+    /// custom modes GUIDED = 2, CRUISE = 1.
+    #[default]
+    Generic,
+    /// PX4 fixed-wing offboard: as generic; OFFBOARD = custom main mode 6.
+    Px4,
+    /// ArduPlane: type_mask 134, throttle = thrust x 100 %; GUIDED = 15, CRUISE = 7, FBWA = 5.
+    ArdupilotPlane,
+}
+
+impl std::fmt::Display for Profile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Profile::Generic => "generic",
+            Profile::Px4 => "px4",
+            Profile::ArdupilotPlane => "ardupilot-plane",
+        })
+    }
+}
+
+/// A geodetic origin for the shared local frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Origin {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// Altitude (AMSL), m; informational (the frame is horizontal).
+    #[serde(default)]
+    pub alt_m: f64,
+}
+
+/// Telemetry rates requested with MAV_CMD_SET_MESSAGE_INTERVAL, Hz (of the vehicle's clock).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TelemetryRates {
+    pub global_position_int_hz: f64,
+    pub attitude_hz: f64,
+}
+
+impl Default for TelemetryRates {
+    fn default() -> Self {
+        Self {
+            global_position_int_hz: 10.0,
+            attitude_hz: 10.0,
+        }
+    }
+}
+
+/// The link layer's config (one per companion).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// The companion's own MAVLink system id (component is always 191, onboard computer).
+    pub companion_sys_id: SysId,
+    /// HEARTBEAT rate on every link, mission-clock Hz.
+    pub heartbeat_rate_hz: f64,
+    /// SET_ATTITUDE_TARGET streaming rate per vehicle, mission-clock Hz.
+    pub setpoint_rate_hz: f64,
+    /// Requested telemetry rates.
+    pub telemetry_rates_hz: TelemetryRates,
+    /// Origin of the shared frame; if absent, the first fix of `reference_sys_id`.
+    pub origin: Option<Origin>,
+    /// The vehicle whose first fix is the origin when `origin` is absent (default: the first
+    /// configured vehicle).
+    pub reference_sys_id: Option<SysId>,
+    /// Below this ground speed the course comes from `hdg` (or ATTITUDE.yaw), m/s.
+    pub min_course_speed_mps: f64,
+    /// A position jump implying more than this speed is rejected, m/s.
+    pub max_speed_mps: f64,
+    /// A vehicle with no accepted telemetry for this long is stale (no setpoints), mission s.
+    pub telemetry_timeout_s: f64,
+    /// Wait this long for a COMMAND_ACK before retrying, wall-clock s.
+    pub command_ack_timeout_s: f64,
+    /// Send a command this many times before giving up.
+    pub command_attempts: u32,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        Self {
+            companion_sys_id: 250,
+            heartbeat_rate_hz: 1.0,
+            setpoint_rate_hz: 10.0,
+            telemetry_rates_hz: TelemetryRates::default(),
+            origin: None,
+            reference_sys_id: None,
+            min_course_speed_mps: 0.5,
+            max_speed_mps: 100.0,
+            telemetry_timeout_s: 1.0,
+            command_ack_timeout_s: 0.5,
+            command_attempts: 3,
+        }
+    }
+}
+
+fn default_component_id() -> u8 {
+    1
+}
+
+/// One vehicle on one link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleLink {
+    /// The vehicle's MAVLink system id.
+    pub sys_id: SysId,
+    /// Its autopilot's component id (default 1).
+    #[serde(default = "default_component_id")]
+    pub component_id: u8,
+    /// Connection string: `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpout:HOST:PORT`,
+    /// `tcpin:HOST:PORT`, `serial:PATH:BAUD`. Vehicles with the same string share one link.
+    pub connection: String,
+    /// Autopilot profile.
+    #[serde(default)]
+    pub profile: Profile,
+    /// Thrust at full throttle, N (thrust field = T / thrust_max_n).
+    pub thrust_max_n: f64,
+    /// Roll limit, rad.
+    pub roll_max_rad: f64,
+}
+
+fn positive(field: &str, v: f64) -> Result<(), LinkError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(LinkError::config(field, v, "must be finite and > 0"))
+    }
+}
+
+impl LinkConfig {
+    /// Check every field of the config and of the vehicle list.
+    pub fn validate(&self, vehicles: &[VehicleLink]) -> Result<(), LinkError> {
+        if self.companion_sys_id == 0 {
+            return Err(LinkError::config("companion_sys_id", 0, "must be 1..=255"));
+        }
+        positive("heartbeat_rate_hz", self.heartbeat_rate_hz)?;
+        positive("setpoint_rate_hz", self.setpoint_rate_hz)?;
+        positive(
+            "telemetry_rates_hz.global_position_int_hz",
+            self.telemetry_rates_hz.global_position_int_hz,
+        )?;
+        positive(
+            "telemetry_rates_hz.attitude_hz",
+            self.telemetry_rates_hz.attitude_hz,
+        )?;
+        positive("max_speed_mps", self.max_speed_mps)?;
+        positive("telemetry_timeout_s", self.telemetry_timeout_s)?;
+        positive("command_ack_timeout_s", self.command_ack_timeout_s)?;
+        if !(self.min_course_speed_mps.is_finite() && self.min_course_speed_mps >= 0.0) {
+            return Err(LinkError::config(
+                "min_course_speed_mps",
+                self.min_course_speed_mps,
+                "must be finite and >= 0",
+            ));
+        }
+        if self.command_attempts == 0 {
+            return Err(LinkError::config("command_attempts", 0, "must be >= 1"));
+        }
+        if let Some(o) = &self.origin {
+            if !(o.lat_deg.is_finite() && o.lat_deg.abs() <= 90.0) {
+                return Err(LinkError::config(
+                    "origin.lat_deg",
+                    o.lat_deg,
+                    "must be in [-90, 90]",
+                ));
+            }
+            if !(o.lon_deg.is_finite() && o.lon_deg.abs() <= 180.0) {
+                return Err(LinkError::config(
+                    "origin.lon_deg",
+                    o.lon_deg,
+                    "must be in [-180, 180]",
+                ));
+            }
+            if !o.alt_m.is_finite() {
+                return Err(LinkError::config("origin.alt_m", o.alt_m, "must be finite"));
+            }
+        }
+        if vehicles.is_empty() {
+            return Err(LinkError::config(
+                "vehicles",
+                "[]",
+                "at least one vehicle is needed",
+            ));
+        }
+        let mut seen = HashSet::new();
+        for (i, v) in vehicles.iter().enumerate() {
+            let f = |name: &str| format!("vehicles[{i}].{name}");
+            if v.sys_id == 0 || v.sys_id == self.companion_sys_id {
+                return Err(LinkError::config(
+                    &f("sys_id"),
+                    v.sys_id,
+                    "must be 1..=255 and differ from companion_sys_id",
+                ));
+            }
+            if !seen.insert(v.sys_id) {
+                return Err(LinkError::config(
+                    &f("sys_id"),
+                    v.sys_id,
+                    "duplicate system id",
+                ));
+            }
+            positive(&f("thrust_max_n"), v.thrust_max_n)?;
+            if !(v.roll_max_rad.is_finite()
+                && v.roll_max_rad > 0.0
+                && v.roll_max_rad < std::f64::consts::FRAC_PI_2)
+            {
+                return Err(LinkError::config(
+                    &f("roll_max_rad"),
+                    v.roll_max_rad,
+                    "must be in (0, pi/2)",
+                ));
+            }
+            v.connection
+                .parse::<Connection>()
+                .map_err(|e| LinkError::config(&f("connection"), &v.connection, &e.to_string()))?;
+        }
+        if let Some(r) = self.reference_sys_id {
+            if !seen.contains(&r) {
+                return Err(LinkError::config(
+                    "reference_sys_id",
+                    r,
+                    "is not one of the configured vehicles",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn vehicle(sys_id: u8) -> VehicleLink {
+        VehicleLink {
+            sys_id,
+            component_id: 1,
+            connection: "udpin:127.0.0.1:14550".into(),
+            profile: Profile::Generic,
+            thrust_max_n: 6000.0,
+            roll_max_rad: 1.0,
+        }
+    }
+
+    #[test]
+    fn toml_defaults_and_unknown_fields() {
+        let c: LinkConfig =
+            toml::from_str("setpoint_rate_hz = 20.0\n[origin]\nlat_deg = 1.0\nlon_deg = 2.0\n")
+                .expect("parse");
+        assert_eq!(c.setpoint_rate_hz, 20.0);
+        assert_eq!(c.companion_sys_id, 250);
+        assert_eq!(c.origin.map(|o| o.lon_deg), Some(2.0));
+        assert!(toml::from_str::<LinkConfig>("setpoint_rate = 20.0").is_err());
+        let v: VehicleLink = toml::from_str(
+            "sys_id = 3\nconnection = \"udpout:127.0.0.1:5\"\nprofile = \"ardupilot-plane\"\nthrust_max_n = 10.0\nroll_max_rad = 0.5\n",
+        )
+        .expect("vehicle");
+        assert_eq!(v.component_id, 1);
+        assert_eq!(v.profile, Profile::ArdupilotPlane);
+    }
+
+    #[test]
+    fn validation_names_field_and_value() {
+        let c = LinkConfig::default();
+        assert!(c.validate(&[vehicle(1), vehicle(2)]).is_ok());
+        let e = c.validate(&[vehicle(1), vehicle(1)]).expect_err("dup");
+        assert!(e.to_string().contains("vehicles[1].sys_id") && e.to_string().contains('1'));
+        let mut v = vehicle(1);
+        v.roll_max_rad = 2.0;
+        let e = c.validate(&[v]).expect_err("roll");
+        assert!(e.to_string().contains("vehicles[0].roll_max_rad") && e.to_string().contains('2'));
+        let mut v = vehicle(1);
+        v.connection = "udp:1.2.3.4".into();
+        assert!(c
+            .validate(&[v])
+            .expect_err("conn")
+            .to_string()
+            .contains("connection"));
+        let mut c2 = c.clone();
+        c2.origin = Some(Origin {
+            lat_deg: 91.0,
+            lon_deg: 0.0,
+            alt_m: 0.0,
+        });
+        assert!(c2
+            .validate(&[vehicle(1)])
+            .expect_err("lat")
+            .to_string()
+            .contains("origin.lat_deg"));
+        let mut c3 = c;
+        c3.setpoint_rate_hz = f64::NAN;
+        assert!(c3
+            .validate(&[vehicle(1)])
+            .expect_err("nan")
+            .to_string()
+            .contains("setpoint_rate_hz"));
+    }
+}

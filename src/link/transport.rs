@@ -1,0 +1,250 @@
+//! Transports: one task per link owning its socket, serial port or TCP stream. Inbound bytes go
+//! through the [`Decoder`] to the link core; outbound messages are encoded here (one sequence
+//! number per link) and routed: a UDP listener remembers the source address of every system id
+//! it hears and sends each vehicle's frames to its own peer (broadcasts go to every peer), TCP
+//! clients reconnect with backoff, and every frame sent or received goes to the tlog.
+
+use std::collections::HashMap;
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
+use std::sync::Arc;
+use std::time::Duration;
+
+use mavlink::dialects::common::MavMessage;
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::net::{TcpStream, UdpSocket};
+use tokio::sync::mpsc::UnboundedReceiver;
+use tokio::task::JoinHandle;
+
+use super::conn::Connection;
+use super::error::LinkError;
+use super::framing::{Decoded, Decoder, Encoder};
+use super::serial::SerialPort;
+use super::tlog::Tlog;
+
+/// A message to send on a link: to one system id's peer, or to every peer (`None`).
+#[derive(Debug, Clone)]
+pub struct Outgoing {
+    pub target: Option<u8>,
+    pub msg: MavMessage,
+}
+
+/// Where a link delivers what it decodes.
+pub trait Inbound: Send + Sync + 'static {
+    fn on_decoded(&self, link: usize, name: &str, d: Decoded);
+}
+
+/// Everything a link task needs besides its transport.
+pub struct LinkCtx {
+    pub index: usize,
+    pub name: String,
+    pub encoder: Encoder,
+    pub inbound: Arc<dyn Inbound>,
+    pub tlog: Option<Arc<Tlog>>,
+}
+
+impl LinkCtx {
+    fn deliver(&self, d: Decoded) {
+        if let (Decoded::Frame(f), Some(t)) = (&d, &self.tlog) {
+            t.record(&f.raw);
+        }
+        self.inbound.on_decoded(self.index, &self.name, d);
+    }
+
+    fn sent(&self, bytes: &[u8]) {
+        if let Some(t) = &self.tlog {
+            t.record(bytes);
+        }
+    }
+}
+
+fn io_err(what: String) -> impl FnOnce(std::io::Error) -> LinkError {
+    move |source| LinkError::Io { what, source }
+}
+
+/// Open the transport and spawn its task.
+pub async fn spawn(
+    conn: Connection,
+    ctx: LinkCtx,
+    rx: UnboundedReceiver<Outgoing>,
+) -> Result<(JoinHandle<()>, Option<SocketAddr>), LinkError> {
+    let name = ctx.name.clone();
+    match conn {
+        Connection::UdpIn(addr) => {
+            let sock = UdpSocket::bind(addr)
+                .await
+                .map_err(io_err(format!("{name}: cannot bind {addr}")))?;
+            let local = sock.local_addr().ok();
+            Ok((tokio::spawn(run_udp(sock, None, rx, ctx)), local))
+        }
+        Connection::UdpOut(addr) => {
+            let bind: IpAddr = match (addr.ip().is_loopback(), addr.is_ipv4()) {
+                (true, true) => Ipv4Addr::LOCALHOST.into(),
+                (true, false) => Ipv6Addr::LOCALHOST.into(),
+                (false, true) => Ipv4Addr::UNSPECIFIED.into(),
+                (false, false) => Ipv6Addr::UNSPECIFIED.into(),
+            };
+            let sock = UdpSocket::bind(SocketAddr::new(bind, 0))
+                .await
+                .map_err(io_err(format!("{name}: cannot bind a UDP socket")))?;
+            let local = sock.local_addr().ok();
+            Ok((tokio::spawn(run_udp(sock, Some(addr), rx, ctx)), local))
+        }
+        Connection::TcpOut(addr) => Ok((tokio::spawn(run_tcpout(addr, rx, ctx)), None)),
+        Connection::TcpIn(_) => Err(LinkError::Connection {
+            conn: name,
+            reason: "tcpin is not supported yet; use tcpout or udpin".into(),
+        }),
+        Connection::Serial { path, baud } => {
+            let port = SerialPort::open(&path, baud)
+                .map_err(io_err(format!("{name}: cannot open {}", path.display())))?;
+            Ok((tokio::spawn(run_serial(port, rx, ctx)), None))
+        }
+    }
+}
+
+async fn run_udp(
+    sock: UdpSocket,
+    fixed: Option<SocketAddr>,
+    mut rx: UnboundedReceiver<Outgoing>,
+    mut ctx: LinkCtx,
+) {
+    let mut peers: HashMap<u8, SocketAddr> = HashMap::new();
+    let mut buf = vec![0u8; 65_536];
+    loop {
+        tokio::select! {
+            r = sock.recv_from(&mut buf) => match r {
+                Ok((n, from)) => {
+                    for d in Decoder::datagram(&buf[..n]) {
+                        if let (Decoded::Frame(f), None) = (&d, fixed) {
+                            if peers.insert(f.sys_id, from) != Some(from) {
+                                tracing::debug!(link = %ctx.name, sys_id = f.sys_id, peer = %from, "peer learned");
+                            }
+                        }
+                        ctx.deliver(d);
+                    }
+                }
+                Err(e) => {
+                    tracing::debug!(link = %ctx.name, error = %e, "UDP receive error");
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                }
+            },
+            out = rx.recv() => {
+                let Some(out) = out else { break };
+                let dests: Vec<SocketAddr> = match (fixed, out.target) {
+                    (Some(a), _) => vec![a],
+                    (None, Some(t)) => peers.get(&t).copied().into_iter().collect(),
+                    (None, None) => {
+                        let mut v: Vec<SocketAddr> = peers.values().copied().collect();
+                        v.sort();
+                        v.dedup();
+                        v
+                    }
+                };
+                if dests.is_empty() {
+                    tracing::trace!(link = %ctx.name, target = ?out.target, "no peer yet; not sent");
+                    continue;
+                }
+                let bytes = ctx.encoder.encode(&out.msg);
+                let mut any = false;
+                for d in dests {
+                    match sock.send_to(&bytes, d).await {
+                        Ok(_) => any = true,
+                        Err(e) => tracing::debug!(link = %ctx.name, peer = %d, error = %e, "UDP send failed"),
+                    }
+                }
+                if any {
+                    ctx.sent(&bytes);
+                }
+            }
+        }
+    }
+}
+
+enum StreamEnd {
+    Closed,
+    Dropped(String),
+}
+
+async fn run_stream<S: AsyncRead + AsyncWrite>(
+    s: S,
+    rx: &mut UnboundedReceiver<Outgoing>,
+    ctx: &mut LinkCtx,
+) -> StreamEnd {
+    let (mut r, mut w) = tokio::io::split(s);
+    let mut dec = Decoder::new();
+    let mut buf = vec![0u8; 4096];
+    loop {
+        tokio::select! {
+            n = r.read(&mut buf) => match n {
+                Ok(0) => return StreamEnd::Dropped("end of stream".into()),
+                Ok(n) => {
+                    for d in dec.push(&buf[..n], false) {
+                        ctx.deliver(d);
+                    }
+                }
+                Err(e) => return StreamEnd::Dropped(e.to_string()),
+            },
+            out = rx.recv() => {
+                let Some(out) = out else { return StreamEnd::Closed };
+                let bytes = ctx.encoder.encode(&out.msg);
+                if let Err(e) = w.write_all(&bytes).await {
+                    return StreamEnd::Dropped(e.to_string());
+                }
+                ctx.sent(&bytes);
+            }
+        }
+    }
+}
+
+/// Wait `d`, dropping outgoing messages meanwhile; false if the links were closed.
+async fn idle(d: Duration, rx: &mut UnboundedReceiver<Outgoing>) -> bool {
+    let sleep = tokio::time::sleep(d);
+    tokio::pin!(sleep);
+    loop {
+        tokio::select! {
+            _ = &mut sleep => return true,
+            m = rx.recv() => if m.is_none() { return false },
+        }
+    }
+}
+
+async fn run_tcpout(addr: SocketAddr, mut rx: UnboundedReceiver<Outgoing>, mut ctx: LinkCtx) {
+    let min = Duration::from_millis(100);
+    let mut backoff = min;
+    let mut failures = 0u32;
+    loop {
+        match TcpStream::connect(addr).await {
+            Ok(s) => {
+                let _ = s.set_nodelay(true);
+                tracing::info!(link = %ctx.name, "TCP connected");
+                backoff = min;
+                failures = 0;
+                match run_stream(s, &mut rx, &mut ctx).await {
+                    StreamEnd::Closed => return,
+                    StreamEnd::Dropped(why) => {
+                        tracing::warn!(link = %ctx.name, reason = %why, "TCP connection dropped; reconnecting")
+                    }
+                }
+            }
+            Err(e) => {
+                failures += 1;
+                if failures == 1 || failures.is_power_of_two() {
+                    tracing::warn!(link = %ctx.name, error = %e, attempts = failures, "TCP connect failed; retrying");
+                }
+            }
+        }
+        if !idle(backoff, &mut rx).await {
+            return;
+        }
+        backoff = (backoff * 2).min(Duration::from_secs(5));
+    }
+}
+
+async fn run_serial(port: SerialPort, mut rx: UnboundedReceiver<Outgoing>, mut ctx: LinkCtx) {
+    match run_stream(port, &mut rx, &mut ctx).await {
+        StreamEnd::Closed => {}
+        StreamEnd::Dropped(why) => {
+            tracing::warn!(link = %ctx.name, reason = %why, "serial port failed; link down")
+        }
+    }
+}
