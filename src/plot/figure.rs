@@ -242,6 +242,8 @@ fn equal_axes(p: &Panel, ex: Option<(f64, f64)>, ey: Option<(f64, f64)>) -> Reso
     widen(&mut y0, &mut y1, span * MIN_EQUAL / MAX_EQUAL);
     let scale = (MAX_EQUAL / (x1 - x0)).min(MAX_EQUAL / (y1 - y0));
     let (w, h) = ((x1 - x0) * scale, (y1 - y0) * scale);
-    let step = ticks::nice_step(span, 6);
+    // One step for both axes, small enough that the shorter axis still gets about three ticks.
+    let short = (x1 - x0).min(y1 - y0);
+    let step = ticks::nice_step(span, 6).min(ticks::nice_step(short, 3));
     (Axis::fixed(x0, x1, step), Axis::fixed(y0, y1, step), w, h)
 }

@@ -232,34 +232,61 @@ impl Panel {
     }
 }
 
-/// Splits a series into drawable runs of pixel points, dropping points closer than half a pixel
-/// to the previous kept one (the last point of a run is always kept).
+/// Splits a series into drawable runs of pixel points, each simplified so that no dropped point
+/// lies more than [`SIMPLIFY_PX`] from the drawn line.
 pub fn runs(f: &Frame, points: &[Option<(f64, f64)>]) -> Vec<Vec<(f64, f64)>> {
     let mut out: Vec<Vec<(f64, f64)>> = vec![];
     let mut cur: Vec<(f64, f64)> = vec![];
-    let mut pending: Option<(f64, f64)> = None;
     for p in points {
         match p.and_then(|p| f.px(p)) {
-            Some(q) => match cur.last() {
-                Some(last) if (q.0 - last.0).hypot(q.1 - last.1) < 0.5 => pending = Some(q),
-                _ => {
-                    cur.push(q);
-                    pending = None;
-                }
-            },
-            None => {
-                cur.extend(pending.take());
-                if !cur.is_empty() {
-                    out.push(std::mem::take(&mut cur));
-                }
-            }
+            Some(q) => cur.push(q),
+            None if !cur.is_empty() => out.push(simplify(&std::mem::take(&mut cur))),
+            None => {}
         }
     }
-    cur.extend(pending);
     if !cur.is_empty() {
-        out.push(cur);
+        out.push(simplify(&cur));
     }
     out
+}
+
+/// Largest distance, px, of a dropped point from the simplified line.
+pub const SIMPLIFY_PX: f64 = 0.25;
+
+/// Ramer-Douglas-Peucker simplification (iterative) with tolerance [`SIMPLIFY_PX`].
+fn simplify(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    if pts.len() < 3 {
+        return pts.to_vec();
+    }
+    let mut keep = vec![false; pts.len()];
+    keep[0] = true;
+    keep[pts.len() - 1] = true;
+    let mut stack = vec![(0, pts.len() - 1)];
+    while let Some((a, b)) = stack.pop() {
+        let (p, q) = (pts[a], pts[b]);
+        let (dx, dy) = (q.0 - p.0, q.1 - p.1);
+        let len = dx.hypot(dy);
+        let mut worst = (0.0, a);
+        for (i, r) in pts.iter().enumerate().take(b).skip(a + 1) {
+            let d = if len < 1e-9 {
+                (r.0 - p.0).hypot(r.1 - p.1)
+            } else {
+                ((r.0 - p.0) * dy - (r.1 - p.1) * dx).abs() / len
+            };
+            if d > worst.0 {
+                worst = (d, i);
+            }
+        }
+        if worst.0 > SIMPLIFY_PX {
+            keep[worst.1] = true;
+            stack.push((a, worst.1));
+            stack.push((worst.1, b));
+        }
+    }
+    pts.iter()
+        .zip(keep)
+        .filter_map(|(p, k)| k.then_some(*p))
+        .collect()
 }
 
 fn draw_series(svg: &mut Svg, f: &Frame, s: &Series) {
