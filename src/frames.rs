@@ -198,7 +198,7 @@ mod tests {
 
     #[test]
     fn roll_round_trips_through_the_attitude_target_quaternion() {
-        for &roll in &[-1.2, -0.5, 0.0, 0.1, 0.7, 1.0471975] {
+        for &roll in &[-1.2, -0.5, 0.0, 0.1, 0.7, 1.047] {
             for &yaw in &[None, Some(0.0), Some(1.0), Some(-2.5), Some(3.0 * PI)] {
                 let q = attitude_target_quaternion(roll, yaw);
                 let qd = [q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64];
