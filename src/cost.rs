@@ -52,6 +52,9 @@ pub struct FormationCost {
     states: Vec<State>,
     xs: Vec<f64>,
     ys: Vec<f64>,
+    /// Largest speed of each UAV during the current step (speed is monotone over a step).
+    vmax: Vec<f64>,
+    d2: Vec<f64>,
 }
 
 /// What a control sequence does, for reporting (not used while optimizing).
@@ -99,6 +102,8 @@ impl FormationCost {
             states: vec![State::default(); n],
             xs: vec![0.0; n * stride],
             ys: vec![0.0; n * stride],
+            vmax: vec![0.0; n],
+            d2: vec![0.0; stride],
         }
     }
 
@@ -155,12 +160,10 @@ impl FormationCost {
             let ys = &mut self.ys[i * stride..(i + 1) * stride];
             xs[0] = s.x_m;
             ys[0] = s.y_m;
-            let mut end = *s;
-            for q in 1..=s_count {
-                end = arc.at(q as f64 * dt);
-                xs[q] = end.x_m;
-                ys[q] = end.y_m;
-            }
+            let end = arc.sample_uniform(dt, s_count, xs, ys);
+            xs[s_count] = end.x_m;
+            ys[s_count] = end.y_m;
+            self.vmax[i] = s.v_mps.max(end.v_mps);
             self.states[i] = end;
         }
     }
@@ -195,24 +198,44 @@ impl FormationCost {
             }
             for a in 0..n {
                 for b in a + 1..n {
-                    let (xa, ya) = (
-                        &self.xs[a * stride..(a + 1) * stride],
-                        &self.ys[a * stride..(a + 1) * stride],
-                    );
-                    let (xb, yb) = (
-                        &self.xs[b * stride..(b + 1) * stride],
-                        &self.ys[b * stride..(b + 1) * stride],
-                    );
-                    let mut rx0 = xa[0] - xb[0];
-                    let mut ry0 = ya[0] - yb[0];
-                    for q in 1..stride {
-                        let rx1 = xa[q] - xb[q];
-                        let ry1 = ya[q] - yb[q];
-                        let d2 = rx1 * rx1 + ry1 * ry1;
-                        max2 = max2.max(d2);
-                        if d2 > com2 {
-                            penalty += 2.0 * (d2.sqrt() - p.d_com_m) * dt;
+                    // Squared distances at the step's sample instants (index 0 = step start).
+                    let d2 = &mut self.d2[..stride];
+                    for q in 0..stride {
+                        let rx = self.xs[a * stride + q] - self.xs[b * stride + q];
+                        let ry = self.ys[a * stride + q] - self.ys[b * stride + q];
+                        d2[q] = rx * rx + ry * ry;
+                    }
+                    let (mut lo2, mut hi2) = (d2[0], 0.0f64);
+                    for &v in &d2[1..] {
+                        lo2 = lo2.min(v);
+                        hi2 = hi2.max(v);
+                    }
+                    max2 = max2.max(hi2);
+                    if hi2 > com2 {
+                        for &v in &d2[1..] {
+                            if v > com2 {
+                                penalty += 2.0 * (v.sqrt() - p.d_com_m) * dt;
+                            }
                         }
+                    }
+                    // Any point of a sample interval's relative segment lies within half its
+                    // length (at most (vmax_a + vmax_b) dt) of an end, so if every end is that far
+                    // beyond Dsafe no closest approach can violate it.
+                    let reach = 0.5 * (self.vmax[a] + self.vmax[b]) * dt;
+                    let thr = p.d_safe_m + reach;
+                    if lo2 >= thr * thr {
+                        min2 = min2.min(lo2);
+                        continue;
+                    }
+                    let at = |q: usize| {
+                        (
+                            self.xs[a * stride + q] - self.xs[b * stride + q],
+                            self.ys[a * stride + q] - self.ys[b * stride + q],
+                        )
+                    };
+                    let (mut rx0, mut ry0) = at(0);
+                    for q in 1..stride {
+                        let (rx1, ry1) = at(q);
                         // Closest approach on the segment from r0 to r1.
                         let (dx, dy) = (rx1 - rx0, ry1 - ry0);
                         let len2 = dx * dx + dy * dy;

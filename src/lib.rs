@@ -9,6 +9,7 @@ pub mod bench;
 pub mod config;
 pub mod cost;
 pub mod de;
+pub mod fastmath;
 pub mod frames;
 pub mod link;
 pub mod model;

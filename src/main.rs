@@ -96,7 +96,9 @@ fn cmd_plan(
         eprintln!("wrote {}", path.display());
     }
     if let Some(dir) = plots {
-        let _ = dir; // PLOTS-PENDING
+        for p in wingman::plot::write_figures(&record, &dir)? {
+            eprintln!("wrote {}", p.display());
+        }
     }
     Ok(if record.reached {
         ExitCode::SUCCESS
