@@ -208,3 +208,68 @@ async fn tcpout_reconnects_after_the_server_drops_it() {
     assert_eq!(telemetry_count(&events), 2, "{events:?}");
     links.close().await.expect("close");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tcpin_answers_each_vehicle_on_its_own_connection() {
+    let clock = MissionClock::new(20.0).expect("clock");
+    let conn = "tcpin:127.0.0.1:0";
+    let mut v2 = vehicle(conn.into());
+    v2.sys_id = 2;
+    let (links, mut rx) = Links::open(&config(), &[vehicle(conn.into()), v2], clock, None)
+        .await
+        .expect("open tcpin");
+    let addr = links.local_addr(conn).expect("listening address");
+    let mut streams = Vec::new();
+    for sys in [1u8, 2] {
+        let mut s = tokio::net::TcpStream::connect(addr).await.expect("connect");
+        let h = MavHeader {
+            system_id: u32::from(sys),
+            ..hdr()
+        };
+        let mut bytes = encode_v2(h, &heartbeat());
+        bytes.extend(encode_v2(h, &gpi(1000)));
+        s.write_all(&bytes).await.expect("write");
+        streams.push((sys, s));
+    }
+    // Wait until both are fresh, then command them.
+    let mut fresh = 0;
+    while fresh < 2 {
+        match tokio::time::timeout(Duration::from_secs(2), rx.recv()).await {
+            Ok(Some(LinkEvent::Telemetry(_))) => fresh += 1,
+            Ok(Some(_)) => {}
+            other => panic!("no telemetry: {other:?}"),
+        }
+    }
+    links
+        .set_setpoint(1, Setpoint::new(1000.0, 0.1))
+        .expect("sp1");
+    links
+        .set_setpoint(2, Setpoint::new(1000.0, -0.1))
+        .expect("sp2");
+    for (sys, s) in streams.iter_mut() {
+        let mut d = Decoder::new();
+        let mut buf = [0u8; 2048];
+        let mut targets = Vec::new();
+        let _ = tokio::time::timeout(Duration::from_millis(300), async {
+            while let Ok(n) = s.read(&mut buf).await {
+                if n == 0 {
+                    break;
+                }
+                for x in d.push(&buf[..n], false) {
+                    if let Decoded::Frame(f) = x {
+                        if let MavMessage::SET_ATTITUDE_TARGET(t) = &f.msg {
+                            targets.push(t.target_system);
+                        }
+                    }
+                }
+            }
+        })
+        .await;
+        assert!(targets.len() >= 3, "vehicle {sys}: {targets:?}");
+        assert!(
+            targets.iter().all(|t| t == sys),
+            "vehicle {sys} got {targets:?}"
+        );
+    }
+    links.close().await.expect("close");
+}

@@ -615,7 +615,8 @@ impl Links {
     }
 
     /// The local socket address of a link (by its connection string), e.g. to learn the port of
-    /// `udpin:127.0.0.1:0`. `None` for TCP client and serial links or an unknown string.
+    /// `udpin:127.0.0.1:0` or `tcpin:127.0.0.1:0`. `None` for TCP client and serial links or an
+    /// unknown string.
     pub fn local_addr(&self, connection: &str) -> Option<SocketAddr> {
         let i = self
             .link_names

@@ -2,7 +2,7 @@
 //! through the [`Decoder`] to the link core; outbound messages are encoded here (one sequence
 //! number per link) and routed: a UDP listener remembers the source address of every system id
 //! it hears and sends each vehicle's frames to its own peer (broadcasts go to every peer), TCP
-//! clients reconnect with backoff, and every frame sent or received goes to the tlog.
+//! clients reconnect with backoff, a TCP server answers each client on its own connection, and every frame sent or received goes to the tlog.
 
 use std::collections::HashMap;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
@@ -11,8 +11,8 @@ use std::time::Duration;
 
 use mavlink::dialects::common::MavMessage;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
-use tokio::net::{TcpStream, UdpSocket};
-use tokio::sync::mpsc::UnboundedReceiver;
+use tokio::net::{TcpListener, TcpStream, UdpSocket};
+use tokio::sync::mpsc::{self, UnboundedReceiver, UnboundedSender};
 use tokio::task::JoinHandle;
 
 use super::conn::Connection;
@@ -90,10 +90,13 @@ pub async fn spawn(
             Ok((tokio::spawn(run_udp(sock, Some(addr), rx, ctx)), local))
         }
         Connection::TcpOut(addr) => Ok((tokio::spawn(run_tcpout(addr, rx, ctx)), None)),
-        Connection::TcpIn(_) => Err(LinkError::Connection {
-            conn: name,
-            reason: "tcpin is not supported yet; use tcpout or udpin".into(),
-        }),
+        Connection::TcpIn(addr) => {
+            let l = TcpListener::bind(addr)
+                .await
+                .map_err(io_err(format!("{name}: cannot listen on {addr}")))?;
+            let local = l.local_addr().ok();
+            Ok((tokio::spawn(run_tcpin(l, rx, ctx)), local))
+        }
         Connection::Serial { path, baud } => {
             let port = SerialPort::open(&path, baud)
                 .map_err(io_err(format!("{name}: cannot open {}", path.display())))?;
@@ -245,6 +248,100 @@ async fn run_serial(port: SerialPort, mut rx: UnboundedReceiver<Outgoing>, mut c
         StreamEnd::Closed => {}
         StreamEnd::Dropped(why) => {
             tracing::warn!(link = %ctx.name, reason = %why, "serial port failed; link down")
+        }
+    }
+}
+
+enum ClientEvent {
+    Decoded(u64, Decoded),
+    Gone(u64),
+}
+
+async fn run_tcp_client(
+    id: u64,
+    s: TcpStream,
+    mut out: UnboundedReceiver<Vec<u8>>,
+    events: UnboundedSender<ClientEvent>,
+) {
+    let (mut r, mut w) = s.into_split();
+    let mut dec = Decoder::new();
+    let mut buf = vec![0u8; 4096];
+    loop {
+        tokio::select! {
+            n = r.read(&mut buf) => match n {
+                Ok(0) | Err(_) => break,
+                Ok(n) => {
+                    for d in dec.push(&buf[..n], false) {
+                        let _ = events.send(ClientEvent::Decoded(id, d));
+                    }
+                }
+            },
+            b = out.recv() => {
+                let Some(b) = b else { return };
+                if w.write_all(&b).await.is_err() {
+                    break;
+                }
+            }
+        }
+    }
+    let _ = events.send(ClientEvent::Gone(id));
+}
+
+async fn run_tcpin(l: TcpListener, mut rx: UnboundedReceiver<Outgoing>, mut ctx: LinkCtx) {
+    let (ev_tx, mut ev_rx) = mpsc::unbounded_channel();
+    let mut clients: HashMap<u64, UnboundedSender<Vec<u8>>> = HashMap::new();
+    let mut peers: HashMap<u8, u64> = HashMap::new();
+    let mut next_id = 0u64;
+    loop {
+        tokio::select! {
+            a = l.accept() => match a {
+                Ok((s, from)) => {
+                    let _ = s.set_nodelay(true);
+                    let (tx, crx) = mpsc::unbounded_channel();
+                    clients.insert(next_id, tx);
+                    tokio::spawn(run_tcp_client(next_id, s, crx, ev_tx.clone()));
+                    tracing::info!(link = %ctx.name, peer = %from, "TCP client connected");
+                    next_id += 1;
+                }
+                Err(e) => {
+                    tracing::warn!(link = %ctx.name, error = %e, "TCP accept failed");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
+            },
+            ev = ev_rx.recv() => match ev {
+                Some(ClientEvent::Decoded(id, d)) => {
+                    if let Decoded::Frame(f) = &d {
+                        peers.insert(f.sys_id, id);
+                    }
+                    ctx.deliver(d);
+                }
+                Some(ClientEvent::Gone(id)) => {
+                    clients.remove(&id);
+                    peers.retain(|_, c| *c != id);
+                    tracing::info!(link = %ctx.name, "TCP client disconnected");
+                }
+                None => {}
+            },
+            out = rx.recv() => {
+                let Some(out) = out else { break };
+                let dests: Vec<u64> = match out.target {
+                    Some(t) => peers.get(&t).copied().into_iter().collect(),
+                    None => clients.keys().copied().collect(),
+                };
+                if dests.is_empty() {
+                    continue;
+                }
+                let bytes = ctx.encoder.encode(&out.msg);
+                let mut any = false;
+                for id in dests {
+                    if let Some(tx) = clients.get(&id) {
+                        any |= tx.send(bytes.clone()).is_ok();
+                    }
+                }
+                if any {
+                    ctx.sent(&bytes);
+                }
+            }
         }
     }
 }
