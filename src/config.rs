@@ -414,3 +414,73 @@ impl PlanConfig {
         Self::from_toml(&text, &p)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BASE: &str = r#"
+[fleet]
+leader = 2
+initial_states = [[2.0, 0.0, 0.0, 10.0], [2.0, 0.0, 0.0, 0.0]]
+slots = [[0.0, 0.0, -10.0, 10.0], [0.0, 0.0, 0.0, 0.0]]
+"#;
+
+    fn load(extra: &str) -> Result<PlanConfig, ConfigError> {
+        PlanConfig::from_toml(&format!("{extra}\n{BASE}"), "test.toml")
+    }
+
+    fn err(extra: &str) -> String {
+        match load(extra) {
+            Ok(_) => panic!("accepted: {extra}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let c = load("").expect("loads");
+        assert_eq!(c.solver.population, 100);
+        assert_eq!(c.solver.generations, 100);
+        assert_eq!(c.solver.f, 0.9);
+        assert_eq!(c.solver.cr, 0.5);
+        assert_eq!(c.controller.omega, 1e10);
+        assert_eq!(c.controller.d_safe_m, 5.0);
+        assert_eq!(c.controller.d_com_m, 50.0);
+        assert_eq!(c.aircraft.thrust_max_n, 6000.0);
+    }
+
+    #[test]
+    fn errors_name_the_key_and_value() {
+        let cases: &[(&str, &[&str])] = &[
+            ("[solver]\npopulaton = 50", &["unknown field", "populaton"]),
+            ("[solver]\npopulation = \"many\"", &["population", "invalid type"]),
+            ("[controller]\nd_safe_m = 60.0", &["controller.d_safe_m", "60.0", "d_com_m"]),
+            ("[aircraft]\nthrust_min_n = 7000.0", &["thrust_max_n", "7000.0"]),
+            ("[solver]\npopulation = 3", &["solver.population", "3"]),
+            ("[solver]\ncr = 1.5", &["solver.cr", "1.5"]),
+            ("[controller]\nsamples_per_horizon = 4", &["samples_per_horizon", "4"]),
+            ("[controller]\napply_steps = 2", &["apply_steps", "2"]),
+            ("[aircraft]\nturn_law = \"cos\"", &["turn_law", "cos"]),
+        ];
+        for (extra, needles) in cases {
+            let e = err(extra);
+            for n in *needles {
+                assert!(e.contains(n), "error for {extra:?} should mention {n:?}: {e}");
+            }
+            assert!(e.contains("test.toml"), "{e}");
+        }
+    }
+
+    #[test]
+    fn fleet_errors() {
+        let bad_leader = BASE.replace("leader = 2", "leader = 3");
+        let e = PlanConfig::from_toml(&bad_leader, "f.toml").unwrap_err().to_string();
+        assert!(e.contains("fleet.leader") && e.contains('3'), "{e}");
+        let short = BASE.replace("slots = [[0.0, 0.0, -10.0, 10.0], ", "slots = [");
+        let e = PlanConfig::from_toml(&short, "f.toml").unwrap_err().to_string();
+        assert!(e.contains("fleet.slots") && e.contains("1 slots for a fleet of 2"), "{e}");
+        let e = PlanConfig::from_toml("[fleet]\nleader = 1\nslots = []", "f.toml").unwrap_err().to_string();
+        assert!(e.contains("initial_states"), "{e}");
+    }
+}

@@ -274,3 +274,95 @@ impl Problem for FormationCost {
         tracking + self.params.omega * penalty
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    fn params() -> CostParams {
+        CostParams {
+            horizon_s: 1.0,
+            prediction_steps: 1,
+            samples_per_step: 10,
+            q_diag: [1.0; 4],
+            omega: 1e10,
+            d_safe_m: 5.0,
+            d_com_m: 50.0,
+        }
+    }
+
+    /// Two UAVs flying head-on at 60 m/s along the same line, `lateral` m apart sideways, placed
+    /// so that at every sample instant they are 6 m or more apart along the line: the crossing
+    /// falls between samples 4 and 5.
+    fn head_on(lateral: f64) -> (FormationCost, Vec<f64>) {
+        let start = vec![State::new(60.0, 0.0, -27.0, 0.0), State::new(60.0, PI, 27.0, lateral)];
+        let slots = vec![[0.0; 4], [0.0, PI, 54.0, lateral]];
+        // They end 66 m apart: keep Dcom out of the way.
+        let p = CostParams { d_com_m: 1000.0, ..params() };
+        let cost = FormationCost::new(AircraftParams::default(), p, start, slots, 0);
+        let trim = [2000.0, 0.0, 2000.0, 0.0].to_vec();
+        (cost, trim)
+    }
+
+    #[test]
+    fn pass_through_between_samples_is_penalized() {
+        let (mut cost, x) = head_on(0.0);
+        let b = cost.breakdown(&x);
+        assert!(b.min_pair_m < 1e-6, "closest approach found: {b:?}");
+        // Violation of 5 m over one sample interval (0.1 s), counted for both orderings.
+        assert!((b.penalty_integral - 2.0 * 5.0 * 0.1).abs() < 1e-9, "{b:?}");
+        assert!(b.total > 1e9);
+    }
+
+    #[test]
+    fn safe_passing_is_not_penalized() {
+        let (mut cost, x) = head_on(6.0);
+        let b = cost.breakdown(&x);
+        assert_eq!(b.penalty_integral, 0.0, "{b:?}");
+        assert!((b.min_pair_m - 6.0).abs() < 1e-6, "{b:?}");
+    }
+
+    #[test]
+    fn too_far_apart_is_penalized() {
+        let start = vec![State::new(2.0, 0.0, 0.0, 0.0), State::new(2.0, 0.0, 0.0, 60.0)];
+        let slots = vec![[0.0; 4], [0.0, 0.0, 0.0, 60.0]];
+        let mut cost = FormationCost::new(AircraftParams::default(), params(), start, slots, 0);
+        let b = cost.breakdown(&[2000.0, 0.0, 2000.0, 0.0]);
+        // 10 m beyond Dcom for the whole second, both orderings.
+        assert!((b.penalty_integral - 2.0 * 10.0 * 1.0).abs() < 1e-6, "{b:?}");
+        assert!(b.tracking.abs() < 1e-18, "the pair sits exactly in its slots: {b:?}");
+    }
+
+    #[test]
+    fn tracking_term_and_heading_wrap() {
+        let p = AircraftParams::default();
+        let start = vec![State::new(2.0, 0.0, 0.0, 0.0), State::new(3.0, 0.1, 0.0, 20.0)];
+        // Slot asks for a heading 2 pi - 0.05 ahead of the leader: the same as -0.05.
+        let slots = vec![[0.0; 4], [0.0, 2.0 * PI - 0.05, -5.0, 10.0]];
+        let mut cost = FormationCost::new(p, params(), start.clone(), slots.clone(), 0);
+        let x = [2500.0, 0.2, 1500.0, -0.3];
+        let b = cost.breakdown(&x);
+        let l = p.propagate(&start[0], &Control::new(2500.0, 0.2), 1.0);
+        let f = p.propagate(&start[1], &Control::new(1500.0, -0.3), 1.0);
+        let e = [
+            0.0 - (f.v_mps - l.v_mps),
+            -0.05 - (f.psi_rad - l.psi_rad),
+            -5.0 - (f.x_m - l.x_m),
+            10.0 - (f.y_m - l.y_m),
+        ];
+        let want: f64 = e.iter().map(|v| v * v).sum();
+        assert!((b.tracking - want).abs() < 1e-9 * want.max(1.0), "{} vs {want}", b.tracking);
+        assert_eq!(b.penalty_integral, 0.0);
+        assert_eq!(cost.cost(&x), b.total);
+    }
+
+    #[test]
+    fn encode_decode_round_trip() {
+        let (cost, _) = head_on(0.0);
+        let seq = vec![vec![Control::new(1.0, 0.1), Control::new(2.0, -0.2)]];
+        let x = FormationCost::encode(&seq);
+        assert_eq!(x, vec![1.0, 0.1, 2.0, -0.2]);
+        assert_eq!(cost.decode(&x), seq);
+    }
+}
