@@ -60,7 +60,12 @@ struct FakeVehicle {
 
 impl FakeVehicle {
     async fn new(sys_id: u8, to: SocketAddr, refuse_mode: bool) -> Arc<Self> {
-        let sock = Arc::new(UdpSocket::bind("127.0.0.1:0").await.expect("bind"));
+        let local = if to.is_ipv4() {
+            "127.0.0.1:0"
+        } else {
+            "[::1]:0"
+        };
+        let sock = Arc::new(UdpSocket::bind(local).await.expect("bind"));
         let v = Arc::new(FakeVehicle {
             sys_id,
             sock,
@@ -531,5 +536,43 @@ async fn stale_vehicle_gets_no_setpoints_and_reports_stale() {
         events.contains(&LinkEvent::Connected { sys_id: 5 }),
         "{events:?}"
     );
+    links.close().await.expect("close");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn heartbeats_go_out_on_every_link_at_one_mission_hz() {
+    let clock = MissionClock::new(SCALE).expect("clock");
+    // Two distinct connection strings: two links (the ports differ once bound).
+    let (c1, c2) = ("udpin:127.0.0.1:0", "udpin:localhost:0");
+    let (links, _rx) = Links::open(&config(), &[vehicle(1, c1), vehicle(2, c2)], clock, None)
+        .await
+        .expect("open");
+    let (a1, a2) = (
+        links.local_addr(c1).expect("a1"),
+        links.local_addr(c2).expect("a2"),
+    );
+    assert_ne!(a1, a2, "one link per connection string");
+    let a = FakeVehicle::new(1, a1, false).await;
+    let b = FakeVehicle::new(2, a2, false).await;
+    // The vehicles speak first (udpin learns their addresses).
+    a.heartbeat().await;
+    b.heartbeat().await;
+    let t0 = tokio::time::Instant::now();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let wall = t0.elapsed().as_secs_f64();
+    for v in [&a, &b] {
+        let n = v
+            .frames()
+            .iter()
+            .filter(|f| matches!(f.msg, MavMessage::HEARTBEAT(_)) && f.sys_id == 250)
+            .count() as f64;
+        // 1 mission Hz at SCALE = 20 wall Hz.
+        let expected = wall * SCALE;
+        assert!(
+            n >= expected * 0.6 && n <= expected * 1.4 + 1.0,
+            "vehicle {}: {n} heartbeats in {wall:.2} s",
+            v.sys_id
+        );
+    }
     links.close().await.expect("close");
 }
