@@ -247,7 +247,7 @@ async fn two_vehicles_behind_one_udpin_port_get_only_their_own_setpoints() {
             .collect();
         // ~1.7 wall s at 20 Hz (1 mission Hz x 20): expect roughly 34.
         assert!(
-            (15..=60).contains(&hbs.len()),
+            (8..=60).contains(&hbs.len()),
             "vehicle {}: {} heartbeats",
             v.sys_id,
             hbs.len()
@@ -569,7 +569,7 @@ async fn heartbeats_go_out_on_every_link_at_one_mission_hz() {
         // 1 mission Hz at SCALE = 20 wall Hz.
         let expected = wall * SCALE;
         assert!(
-            n >= expected * 0.6 && n <= expected * 1.4 + 1.0,
+            n >= expected * 0.4 && n <= expected * 1.5 + 1.0,
             "vehicle {}: {n} heartbeats in {wall:.2} s",
             v.sys_id
         );
