@@ -29,4 +29,4 @@ pub use conn::Connection;
 pub use error::LinkError;
 pub use events::{LinkEvent, VehicleHealth};
 pub use links::{Links, COMPANION_COMPONENT_ID};
-pub use mode::{ModeRequest, ModeSpec};
+pub use mode::{is_guided, ModeRequest, ModeSpec};

@@ -103,6 +103,16 @@ pub fn do_set_mode_params(
     Ok((CUSTOM_MODE_ENABLED, main as f32, sub as f32))
 }
 
+/// True if a HEARTBEAT `custom_mode` is the profile's external-control mode (GUIDED, or PX4
+/// OFFBOARD: main mode 6 in bits 16-23).
+pub fn is_guided(profile: Profile, custom_mode: u32) -> bool {
+    match profile {
+        Profile::Generic => custom_mode == 2,
+        Profile::Px4 => (custom_mode >> 16) & 0xFF == 6,
+        Profile::ArdupilotPlane => custom_mode == 15,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -113,6 +123,13 @@ mod tests {
         assert_eq!(g(Profile::Generic), (1.0, 2.0, 0.0));
         assert_eq!(g(Profile::Px4), (1.0, 6.0, 0.0));
         assert_eq!(g(Profile::ArdupilotPlane), (1.0, 15.0, 0.0));
+    }
+
+    #[test]
+    fn heartbeat_guided_per_profile() {
+        assert!(is_guided(Profile::Generic, 2) && !is_guided(Profile::Generic, 1));
+        assert!(is_guided(Profile::Px4, 6 << 16) && !is_guided(Profile::Px4, 4 << 16 | 3 << 24));
+        assert!(is_guided(Profile::ArdupilotPlane, 15) && !is_guided(Profile::ArdupilotPlane, 7));
     }
 
     #[test]
