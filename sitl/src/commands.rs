@@ -17,11 +17,7 @@ use crate::{CUSTOM_MODE_CRUISE, CUSTOM_MODE_GUIDED};
 
 /// COMMAND_ACK for `command`.
 pub fn ack(command: MavCmd, result: MavResult) -> MavMessage {
-    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-        command,
-        result,
-        ..COMMAND_ACK_DATA::default()
-    })
+    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command, result })
 }
 
 impl VehicleSim {

@@ -529,7 +529,7 @@ fn check_aircraft(prefix: &str, a: &Aircraft) -> Result<(), ConfigError> {
     check(
         &f("drag_n"),
         a.drag_n,
-        |x| x >= 0.0 && x < 1.0e7,
+        |x| (0.0..1.0e7).contains(&x),
         "must be in [0, 1e7)",
     )?;
     check(

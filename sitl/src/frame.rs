@@ -23,7 +23,7 @@ const MAX_BUFFER: usize = 4096;
 /// What the parser found in the input.
 #[derive(Debug)]
 pub enum Parsed {
-    Message(MavHeader, MavMessage),
+    Message(MavHeader, Box<MavMessage>),
     /// A CRC-valid frame whose message id this dialect does not know.
     Unknown(u32),
     /// A candidate frame that failed its checks (bad CRC, truncated, undecodable).
@@ -141,7 +141,7 @@ fn decode_at(b: &[u8]) -> Decode {
         sequence: seq,
     };
     match MavMessage::parse(version, msg_id, &b[header..crc_end]) {
-        Ok(msg) => Decode::Frame(total, Parsed::Message(header_out, msg)),
+        Ok(msg) => Decode::Frame(total, Parsed::Message(header_out, Box::new(msg))),
         Err(mavlink::error::ParserError::UnknownMessage { id }) => {
             Decode::Frame(total, Parsed::Unknown(id))
         }

@@ -112,7 +112,7 @@ impl VehicleSim {
     /// The next simulated time something happens on its own (telemetry, setpoint timeout).
     pub fn next_event_s(&self) -> Option<f64> {
         let timeout = (self.mode == Mode::Guided)
-            .then(|| self.last_setpoint_s + self.setpoint_timeout_s + self.dt_s);
+            .then_some(self.last_setpoint_s + self.setpoint_timeout_s + self.dt_s);
         [self.streams.next_due_s(), timeout]
             .into_iter()
             .flatten()

@@ -204,7 +204,7 @@ impl VehicleTask {
                     {
                         self.sim.stats.dropped_in += 1;
                     } else if self.faults.latency_s > 0.0 {
-                        self.inbox.push_back((now + self.faults.latency_s, h, m));
+                        self.inbox.push_back((now + self.faults.latency_s, h, *m));
                     } else {
                         self.deliver(&h, &m);
                     }
