@@ -6,12 +6,16 @@
 //! that speaks MAVLink; the controller sees vehicles through [`vehicle`]'s own types.
 
 pub mod bench;
+pub mod companion;
 pub mod config;
 pub mod cost;
 pub mod de;
+pub mod demo;
 pub mod fastmath;
 pub mod frames;
+pub mod horizon;
 pub mod link;
+pub mod mission;
 pub mod model;
 pub mod plan;
 pub mod plot;

@@ -36,6 +36,39 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
     },
+    /// Fly a mission over MAVLink: the companion-computer loop.
+    Run {
+        /// Mission config (TOML), e.g. configs/mission_ardupilot_sitl.toml.
+        mission: PathBuf,
+        /// Write flight.tlog (every frame sent and received), run.json and the figures here.
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Log format on stderr.
+        #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+        log_format: LogFormat,
+    },
+    /// Start the bundled fake autopilot fleet on loopback and fly the paper's experiment through
+    /// it over real UDP; the record and figures go to out/demo/.
+    Demo {
+        /// exp1 (default) or exp2.
+        #[arg(long, default_value = "exp1")]
+        scenario: String,
+        /// Fleet config for wingman-sitl (instead of a scenario).
+        #[arg(long, requires = "mission")]
+        fleet: Option<PathBuf>,
+        /// Mission config (instead of a scenario).
+        #[arg(long, requires = "fleet")]
+        mission: Option<PathBuf>,
+        /// Simulated time runs this many times faster than the wall clock.
+        #[arg(long)]
+        speedup: Option<f64>,
+        /// Where to write the record.
+        #[arg(long, default_value = "out/demo")]
+        out: PathBuf,
+        /// Log format on stderr.
+        #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+        log_format: LogFormat,
+    },
     /// Time one horizon's solve (experiment 1, paper parameters) and print the median.
     Bench {
         /// Plan config to take the problem from.
@@ -45,6 +78,41 @@ enum Command {
         #[arg(long, default_value_t = 30)]
         runs: usize,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum LogFormat {
+    Text,
+    Json,
+}
+
+/// `tracing` to stderr; `RUST_LOG` sets the filter (default `info`).
+fn init_logging(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    match format {
+        LogFormat::Text => builder.init(),
+        LogFormat::Json => builder.json().init(),
+    }
+}
+
+/// Resolves on Ctrl-C (SIGINT) or SIGTERM.
+async fn stop_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+        Ok(mut term) => {
+            tokio::select! {
+                _ = ctrl_c => {},
+                _ = term.recv() => {},
+            }
+        }
+        Err(_) => {
+            let _ = ctrl_c.await;
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -57,6 +125,25 @@ fn main() -> ExitCode {
             seed,
         } => cmd_plan(&config, json, plots, seed),
         Command::Bench { config, runs } => cmd_bench(&config, runs),
+        Command::Run {
+            mission,
+            record,
+            log_format,
+        } => {
+            init_logging(log_format);
+            runtime().and_then(|rt| rt.block_on(cmd_run(&mission, record)))
+        }
+        Command::Demo {
+            scenario,
+            fleet,
+            mission,
+            speedup,
+            out,
+            log_format,
+        } => {
+            init_logging(log_format);
+            runtime().and_then(|rt| rt.block_on(cmd_demo(&scenario, fleet, mission, speedup, out)))
+        }
     };
     match result {
         Ok(code) => code,
@@ -112,4 +199,75 @@ fn cmd_bench(config: &std::path::Path, runs: usize) -> AnyResult<ExitCode> {
     let b = wingman::bench::one_horizon(&cfg, runs.max(1))?;
     println!("{b}");
     Ok(ExitCode::SUCCESS)
+}
+
+fn runtime() -> AnyResult<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?)
+}
+
+/// The table row printer shared by `run` and `demo`.
+fn table_printer() -> Box<dyn FnMut(&wingman::record::HorizonRecord) + Send> {
+    println!("{}", plan::TABLE_HEADER);
+    Box::new(|h| println!("{}", plan::table_row(h)))
+}
+
+async fn cmd_run(mission: &std::path::Path, record: Option<PathBuf>) -> AnyResult<ExitCode> {
+    let cfg = wingman::mission::MissionConfig::load(mission)?;
+    let opts = wingman::companion::RunOptions {
+        record_dir: record.clone(),
+        on_horizon: Some(table_printer()),
+    };
+    let r = wingman::companion::run(cfg, opts, stop_signal()).await?;
+    println!("{}", r.verdict);
+    if let Some(dir) = record {
+        eprintln!("record written to {}", dir.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+async fn cmd_demo(
+    scenario: &str,
+    fleet: Option<PathBuf>,
+    mission: Option<PathBuf>,
+    speedup: Option<f64>,
+    out: PathBuf,
+) -> AnyResult<ExitCode> {
+    // The shipped configs: ./configs when run from the checkout, else the source tree's.
+    let configs = if std::path::Path::new("configs/mission_paper_exp1.toml").is_file() {
+        PathBuf::from("configs")
+    } else {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("configs")
+    };
+    let mut setup = match (fleet, mission) {
+        (Some(fleet), Some(mission)) => wingman::demo::DemoSetup {
+            fleet,
+            mission,
+            speedup: None,
+        },
+        _ => wingman::demo::DemoSetup::scenario(scenario, &configs)?,
+    };
+    setup.speedup = speedup;
+    let o = wingman::demo::run(
+        &setup,
+        Some(out.clone()),
+        Some(table_printer()),
+        stop_signal(),
+    )
+    .await?;
+    println!("{}", o.record.verdict);
+    println!(
+        "ground truth from the simulator: largest slot error {:.2} m, smallest pair distance {:.2} m (Dsafe {} m)",
+        o.true_max_slot_error_m, o.true_min_pair_m, o.record.d_safe_m
+    );
+    eprintln!(
+        "record (flight.tlog, run.json, figures) written to {}",
+        out.display()
+    );
+    Ok(if o.record.reached {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }

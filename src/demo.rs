@@ -1,0 +1,124 @@
+//! `wingman demo`: the bundled fake autopilot fleet started in-process on loopback UDP ports,
+//! and the companion flying it over real sockets — the whole system on one machine.
+
+use std::path::{Path, PathBuf};
+
+use crate::companion::{self, RunError, RunOptions};
+use crate::mission::MissionConfig;
+use crate::record::{HorizonRecord, RunRecord};
+
+/// Which fleet and mission to fly.
+pub struct DemoSetup {
+    pub fleet: PathBuf,
+    pub mission: PathBuf,
+    /// Overrides both the fleet's speed-up and the mission's time scale.
+    pub speedup: Option<f64>,
+}
+
+impl DemoSetup {
+    /// The paper's experiment (`exp1` or `exp2`) with the shipped configs under `configs_dir`.
+    pub fn scenario(name: &str, configs_dir: &Path) -> Result<Self, String> {
+        let fleet = match name {
+            "exp1" => "fleet_paper_exp1.toml",
+            "exp2" => "fleet_paper_exp2.toml",
+            other => return Err(format!("unknown scenario `{other}`: expected exp1 or exp2")),
+        };
+        Ok(Self {
+            fleet: configs_dir.join(fleet),
+            mission: configs_dir.join("mission_paper_exp1.toml"),
+            speedup: None,
+        })
+    }
+}
+
+/// What a demo flew, with the ground truth at the end.
+pub struct DemoOutcome {
+    pub record: RunRecord,
+    /// Largest true distance from a vehicle to its slot at the end, m.
+    pub true_max_slot_error_m: f64,
+    /// Smallest true pair distance seen during the run (sampled every few ms), m.
+    pub true_min_pair_m: f64,
+}
+
+/// Spawn the fleet, point the mission's vehicles at it, fly, shut the fleet down.
+pub async fn run(
+    setup: &DemoSetup,
+    record_dir: Option<PathBuf>,
+    on_horizon: Option<Box<dyn FnMut(&HorizonRecord) + Send>>,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<DemoOutcome, Box<dyn std::error::Error>> {
+    let mut fleet_cfg = wingman_sitl::FleetConfig::from_file(&setup.fleet)?;
+    let mut mission = MissionConfig::load(&setup.mission)?;
+    if let Some(s) = setup.speedup {
+        fleet_cfg.speedup = s;
+        mission.mission.time_scale = s;
+    }
+    if (fleet_cfg.speedup - mission.mission.time_scale).abs() > 1e-9 {
+        return Err(format!(
+            "the fleet runs at speedup {} but the mission at time_scale {}: they must match",
+            fleet_cfg.speedup, mission.mission.time_scale
+        )
+        .into());
+    }
+    let fleet = wingman_sitl::spawn(fleet_cfg).await?;
+    for (sys, addr) in fleet.endpoints() {
+        match mission.vehicles.iter_mut().find(|v| v.sys_id == sys) {
+            Some(v) => v.connection = format!("udpout:{addr}"),
+            None => tracing::warn!(
+                "fleet vehicle {sys} is not in the mission; it will cruise on its own"
+            ),
+        }
+    }
+    let slots: Vec<(u8, [f64; 4])> = mission
+        .vehicles
+        .iter()
+        .map(|v| (v.sys_id, v.slot))
+        .collect();
+    let leader = mission.formation.leader;
+    // Watch the ground truth while flying (both futures run on this task, so a Cell will do).
+    let min_pair = std::cell::Cell::new(f64::INFINITY);
+    let pair_min = |truth: &[(u8, wingman_sitl::TrueState)]| {
+        let mut m = f64::INFINITY;
+        for (i, (_, a)) in truth.iter().enumerate() {
+            for (_, b) in &truth[i + 1..] {
+                m = m.min((a.x_m - b.x_m).hypot(a.y_m - b.y_m));
+            }
+        }
+        m
+    };
+    let watch = async {
+        loop {
+            min_pair.set(min_pair.get().min(pair_min(&fleet.true_states())));
+            tokio::time::sleep(std::time::Duration::from_millis(2)).await;
+        }
+    };
+    let opts = RunOptions {
+        record_dir,
+        on_horizon,
+    };
+    let record: Result<RunRecord, RunError> = tokio::select! {
+        r = companion::run(mission, opts, shutdown) => r,
+        _ = watch => unreachable!("the watch loop never ends"),
+    };
+    let truth = fleet.true_states();
+    let min_pair = min_pair.get().min(pair_min(&truth));
+    let lead = truth.iter().find(|(s, _)| *s == leader).map(|(_, t)| *t);
+    let mut worst = f64::NAN;
+    if let Some(l) = lead {
+        worst = 0.0;
+        for (s, slot) in &slots {
+            if let Some((_, t)) = truth.iter().find(|(q, _)| q == s) {
+                worst = f64::max(
+                    worst,
+                    (slot[2] - (t.x_m - l.x_m)).hypot(slot[3] - (t.y_m - l.y_m)),
+                );
+            }
+        }
+    }
+    fleet.shutdown().await;
+    Ok(DemoOutcome {
+        record: record?,
+        true_max_slot_error_m: worst,
+        true_min_pair_m: min_pair,
+    })
+}

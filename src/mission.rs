@@ -1,0 +1,241 @@
+//! The `wingman run` mission config: the controller sections shared with `plan` ([aircraft],
+//! [controller], [solver], [tolerance]), the link layer's [link], the formation (leader,
+//! successors, slots) and what to do at start, on reaching the formation and on exit.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{
+    ConfigError, ControllerConfig, Invalid, RhcSection, SolverSection, ToleranceSection,
+};
+use crate::link::{LinkConfig, ModeSpec, Profile, VehicleLink};
+use crate::model::AircraftParams;
+use crate::vehicle::SysId;
+
+/// One vehicle of the mission.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MissionVehicle {
+    /// MAVLink system id.
+    pub sys_id: SysId,
+    /// Component id of its autopilot.
+    #[serde(default = "one")]
+    pub component_id: u8,
+    /// `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpout:HOST:PORT`, `tcpin:HOST:PORT` or
+    /// `serial:PATH:BAUD`; vehicles with the same string share one link.
+    pub connection: String,
+    /// Autopilot profile: `generic`, `px4` or `ardupilot-plane`.
+    #[serde(default)]
+    pub profile: Profile,
+    /// Target slot `[v, psi, x, y]` relative to the leader, earth frame (m/s, rad, m North, m East).
+    pub slot: [f64; 4],
+}
+
+fn one() -> u8 {
+    1
+}
+
+/// `[formation]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FormationSection {
+    /// System id of the leader.
+    pub leader: SysId,
+    /// Who takes over, in order, if the leader is lost.
+    #[serde(default)]
+    pub successors: Vec<SysId>,
+}
+
+/// What to do when the formation is reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum OnReached {
+    /// Keep flying the same loop, holding the formation, until stopped.
+    #[default]
+    Hold,
+    /// Stop streaming (and set `handback_mode` if given), then exit.
+    HandBack,
+}
+
+/// `[mission]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MissionSection {
+    /// Mission time runs this many times faster than the wall clock (for simulators run
+    /// faster than real time; 1 for real vehicles).
+    pub time_scale: f64,
+    /// The solve must end this fraction of a horizon after it starts; the best solution so far
+    /// is used when it does not.
+    pub solve_deadline_fraction: f64,
+    /// Put each vehicle in its guided/offboard mode after the setpoint stream has started.
+    pub set_guided: bool,
+    /// Stream wings-level trim this long before asking for guided mode, mission s.
+    pub pre_stream_s: f64,
+    /// Wait at most this long for every vehicle's first telemetry, mission s; then fly those
+    /// that reported.
+    pub startup_timeout_s: f64,
+    /// What to do once the formation is reached.
+    pub on_reached: OnReached,
+    /// Mode to set when handing the vehicles back (reached, Ctrl-C, or horizons exhausted).
+    pub handback_mode: Option<ModeSpec>,
+}
+
+impl Default for MissionSection {
+    fn default() -> Self {
+        Self {
+            time_scale: 1.0,
+            solve_deadline_fraction: 0.5,
+            set_guided: false,
+            pre_stream_s: 0.5,
+            startup_timeout_s: 10.0,
+            on_reached: OnReached::Hold,
+            handback_mode: None,
+        }
+    }
+}
+
+/// The whole mission config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MissionConfig {
+    #[serde(default)]
+    pub aircraft: AircraftParams,
+    #[serde(default)]
+    pub controller: RhcSection,
+    #[serde(default)]
+    pub solver: SolverSection,
+    #[serde(default)]
+    pub tolerance: ToleranceSection,
+    #[serde(default)]
+    pub mission: MissionSection,
+    #[serde(default)]
+    pub link: LinkConfig,
+    pub formation: FormationSection,
+    #[serde(rename = "vehicle")]
+    pub vehicles: Vec<MissionVehicle>,
+}
+
+impl MissionConfig {
+    pub fn controller_config(&self) -> ControllerConfig {
+        ControllerConfig {
+            aircraft: self.aircraft,
+            controller: self.controller.clone(),
+            solver: self.solver.clone(),
+            tolerance: self.tolerance.clone(),
+        }
+    }
+
+    /// The link layer's view of each vehicle (limits from `[aircraft]`).
+    pub fn vehicle_links(&self) -> Vec<VehicleLink> {
+        self.vehicles
+            .iter()
+            .map(|v| VehicleLink {
+                sys_id: v.sys_id,
+                component_id: v.component_id,
+                connection: v.connection.clone(),
+                profile: v.profile,
+                thrust_max_n: self.aircraft.thrust_max_n,
+                roll_max_rad: self.aircraft.roll_max_rad,
+            })
+            .collect()
+    }
+
+    /// Fleet index of a system id.
+    pub fn index_of(&self, sys_id: SysId) -> Option<usize> {
+        self.vehicles.iter().position(|v| v.sys_id == sys_id)
+    }
+
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.controller_config().validate()?;
+        if self.vehicles.is_empty() {
+            return Err(Invalid::new(
+                "vehicle",
+                0,
+                "at least one [[vehicle]] is needed",
+            ));
+        }
+        for (i, v) in self.vehicles.iter().enumerate() {
+            if self.vehicles[..i].iter().any(|w| w.sys_id == v.sys_id) {
+                return Err(Invalid::new(
+                    &format!("vehicle[{i}].sys_id"),
+                    v.sys_id,
+                    "appears twice",
+                ));
+            }
+            if v.slot.iter().any(|x| !x.is_finite()) {
+                return Err(Invalid::new(
+                    &format!("vehicle[{i}].slot"),
+                    v.slot,
+                    "must be finite",
+                ));
+            }
+        }
+        let f = &self.formation;
+        if self.index_of(f.leader).is_none() {
+            return Err(Invalid::new(
+                "formation.leader",
+                f.leader,
+                "is not the sys_id of any [[vehicle]]",
+            ));
+        }
+        for s in &f.successors {
+            if self.index_of(*s).is_none() {
+                return Err(Invalid::new(
+                    "formation.successors",
+                    s,
+                    "is not the sys_id of any [[vehicle]]",
+                ));
+            }
+        }
+        let m = &self.mission;
+        if !(m.time_scale.is_finite() && m.time_scale > 0.0 && m.time_scale <= 10_000.0) {
+            return Err(Invalid::new(
+                "mission.time_scale",
+                m.time_scale,
+                "must be in (0, 10000]",
+            ));
+        }
+        if !(m.solve_deadline_fraction > 0.0 && m.solve_deadline_fraction < 1.0) {
+            return Err(Invalid::new(
+                "mission.solve_deadline_fraction",
+                m.solve_deadline_fraction,
+                "must be in (0, 1)",
+            ));
+        }
+        if !(m.pre_stream_s.is_finite() && m.pre_stream_s >= 0.0) {
+            return Err(Invalid::new(
+                "mission.pre_stream_s",
+                m.pre_stream_s,
+                "must be >= 0",
+            ));
+        }
+        if !(m.startup_timeout_s.is_finite() && m.startup_timeout_s > 0.0) {
+            return Err(Invalid::new(
+                "mission.startup_timeout_s",
+                m.startup_timeout_s,
+                "must be > 0",
+            ));
+        }
+        self.link
+            .validate(&self.vehicle_links())
+            .map_err(|e| Invalid::new("link", "", &e.to_string()))?;
+        Ok(())
+    }
+
+    pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_string(),
+            message: e.to_string(),
+        })?;
+        cfg.validate().map_err(|e| e.at(path))?;
+        Ok(cfg)
+    }
+
+    pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: p.clone(),
+            source,
+        })?;
+        Self::from_toml(&text, &p)
+    }
+}
