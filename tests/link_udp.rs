@@ -576,3 +576,59 @@ async fn heartbeats_go_out_on_every_link_at_one_mission_hz() {
     }
     links.close().await.expect("close");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn signed_links_sign_everything_and_reject_unsigned_telemetry() {
+    use wingman::link::framing::{Encoder, Signing};
+    use wingman::link::SigningSettings;
+    let key = [0x42u8; 32];
+    let cfg = LinkConfig {
+        signing: Some(SigningSettings {
+            secret_key_hex: "42".repeat(32),
+            link_id: 3,
+            allow_unsigned_in: false,
+        }),
+        ..config()
+    };
+    let clock = MissionClock::new(SCALE).expect("clock");
+    let conn = "udpin:127.0.0.1:0";
+    let (links, mut rx) = Links::open(&cfg, &[vehicle(1, conn)], clock, None)
+        .await
+        .expect("open");
+    let v = FakeVehicle::new(1, links.local_addr(conn).expect("addr"), false).await;
+    let mut signer = Encoder::new(1, 1).with_signing(Some(Arc::new(Signing::new(key, 0, false))));
+    // Unsigned telemetry is rejected; signed telemetry is accepted.
+    v.send(gpi(1000, 0.0, 0.0, 1000, 0, 0)).await;
+    v.raw(&signer.encode(&gpi(1100, 1.0, 0.0, 1000, 0, 0)))
+        .await;
+    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_FIXED_WING,
+        ..Default::default()
+    });
+    v.raw(&signer.encode(&hb)).await;
+    links
+        .set_setpoint(1, Setpoint::new(100.0, 0.0))
+        .expect("sp");
+    let events = drain(&mut rx, 0.3).await;
+    let tels: Vec<_> = events
+        .iter()
+        .filter_map(|e| match e {
+            LinkEvent::Telemetry(t) => Some(t.time_s),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(tels.len(), 1, "{events:?}");
+    assert!(events.iter().any(|e| matches!(e,
+        LinkEvent::Rejected { sys_id: Some(1), reason } if reason.contains("unsigned frame"))));
+    // Everything the companion sent verifies with the key.
+    let frames = v.frames();
+    assert!(!frames.is_empty());
+    let check = Signing::new(key, 0, false);
+    for f in &frames {
+        assert_eq!(check.verify(f), Ok(()), "{:?}", f.msg);
+    }
+    assert!(frames
+        .iter()
+        .any(|f| matches!(f.msg, MavMessage::SET_ATTITUDE_TARGET(_))));
+    links.close().await.expect("close");
+}

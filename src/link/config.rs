@@ -63,6 +63,43 @@ impl Default for TelemetryRates {
     }
 }
 
+/// MAVLink 2 message signing (optional): every frame sent is signed; received frames must be
+/// signed with the same key unless `allow_unsigned_in`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SigningSettings {
+    /// The 32-byte secret key as 64 hex digits.
+    pub secret_key_hex: String,
+    /// The signature's link id (default 0).
+    #[serde(default)]
+    pub link_id: u8,
+    /// Accept unsigned frames too (e.g. while migrating a fleet).
+    #[serde(default)]
+    pub allow_unsigned_in: bool,
+}
+
+impl SigningSettings {
+    /// The key as bytes, or an error naming the field.
+    pub fn secret_key(&self) -> Result<[u8; 32], LinkError> {
+        let h = self.secret_key_hex.trim();
+        let bad = || {
+            LinkError::config(
+                "signing.secret_key_hex",
+                format!("<{} characters, not shown>", h.len()),
+                "must be exactly 64 hex digits",
+            )
+        };
+        if h.len() != 64 || !h.is_ascii() {
+            return Err(bad());
+        }
+        let mut key = [0u8; 32];
+        for (i, k) in key.iter_mut().enumerate() {
+            *k = u8::from_str_radix(&h[2 * i..2 * i + 2], 16).map_err(|_| bad())?;
+        }
+        Ok(key)
+    }
+}
+
 /// The link layer's config (one per companion).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -90,6 +127,8 @@ pub struct LinkConfig {
     pub command_ack_timeout_s: f64,
     /// Send a command this many times before giving up.
     pub command_attempts: u32,
+    /// MAVLink 2 signing; absent = unsigned (signed frames in are accepted unverified).
+    pub signing: Option<SigningSettings>,
 }
 
 impl Default for LinkConfig {
@@ -106,6 +145,7 @@ impl Default for LinkConfig {
             telemetry_timeout_s: 1.0,
             command_ack_timeout_s: 0.5,
             command_attempts: 3,
+            signing: None,
         }
     }
 }
@@ -190,6 +230,9 @@ impl LinkConfig {
             if !o.alt_m.is_finite() {
                 return Err(LinkError::config("origin.alt_m", o.alt_m, "must be finite"));
             }
+        }
+        if let Some(sg) = &self.signing {
+            sg.secret_key()?;
         }
         if vehicles.is_empty() {
             return Err(LinkError::config(
@@ -303,6 +346,23 @@ mod tests {
             .expect_err("lat")
             .to_string()
             .contains("origin.lat_deg"));
+        let mut c4 = c.clone();
+        c4.signing = Some(SigningSettings {
+            secret_key_hex: "abc".into(),
+            link_id: 0,
+            allow_unsigned_in: false,
+        });
+        let e = c4.validate(&[vehicle(1)]).expect_err("key").to_string();
+        assert!(
+            e.contains("signing.secret_key_hex") && !e.contains("abc"),
+            "{e}"
+        );
+        let good = SigningSettings {
+            secret_key_hex: "0f".repeat(32),
+            link_id: 0,
+            allow_unsigned_in: false,
+        };
+        assert_eq!(good.secret_key().ok(), Some([0x0f; 32]));
         let mut c3 = c;
         c3.setpoint_rate_hz = f64::NAN;
         assert!(c3

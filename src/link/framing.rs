@@ -1,11 +1,16 @@
 //! MAVLink framing, in one place: the [`Decoder`] finds frames in a byte stream or a datagram
 //! (MAVLink 1 and 2 in), skipping garbage, bad CRCs, truncated frames and unknown message ids
 //! without losing the frames that follow; the [`Encoder`] writes MAVLink 2 with the companion's
-//! identity and a per-link sequence number. Signing would be added here only (the
-//! `mav2-message-signing` feature is on): signed frames are accepted but not verified yet.
+//! identity and a per-link sequence number; [`Signing`] signs outgoing and verifies incoming
+//! MAVLink 2 frames (`mav2-message-signing`) when a key is configured. Without a key, signed
+//! frames are accepted unverified.
+
+use std::sync::Arc;
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
+use mavlink::{
+    MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, SigningConfig, SigningData,
+};
 
 const STX_V1: u8 = 0xFE;
 const STX_V2: u8 = 0xFD;
@@ -44,6 +49,12 @@ pub enum DiscardKind {
         sys_id: u8,
         error: String,
     },
+    /// A frame that fails MAVLink 2 signing (unsigned, bad signature or replayed timestamp).
+    Unauthenticated {
+        msg_id: u32,
+        sys_id: u8,
+        reason: &'static str,
+    },
 }
 
 /// A run of discarded bytes.
@@ -80,6 +91,14 @@ impl std::fmt::Display for Discard {
             } => write!(
                 f,
                 "discarded {n} bytes: msg id {msg_id} from sys id {sys_id} does not decode: {error}"
+            ),
+            DiscardKind::Unauthenticated {
+                msg_id,
+                sys_id,
+                reason,
+            } => write!(
+                f,
+                "discarded {n} bytes: msg id {msg_id} from sys id {sys_id} rejected by signing: {reason}"
             ),
         }
     }
@@ -270,12 +289,84 @@ impl Decoder {
     }
 }
 
+/// MAVLink 2 signing state of one link: secret key, link id, and the replay-protection
+/// timestamps of every stream heard.
+pub struct Signing {
+    data: SigningData,
+    allow_unsigned_in: bool,
+}
+
+impl std::fmt::Debug for Signing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Signing")
+            .field("allow_unsigned_in", &self.allow_unsigned_in)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Signing {
+    /// Sign everything sent; accept only correctly signed frames unless `allow_unsigned_in`.
+    pub fn new(secret_key: [u8; 32], link_id: u8, allow_unsigned_in: bool) -> Self {
+        Self {
+            data: SigningData::from_config(SigningConfig::new(
+                secret_key,
+                link_id,
+                true,
+                allow_unsigned_in,
+            )),
+            allow_unsigned_in,
+        }
+    }
+
+    /// Check a received frame.
+    pub fn verify(&self, f: &Frame) -> Result<(), &'static str> {
+        if f.version == MavlinkVersion::V1 {
+            return if self.allow_unsigned_in {
+                Ok(())
+            } else {
+                Err("unsigned MAVLink 1 frame")
+            };
+        }
+        let mut raw = MAVLinkV2MessageRaw::new();
+        let Some(dst) = raw.as_mut_slice().get_mut(..f.raw.len()) else {
+            return Err("frame too long");
+        };
+        dst.copy_from_slice(&f.raw);
+        let signed = raw.incompatibility_flags() & IFLAG_SIGNED != 0;
+        match (self.data.verify_signature(&raw), signed) {
+            (true, _) => Ok(()),
+            (false, true) => Err("bad signature or replayed timestamp"),
+            (false, false) => Err("unsigned frame"),
+        }
+    }
+
+    /// The frame as a discard, for reporting.
+    pub fn reject(f: &Frame, reason: &'static str) -> Discard {
+        Discard {
+            kind: DiscardKind::Unauthenticated {
+                msg_id: f.msg_id,
+                sys_id: f.sys_id,
+                reason,
+            },
+            bytes: f.raw.len(),
+        }
+    }
+
+    fn sign(&self, header: MavHeader, msg: &MavMessage) -> Vec<u8> {
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.serialize_message_for_signing(header, msg);
+        self.data.sign_message(&mut raw);
+        raw.raw_bytes().to_vec()
+    }
+}
+
 /// MAVLink 2 encoder for one link: the companion's identity and the link's sequence number.
 #[derive(Debug, Clone)]
 pub struct Encoder {
     sys_id: u8,
     comp_id: u8,
     seq: u8,
+    signing: Option<Arc<Signing>>,
 }
 
 impl Encoder {
@@ -284,10 +375,17 @@ impl Encoder {
             sys_id,
             comp_id,
             seq: 0,
+            signing: None,
         }
     }
 
-    /// One MAVLink 2 frame (unsigned; signing goes here).
+    /// Sign every frame with the link's signing state.
+    pub fn with_signing(mut self, signing: Option<Arc<Signing>>) -> Self {
+        self.signing = signing;
+        self
+    }
+
+    /// One MAVLink 2 frame, signed if the link has a key.
     pub fn encode(&mut self, msg: &MavMessage) -> Vec<u8> {
         let header = MavHeader {
             system_id: u32::from(self.sys_id),
@@ -295,7 +393,10 @@ impl Encoder {
             sequence: self.seq,
         };
         self.seq = self.seq.wrapping_add(1);
-        encode_v2(header, msg)
+        match &self.signing {
+            Some(s) => s.sign(header, msg),
+            None => encode_v2(header, msg),
+        }
     }
 }
 
@@ -427,6 +528,36 @@ mod tests {
                 bytes: 16
             })
         )));
+    }
+
+    #[test]
+    fn signing_round_trip_and_rejections() {
+        let key = [7u8; 32];
+        let tx = Arc::new(Signing::new(key, 1, false));
+        let mut e = Encoder::new(9, 1).with_signing(Some(tx));
+        let bytes = e.encode(&att(0.4));
+        let out = Decoder::datagram(&bytes);
+        let f = frames(&out)[0].clone();
+        assert_eq!(f.raw.len(), bytes.len());
+        assert!(matches!(&f.msg, MavMessage::ATTITUDE(a) if a.roll == 0.4));
+        let rx = Signing::new(key, 0, false);
+        assert_eq!(rx.verify(&f), Ok(()));
+        assert_eq!(
+            rx.verify(&f),
+            Err("bad signature or replayed timestamp"),
+            "replay"
+        );
+        let other = Signing::new([8u8; 32], 0, false);
+        assert!(other.verify(&f).is_err());
+        let unsigned = Decoder::datagram(&encode_v2(hdr(1), &att(0.1)));
+        let u = frames(&unsigned)[0].clone();
+        assert_eq!(rx.verify(&u), Err("unsigned frame"));
+        assert_eq!(Signing::new(key, 0, true).verify(&u), Ok(()));
+        let v1 = Decoder::datagram(&encode_v1(hdr(1), &att(0.1)));
+        assert!(rx.verify(frames(&v1)[0]).is_err());
+        assert!(Signing::reject(&u, "unsigned frame")
+            .to_string()
+            .contains("signing"));
     }
 
     #[test]

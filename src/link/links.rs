@@ -24,7 +24,7 @@ use super::config::{LinkConfig, VehicleLink};
 use super::conn::Connection;
 use super::error::LinkError;
 use super::events::{LinkEvent, VehicleHealth};
-use super::framing::{Decoded, DiscardKind, Encoder, Frame};
+use super::framing::{Decoded, DiscardKind, Encoder, Frame, Signing};
 use super::mode::{do_set_mode_params, ModeRequest};
 use super::setpoint;
 use super::telemetry::{check_position, Reject, Track, TrackLimits};
@@ -458,7 +458,8 @@ impl Inbound for Core {
             Decoded::Frame(f) => self.0.on_frame(link, name, &f),
             Decoded::Discard(d) => {
                 let sys_id = match &d.kind {
-                    DiscardKind::Malformed { sys_id, .. } => Some(*sys_id),
+                    DiscardKind::Malformed { sys_id, .. }
+                    | DiscardKind::Unauthenticated { sys_id, .. } => Some(*sys_id),
                     _ => None,
                 };
                 if let DiscardKind::UnknownId { .. } = d.kind {
@@ -562,13 +563,21 @@ impl Links {
             timers: Vec::new(),
             tlog: tlog.clone(),
         };
+        let key = match &cfg.signing {
+            Some(sg) => Some((sg.secret_key()?, sg.link_id, sg.allow_unsigned_in)),
+            None => None,
+        };
         for (i, (conn, rx)) in conns.into_iter().zip(rxs).enumerate() {
+            // One signing state per link: replay protection is per stream.
+            let signing = key.map(|(k, id, allow)| Arc::new(Signing::new(k, id, allow)));
             let ctx = LinkCtx {
                 index: i,
                 name: link_names[i].clone(),
-                encoder: Encoder::new(cfg.companion_sys_id, COMPANION_COMPONENT_ID),
+                encoder: Encoder::new(cfg.companion_sys_id, COMPANION_COMPONENT_ID)
+                    .with_signing(signing.clone()),
                 inbound: Arc::new(Core(Arc::clone(&inner))),
                 tlog: tlog.clone(),
+                signing,
             };
             // On error `links` is dropped, which aborts the links opened so far.
             let (task, local) = transport::spawn(conn, ctx, rx).await?;

@@ -24,7 +24,7 @@ pub mod tlog;
 pub mod transport;
 
 pub use clock::MissionClock;
-pub use config::{LinkConfig, Origin, Profile, TelemetryRates, VehicleLink};
+pub use config::{LinkConfig, Origin, Profile, SigningSettings, TelemetryRates, VehicleLink};
 pub use conn::Connection;
 pub use error::LinkError;
 pub use events::{LinkEvent, VehicleHealth};

@@ -17,7 +17,7 @@ use tokio::task::JoinHandle;
 
 use super::conn::Connection;
 use super::error::LinkError;
-use super::framing::{Decoded, Decoder, Encoder};
+use super::framing::{Decoded, Decoder, Encoder, Signing};
 use super::serial::SerialPort;
 use super::tlog::Tlog;
 
@@ -40,13 +40,28 @@ pub struct LinkCtx {
     pub encoder: Encoder,
     pub inbound: Arc<dyn Inbound>,
     pub tlog: Option<Arc<Tlog>>,
+    /// The link's signing state, if a key is configured (also given to the encoder).
+    pub signing: Option<Arc<Signing>>,
 }
 
 impl LinkCtx {
-    fn deliver(&self, d: Decoded) {
-        if let (Decoded::Frame(f), Some(t)) = (&d, &self.tlog) {
-            t.record(&f.raw);
+    /// Record a received frame in the tlog and check its signature.
+    fn check(&self, d: Decoded) -> Decoded {
+        match d {
+            Decoded::Frame(f) => {
+                if let Some(t) = &self.tlog {
+                    t.record(&f.raw);
+                }
+                match self.signing.as_ref().map(|s| s.verify(&f)) {
+                    Some(Err(why)) => Decoded::Discard(Signing::reject(&f, why)),
+                    _ => Decoded::Frame(f),
+                }
+            }
+            other => other,
         }
+    }
+
+    fn deliver(&self, d: Decoded) {
         self.inbound.on_decoded(self.index, &self.name, d);
     }
 
@@ -118,6 +133,8 @@ async fn run_udp(
             r = sock.recv_from(&mut buf) => match r {
                 Ok((n, from)) => {
                     for d in Decoder::datagram(&buf[..n]) {
+                        // Only checked (authenticated) frames teach where a system id lives.
+                        let d = ctx.check(d);
                         if let (Decoded::Frame(f), None) = (&d, fixed) {
                             if peers.insert(f.sys_id, from) != Some(from) {
                                 tracing::debug!(link = %ctx.name, sys_id = f.sys_id, peer = %from, "peer learned");
@@ -182,7 +199,7 @@ async fn run_stream<S: AsyncRead + AsyncWrite>(
                 Ok(0) => return StreamEnd::Dropped("end of stream".into()),
                 Ok(n) => {
                     for d in dec.push(&buf[..n], false) {
-                        ctx.deliver(d);
+                        ctx.deliver(ctx.check(d));
                     }
                 }
                 Err(e) => return StreamEnd::Dropped(e.to_string()),
@@ -310,6 +327,7 @@ async fn run_tcpin(l: TcpListener, mut rx: UnboundedReceiver<Outgoing>, mut ctx:
             },
             ev = ev_rx.recv() => match ev {
                 Some(ClientEvent::Decoded(id, d)) => {
+                    let d = ctx.check(d);
                     if let Decoded::Frame(f) = &d {
                         peers.insert(f.sys_id, id);
                     }
