@@ -16,6 +16,9 @@ const STX_V2: u8 = 0xFD;
 const V1_HEADER: usize = 6;
 const V2_HEADER: usize = 10;
 const SIGNATURE_LEN: usize = 13;
+const COMMAND_LONG_ID: u32 = 76;
+const COMMAND_ACK_ID: u32 = 77;
+const COMMAND_ACK_EXTRA_CRC: u8 = 143;
 const IFLAG_SIGNED: u8 = 0x01;
 /// More than this many buffered bytes without a frame means the peer sends junk: keep the tail.
 const MAX_BUFFER: usize = 4096;
@@ -26,6 +29,13 @@ pub enum Parsed {
     Message(MavHeader, Box<MavMessage>),
     /// A CRC-valid frame whose message id this dialect does not know.
     Unknown(u32),
+    /// A CRC-valid COMMAND_LONG whose command id is not in the dialect's MAV_CMD enum (it still
+    /// deserves a COMMAND_ACK MAV_RESULT_UNSUPPORTED).
+    UnknownCommand {
+        target_system: u8,
+        target_component: u8,
+        command: u16,
+    },
     /// A candidate frame that failed its checks (bad CRC, truncated, undecodable).
     Bad,
 }
@@ -145,6 +155,21 @@ fn decode_at(b: &[u8]) -> Decode {
         Err(mavlink::error::ParserError::UnknownMessage { id }) => {
             Decode::Frame(total, Parsed::Unknown(id))
         }
+        Err(mavlink::error::ParserError::InvalidEnum { .. }) if msg_id == COMMAND_LONG_ID => {
+            // Zero-extend the (possibly trimmed) payload: command u16 at 28, targets at 30, 31.
+            let mut p = [0u8; 33];
+            let payload = &b[header..crc_end];
+            let n = payload.len().min(p.len());
+            p[..n].copy_from_slice(&payload[..n]);
+            Decode::Frame(
+                total,
+                Parsed::UnknownCommand {
+                    target_system: p[30],
+                    target_component: p[31],
+                    command: u16::from_le_bytes([p[28], p[29]]),
+                },
+            )
+        }
         Err(_) => Decode::Reject,
     }
 }
@@ -162,6 +187,18 @@ pub fn encode(sys_id: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
         out.clear();
     }
     out
+}
+
+/// A COMMAND_ACK frame for a raw command id that the MAV_CMD enum cannot represent.
+pub fn encode_raw_ack(sys_id: u8, seq: u8, command: u16, result: u8) -> Vec<u8> {
+    let [c0, c1] = command.to_le_bytes();
+    let id = COMMAND_ACK_ID.to_le_bytes();
+    let mut f = vec![
+        STX_V2, 3, 0, 0, seq, sys_id, 1, id[0], id[1], id[2], c0, c1, result,
+    ];
+    let crc = mavlink::calculate_crc(&f[1..], COMMAND_ACK_EXTRA_CRC);
+    f.extend_from_slice(&crc.to_le_bytes());
+    f
 }
 
 #[cfg(test)]

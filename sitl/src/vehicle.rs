@@ -6,7 +6,7 @@
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
-use mavlink::dialects::common::MavMessage;
+use mavlink::dialects::common::{MavMessage, MavResult};
 use mavlink::MavHeader;
 use rand::Rng;
 use tokio::sync::watch;
@@ -162,19 +162,43 @@ impl VehicleTask {
         for m in msgs {
             let bytes = frame::encode(self.sim.sys_id, self.seq, m);
             self.seq = self.seq.wrapping_add(1);
-            for &peer in &peers {
-                if self.faults.drop_out_fraction > 0.0
-                    && self.sim.rng.random::<f64>() < self.faults.drop_out_fraction
-                {
-                    self.sim.stats.dropped_out += 1;
-                } else if self.faults.latency_s > 0.0 {
-                    self.outbox
-                        .push_back((now + self.faults.latency_s, peer, bytes.clone()));
-                } else if self.link.send(peer, &bytes) {
-                    self.sim.stats.frames_out += 1;
-                }
+            self.send_to_peers(&peers, now, &bytes);
+        }
+    }
+
+    /// Sends one encoded frame to every peer (with drop / latency faults), unless lost.
+    fn send_frame(&mut self, bytes: &[u8]) {
+        let now = self.sim.time_s();
+        if self.lost(now) {
+            return;
+        }
+        let peers = self.link.peers();
+        self.send_to_peers(&peers, now, bytes);
+    }
+
+    fn send_to_peers(&mut self, peers: &[Peer], now: f64, bytes: &[u8]) {
+        for &peer in peers {
+            if self.faults.drop_out_fraction > 0.0
+                && self.sim.rng.random::<f64>() < self.faults.drop_out_fraction
+            {
+                self.sim.stats.dropped_out += 1;
+            } else if self.faults.latency_s > 0.0 {
+                self.outbox
+                    .push_back((now + self.faults.latency_s, peer, bytes.to_vec()));
+            } else if self.link.send(peer, bytes) {
+                self.sim.stats.frames_out += 1;
             }
         }
+    }
+
+    /// Draws whether an incoming message is dropped (and counts it).
+    fn drop_in(&mut self) -> bool {
+        let dropped = self.faults.drop_in_fraction > 0.0
+            && self.sim.rng.random::<f64>() < self.faults.drop_in_fraction;
+        if dropped {
+            self.sim.stats.dropped_in += 1;
+        }
+        dropped
     }
 
     fn on_receive(&mut self, r: Received, now: f64) {
@@ -191,6 +215,24 @@ impl VehicleTask {
                     tracing::debug!(sys_id = self.sim.sys_id, id, "unknown message id skipped");
                     self.sim.stats.frames_unknown += 1;
                 }
+                Parsed::UnknownCommand {
+                    target_system,
+                    target_component,
+                    command,
+                } => {
+                    self.sim.stats.messages_in += 1;
+                    let for_me = self.sim.addressed(target_system)
+                        && (target_component == 0 || target_component == 1);
+                    if lost || !for_me || self.drop_in() {
+                        continue;
+                    }
+                    self.sim.stats.commands += 1;
+                    let unsupported = MavResult::MAV_RESULT_UNSUPPORTED as u8;
+                    let bytes =
+                        frame::encode_raw_ack(self.sim.sys_id, self.seq, command, unsupported);
+                    self.seq = self.seq.wrapping_add(1);
+                    self.send_frame(&bytes);
+                }
                 Parsed::Message(h, m) => {
                     self.sim.stats.messages_in += 1;
                     if self.sim.is_setpoint_for_me(&m) {
@@ -199,10 +241,8 @@ impl VehicleTask {
                     if lost {
                         continue;
                     }
-                    if self.faults.drop_in_fraction > 0.0
-                        && self.sim.rng.random::<f64>() < self.faults.drop_in_fraction
-                    {
-                        self.sim.stats.dropped_in += 1;
+                    if self.drop_in() {
+                        // Dropped, counted.
                     } else if self.faults.latency_s > 0.0 {
                         self.inbox.push_back((now + self.faults.latency_s, h, *m));
                     } else {

@@ -249,6 +249,31 @@ async fn unsupported_command_gets_unsupported_ack() {
         )
         .await;
     assert_eq!(r, MavResult::MAV_RESULT_DENIED, "unknown custom mode");
+    // A command id outside the MAV_CMD enum still gets UNSUPPORTED (raw frames both ways).
+    let mut f = vec![0xFD, 33, 0, 0, 0, 255, 190, 76, 0, 0];
+    f.extend_from_slice(&[0u8; 28]);
+    f.extend_from_slice(&45678u16.to_le_bytes());
+    f.extend_from_slice(&[1, 1, 0]);
+    let crc = mavlink::calculate_crc(&f[1..], 152);
+    f.extend_from_slice(&crc.to_le_bytes());
+    c.send_raw(&f).await;
+    let mut buf = vec![0u8; 2048];
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(2);
+    let want = [45678u16.to_le_bytes()[0], 45678u16.to_le_bytes()[1], 3];
+    loop {
+        let r = tokio::time::timeout_at(deadline, c.sock.recv_from(&mut buf)).await;
+        let Ok(Ok((n, _))) = r else {
+            panic!("no ack for an unknown command id")
+        };
+        let d = &buf[..n];
+        if n >= 15 && d[0] == 0xFD && d[7] == 77 && d[10..13] == want {
+            assert_eq!(
+                mavlink::calculate_crc(&d[1..13], 143),
+                u16::from_le_bytes([d[13], d[14]])
+            );
+            break;
+        }
+    }
     fleet.shutdown().await;
 }
 
