@@ -290,3 +290,111 @@ impl VehicleSim {
 fn addressed_comp(target_component: u8) -> bool {
     target_component == 0 || target_component == 1
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::telemetry::Stream;
+    use mavlink::dialects::common::{MavCmd, MavResult, COMMAND_LONG_DATA};
+
+    fn fleet(extra: &str) -> FleetConfig {
+        let s = format!(
+            "{extra}\n[origin]\nlat_deg = 47.0\nlon_deg = 8.0\nalt_m = 400.0\n\
+             [[vehicle]]\nsys_id = 4\nstate = [20.0, 0.0, 0.0, 0.0]\n"
+        );
+        FleetConfig::from_toml_str(&s).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn header() -> MavHeader {
+        MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        }
+    }
+
+    fn cmd(sim: &mut VehicleSim, command: MavCmd, p1: f32, p2: f32) -> MavResult {
+        let m = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p1,
+            param2: p2,
+            command,
+            target_system: 4,
+            target_component: 1,
+            ..COMMAND_LONG_DATA::default()
+        });
+        let mut out = Vec::new();
+        sim.handle(&header(), &m, &mut out);
+        match out.last() {
+            Some(MavMessage::COMMAND_ACK(a)) if a.command == command => a.result,
+            other => panic!("no ack: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn require_arming_gates_guided() {
+        let cfg = fleet("require_arming = true");
+        let mut sim = VehicleSim::new(&cfg, &cfg.vehicles[0]);
+        assert!(!sim.armed);
+        let guided = (MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 2.0);
+        assert_eq!(
+            cmd(&mut sim, guided.0, guided.1, guided.2),
+            MavResult::MAV_RESULT_DENIED
+        );
+        assert_eq!(
+            cmd(&mut sim, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(
+            cmd(&mut sim, guided.0, guided.1, guided.2),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(sim.mode, Mode::Guided);
+        assert_eq!(
+            cmd(&mut sim, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(sim.mode, Mode::Cruise);
+        // Base mode without CUSTOM_MODE_ENABLED is refused.
+        assert_eq!(
+            cmd(&mut sim, guided.0, 0.0, 2.0),
+            MavResult::MAV_RESULT_DENIED
+        );
+    }
+
+    #[test]
+    fn timeout_reverts_exactly_after_setpoint_timeout() {
+        let cfg = fleet("setpoint_timeout_s = 0.5");
+        let mut sim = VehicleSim::new(&cfg, &cfg.vehicles[0]);
+        assert_eq!(
+            cmd(&mut sim, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 2.0),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        sim.advance_to(0.495);
+        assert_eq!(sim.mode, Mode::Guided);
+        sim.advance_to(0.51);
+        assert_eq!(sim.mode, Mode::Cruise);
+        assert_eq!(sim.stats.setpoint_timeouts, 1);
+    }
+
+    #[test]
+    fn wind_moves_the_ground_track_and_noise_only_the_telemetry() {
+        let cfg = fleet("[plant]\nwind_east_mps = 5.0\nposition_noise_std_m = 2.0\nheading_noise_std_rad = 0.05");
+        let mut sim = VehicleSim::new(&cfg, &cfg.vehicles[0]);
+        sim.advance_to(10.0);
+        let t = sim.true_state();
+        assert!(
+            (t.x_m - 200.0).abs() < 1e-6 && (t.y_m - 50.0).abs() < 1e-6,
+            "{t:?}"
+        );
+        assert_eq!(t.psi_rad, 0.0);
+        let mut dev = 0.0;
+        for _ in 0..200 {
+            if let MavMessage::LOCAL_POSITION_NED(p) = sim.message_now(Stream::LocalPositionNed) {
+                dev += (f64::from(p.y) - 50.0).powi(2);
+            }
+        }
+        let std = (dev / 200.0).sqrt();
+        assert!((1.5..2.5).contains(&std), "position noise std {std}");
+        assert_eq!(sim.true_state(), t, "noise must not touch the ground truth");
+    }
+}
