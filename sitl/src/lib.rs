@@ -41,6 +41,7 @@ pub mod plant;
 pub mod setpoint;
 pub mod sim;
 pub mod telemetry;
+mod validate;
 mod vehicle;
 
 pub use config::FleetConfig;

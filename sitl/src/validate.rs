@@ -1,0 +1,277 @@
+//! One-time validation of a parsed [`FleetConfig`]: every numeric value is range-checked, ids
+//! are unique, endpoints parse and fault windows are ordered. Each error names the field (with
+//! the vehicle index, e.g. `vehicle[2].faults.latency_s`) and the offending value.
+
+use crate::config::{Endpoint, FleetConfig};
+use crate::error::ConfigError;
+use crate::plant::Aircraft;
+
+impl FleetConfig {
+    /// Checks every value once; the error names the field and the value.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check(
+            "speedup",
+            self.speedup,
+            |x| x > 0.0 && x <= 1000.0,
+            "must be in (0, 1000]",
+        )?;
+        check(
+            "setpoint_timeout_s",
+            self.setpoint_timeout_s,
+            |x| x > 0.0 && x <= 3600.0,
+            "must be in (0, 3600]",
+        )?;
+        check(
+            "physics_dt_s",
+            self.physics_dt_s,
+            |x| x > 0.0 && x <= 0.01,
+            "must be in (0, 0.01]",
+        )?;
+        let o = &self.origin;
+        check(
+            "origin.lat_deg",
+            o.lat_deg,
+            |x| x.abs() < 89.0,
+            "must be in (-89, 89)",
+        )?;
+        check(
+            "origin.lon_deg",
+            o.lon_deg,
+            |x| x.abs() <= 180.0,
+            "must be in [-180, 180]",
+        )?;
+        check(
+            "origin.alt_m",
+            o.alt_m,
+            |x| x.abs() < 1.0e5,
+            "must be finite, |alt| < 1e5",
+        )?;
+        let r = &self.rates_hz;
+        for (name, rate) in [
+            ("rates_hz.heartbeat", r.heartbeat),
+            ("rates_hz.global_position_int", r.global_position_int),
+            ("rates_hz.local_position_ned", r.local_position_ned),
+            ("rates_hz.attitude", r.attitude),
+            ("rates_hz.vfr_hud", r.vfr_hud),
+            ("rates_hz.sys_status", r.sys_status),
+        ] {
+            check(
+                name,
+                rate,
+                |x| (0.0..=1000.0).contains(&x),
+                "must be in [0, 1000] (0 = off)",
+            )?;
+        }
+        check_aircraft("aircraft", &Aircraft::from(self.aircraft))?;
+        let p = &self.plant;
+        for (name, value) in [
+            ("plant.roll_tau_s", p.roll_tau_s),
+            ("plant.thrust_tau_s", p.thrust_tau_s),
+            ("plant.position_noise_std_m", p.position_noise_std_m),
+            ("plant.heading_noise_std_rad", p.heading_noise_std_rad),
+        ] {
+            check(
+                name,
+                value,
+                |x| (0.0..=1000.0).contains(&x),
+                "must be in [0, 1000]",
+            )?;
+        }
+        for (name, value) in [
+            ("plant.wind_north_mps", p.wind_north_mps),
+            ("plant.wind_east_mps", p.wind_east_mps),
+        ] {
+            check(
+                name,
+                value,
+                |x| x.abs() <= 1000.0,
+                "must be finite, |wind| <= 1000",
+            )?;
+        }
+        for (name, value) in [
+            ("plant.drag_error_fraction", p.drag_error_fraction),
+            ("plant.weight_error_fraction", p.weight_error_fraction),
+        ] {
+            check(
+                name,
+                value,
+                |x| x > -0.9 && x < 10.0,
+                "must be in (-0.9, 10)",
+            )?;
+        }
+        if self.vehicles.is_empty() {
+            return Err(invalid(
+                "vehicle",
+                "[]",
+                "at least one [[vehicle]] is required",
+            ));
+        }
+        let mut seen = [false; 256];
+        for (i, v) in self.vehicles.iter().enumerate() {
+            let f = |name: &str| format!("vehicle[{i}].{name}");
+            if v.sys_id == 0 {
+                return Err(invalid(&f("sys_id"), "0", "must be in 1..=255"));
+            }
+            if seen[usize::from(v.sys_id)] {
+                return Err(invalid(
+                    &f("sys_id"),
+                    &v.sys_id.to_string(),
+                    "duplicate sys_id",
+                ));
+            }
+            seen[usize::from(v.sys_id)] = true;
+            let a = self.aircraft_of(v);
+            check_aircraft(&f("aircraft"), &a)?;
+            let [speed, psi, x, y] = v.state;
+            check(
+                &f("state[0] (v)"),
+                speed,
+                |s| s >= a.speed_min_mps && s < 1000.0,
+                "must be in [speed_min_mps, 1000)",
+            )?;
+            check(
+                &f("state[1] (psi)"),
+                psi,
+                |p| p.abs() <= 100.0,
+                "must be finite, |psi| <= 100 rad",
+            )?;
+            check(
+                &f("state[2] (x)"),
+                x,
+                |p| p.abs() <= 1.0e6,
+                "must be finite, |x| <= 1e6 m",
+            )?;
+            check(
+                &f("state[3] (y)"),
+                y,
+                |p| p.abs() <= 1.0e6,
+                "must be finite, |y| <= 1e6 m",
+            )?;
+            check(
+                &f("altitude_m"),
+                v.altitude_m,
+                |h| h.abs() < 1.0e5,
+                "must be finite, |alt| < 1e5",
+            )?;
+            if Endpoint::parse(&v.endpoint).is_none() {
+                return Err(invalid(
+                    &f("endpoint"),
+                    &format!("{:?}", v.endpoint),
+                    "expected udp:IP:PORT or tcp:IP:PORT, e.g. udp:127.0.0.1:0",
+                ));
+            }
+            let fl = &v.faults;
+            check(
+                &f("faults.drop_out_fraction"),
+                fl.drop_out_fraction,
+                |x| (0.0..=1.0).contains(&x),
+                "must be in [0, 1]",
+            )?;
+            check(
+                &f("faults.drop_in_fraction"),
+                fl.drop_in_fraction,
+                |x| (0.0..=1.0).contains(&x),
+                "must be in [0, 1]",
+            )?;
+            check(
+                &f("faults.latency_s"),
+                fl.latency_s,
+                |x| (0.0..=60.0).contains(&x),
+                "must be in [0, 60]",
+            )?;
+            if let Some(t) = fl.lost_at_s {
+                check(&f("faults.lost_at_s"), t, |x| x >= 0.0, "must be >= 0")?;
+            }
+            if let Some(t) = fl.resume_at_s {
+                check(&f("faults.resume_at_s"), t, |x| x >= 0.0, "must be >= 0")?;
+                match fl.lost_at_s {
+                    None => {
+                        return Err(invalid(
+                            &f("faults.resume_at_s"),
+                            &t.to_string(),
+                            "needs faults.lost_at_s",
+                        ))
+                    }
+                    Some(l) if t <= l => {
+                        return Err(invalid(
+                            &f("faults.resume_at_s"),
+                            &t.to_string(),
+                            "must be after faults.lost_at_s",
+                        ))
+                    }
+                    _ => {}
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check_aircraft(prefix: &str, a: &Aircraft) -> Result<(), ConfigError> {
+    let f = |name: &str| format!("{prefix}.{name}");
+    check(
+        &f("g_mps2"),
+        a.g_mps2,
+        |x| x > 0.0 && x < 100.0,
+        "must be in (0, 100)",
+    )?;
+    check(
+        &f("drag_n"),
+        a.drag_n,
+        |x| (0.0..1.0e7).contains(&x),
+        "must be in [0, 1e7)",
+    )?;
+    check(
+        &f("weight_n"),
+        a.weight_n,
+        |x| x > 0.0 && x < 1.0e8,
+        "must be in (0, 1e8)",
+    )?;
+    check(
+        &f("thrust_max_n"),
+        a.thrust_max_n,
+        |x| x > 0.0 && x < 1.0e8,
+        "must be in (0, 1e8)",
+    )?;
+    if a.thrust_max_n < a.drag_n {
+        return Err(invalid(
+            &f("thrust_max_n"),
+            &a.thrust_max_n.to_string(),
+            "must be >= drag_n (trim thrust T = D)",
+        ));
+    }
+    check(
+        &f("roll_max_rad"),
+        a.roll_max_rad,
+        |x| x > 0.0 && x < 1.5,
+        "must be in (0, 1.5)",
+    )?;
+    check(
+        &f("speed_min_mps"),
+        a.speed_min_mps,
+        |x| x > 0.0 && x < 1000.0,
+        "must be in (0, 1000)",
+    )?;
+    Ok(())
+}
+
+fn check(
+    field: &str,
+    value: f64,
+    ok: impl Fn(f64) -> bool,
+    reason: &str,
+) -> Result<(), ConfigError> {
+    if value.is_finite() && ok(value) {
+        Ok(())
+    } else {
+        Err(invalid(field, &value.to_string(), reason))
+    }
+}
+
+fn invalid(field: &str, value: &str, reason: &str) -> ConfigError {
+    ConfigError::Invalid {
+        field: field.to_string(),
+        value: value.to_string(),
+        reason: reason.to_string(),
+    }
+}
