@@ -62,6 +62,8 @@ struct Inner {
     events: mpsc::Sender<LinkEvent>,
     dropped_events: AtomicU64,
     acks: Mutex<AckWaiters>,
+    /// Repeats of the same persistent condition, to thin out its warnings.
+    repeats: Mutex<HashMap<(SysId, &'static str), u64>>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -72,6 +74,15 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl Inner {
+    /// True for the 1st, 2nd, 4th, 8th... occurrence of a persistent condition (a stranger
+    /// streaming, no origin yet): those are warned, the others logged at debug.
+    fn should_warn(&self, sys_id: SysId, what: &'static str) -> bool {
+        let mut r = lock(&self.repeats);
+        let n = r.entry((sys_id, what)).or_insert(0);
+        *n += 1;
+        n.is_power_of_two()
+    }
+
     fn emit(&self, ev: LinkEvent) {
         if let Err(mpsc::error::TrySendError::Full(_)) = self.events.try_send(ev) {
             let n = self.dropped_events.fetch_add(1, Ordering::Relaxed) + 1;
@@ -95,7 +106,11 @@ impl Inner {
     }
 
     fn reject(&self, sys_id: SysId, r: &Reject) {
-        tracing::warn!(sys_id, field = r.field, value = %r.value, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
+        if r.field != "origin" || self.should_warn(sys_id, "origin") {
+            tracing::warn!(sys_id, field = r.field, value = %r.value, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
+        } else {
+            tracing::debug!(sys_id, field = r.field, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
+        }
         if let Some(st) = lock(&self.state).get_mut(&sys_id) {
             st.health.rejected += 1;
         }
@@ -554,6 +569,7 @@ impl Links {
             events: ev_tx,
             dropped_events: AtomicU64::new(0),
             acks: Mutex::new(HashMap::new()),
+            repeats: Mutex::new(HashMap::new()),
         });
         let mut links = Links {
             inner: Arc::clone(&inner),
