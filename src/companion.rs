@@ -190,6 +190,7 @@ pub async fn run(
         let tol = cfg.tolerance.tolerances();
         let mut planner = Some(Planner::new(params.clone(), n));
         let t0 = clock.now_s() + deadline_s;
+        let mut end_at = t0;
         for k in 0..cfg.tolerance.max_horizons {
             let apply_at = t0 + (k * m) as f64 * h;
             clock.sleep_until(apply_at - deadline_s).await;
@@ -302,12 +303,16 @@ pub async fn run(
                 solve_ms,
                 stop_reason: plan.stop.to_string(),
                 excluded: snap.excluded.clone(),
+                leader: snap.leader_id(),
             };
             if let Some(cb) = opts.on_horizon.as_mut() {
                 cb(&record);
             }
             horizons.push(record);
+            end_at = apply_at + m as f64 * h;
         }
+        // Let the last horizon's controls be flown to its end before handing back.
+        clock.sleep_until(end_at).await;
         Ok(())
     };
     let outcome = tokio::select! {

@@ -92,6 +92,7 @@ pub fn run(
             solve_ms,
             stop_reason: plan.stop.to_string(),
             excluded: Vec::new(),
+            leader,
         };
         progress(&record);
         horizons.push(record);

@@ -33,6 +33,9 @@ pub struct HorizonRecord {
     /// UAVs (fleet indices) that were left out of this horizon (stale or lost).
     #[serde(default)]
     pub excluded: Vec<usize>,
+    /// Fleet index of the acting leader (a successor when the leader is lost).
+    #[serde(default)]
+    pub leader: usize,
 }
 
 /// One sampled instant of the whole fleet.

@@ -54,6 +54,7 @@ fn record() -> RunRecord {
             solve_ms: 5.0,
             stop_reason: "generations".to_string(),
             excluded: if k == 1 { vec![2] } else { vec![] },
+            leader: 0,
         })
         .collect();
     RunRecord {
