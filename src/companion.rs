@@ -34,13 +34,16 @@ pub enum RunError {
     NoTelemetry(f64),
 }
 
+/// Called after every horizon.
+pub type HorizonCallback = Box<dyn FnMut(&HorizonRecord) + Send>;
+
 /// Options of a run besides the config.
 #[derive(Default)]
 pub struct RunOptions {
     /// Write the `.tlog`, the JSON record and the figures here.
     pub record_dir: Option<PathBuf>,
     /// Called after every horizon (e.g. to print the table).
-    pub on_horizon: Option<Box<dyn FnMut(&HorizonRecord) + Send>>,
+    pub on_horizon: Option<HorizonCallback>,
 }
 
 /// The shared picture of the fleet, written by the event task.

@@ -454,19 +454,34 @@ slots = [[0.0, 0.0, -10.0, 10.0], [0.0, 0.0, 0.0, 0.0]]
     fn errors_name_the_key_and_value() {
         let cases: &[(&str, &[&str])] = &[
             ("[solver]\npopulaton = 50", &["unknown field", "populaton"]),
-            ("[solver]\npopulation = \"many\"", &["population", "invalid type"]),
-            ("[controller]\nd_safe_m = 60.0", &["controller.d_safe_m", "60.0", "d_com_m"]),
-            ("[aircraft]\nthrust_min_n = 7000.0", &["thrust_max_n", "7000.0"]),
+            (
+                "[solver]\npopulation = \"many\"",
+                &["population", "invalid type"],
+            ),
+            (
+                "[controller]\nd_safe_m = 60.0",
+                &["controller.d_safe_m", "60.0", "d_com_m"],
+            ),
+            (
+                "[aircraft]\nthrust_min_n = 7000.0",
+                &["thrust_max_n", "7000.0"],
+            ),
             ("[solver]\npopulation = 3", &["solver.population", "3"]),
             ("[solver]\ncr = 1.5", &["solver.cr", "1.5"]),
-            ("[controller]\nsamples_per_horizon = 4", &["samples_per_horizon", "4"]),
+            (
+                "[controller]\nsamples_per_horizon = 4",
+                &["samples_per_horizon", "4"],
+            ),
             ("[controller]\napply_steps = 2", &["apply_steps", "2"]),
             ("[aircraft]\nturn_law = \"cos\"", &["turn_law", "cos"]),
         ];
         for (extra, needles) in cases {
             let e = err(extra);
             for n in *needles {
-                assert!(e.contains(n), "error for {extra:?} should mention {n:?}: {e}");
+                assert!(
+                    e.contains(n),
+                    "error for {extra:?} should mention {n:?}: {e}"
+                );
             }
             assert!(e.contains("test.toml"), "{e}");
         }
@@ -475,12 +490,21 @@ slots = [[0.0, 0.0, -10.0, 10.0], [0.0, 0.0, 0.0, 0.0]]
     #[test]
     fn fleet_errors() {
         let bad_leader = BASE.replace("leader = 2", "leader = 3");
-        let e = PlanConfig::from_toml(&bad_leader, "f.toml").unwrap_err().to_string();
+        let e = PlanConfig::from_toml(&bad_leader, "f.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("fleet.leader") && e.contains('3'), "{e}");
         let short = BASE.replace("slots = [[0.0, 0.0, -10.0, 10.0], ", "slots = [");
-        let e = PlanConfig::from_toml(&short, "f.toml").unwrap_err().to_string();
-        assert!(e.contains("fleet.slots") && e.contains("1 slots for a fleet of 2"), "{e}");
-        let e = PlanConfig::from_toml("[fleet]\nleader = 1\nslots = []", "f.toml").unwrap_err().to_string();
+        let e = PlanConfig::from_toml(&short, "f.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("fleet.slots") && e.contains("1 slots for a fleet of 2"),
+            "{e}"
+        );
+        let e = PlanConfig::from_toml("[fleet]\nleader = 1\nslots = []", "f.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("initial_states"), "{e}");
     }
 }

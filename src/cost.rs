@@ -200,10 +200,18 @@ impl FormationCost {
                 for b in a + 1..n {
                     // Squared distances at the step's sample instants (index 0 = step start).
                     let d2 = &mut self.d2[..stride];
-                    for q in 0..stride {
-                        let rx = self.xs[a * stride + q] - self.xs[b * stride + q];
-                        let ry = self.ys[a * stride + q] - self.ys[b * stride + q];
-                        d2[q] = rx * rx + ry * ry;
+                    let (xa, xb) = (
+                        &self.xs[a * stride..][..stride],
+                        &self.xs[b * stride..][..stride],
+                    );
+                    let (ya, yb) = (
+                        &self.ys[a * stride..][..stride],
+                        &self.ys[b * stride..][..stride],
+                    );
+                    for (q, d) in d2.iter_mut().enumerate() {
+                        let rx = xa[q] - xb[q];
+                        let ry = ya[q] - yb[q];
+                        *d = rx * rx + ry * ry;
                     }
                     let (mut lo2, mut hi2) = (d2[0], 0.0f64);
                     for &v in &d2[1..] {
@@ -296,10 +304,16 @@ mod tests {
     /// so that at every sample instant they are 6 m or more apart along the line: the crossing
     /// falls between samples 4 and 5.
     fn head_on(lateral: f64) -> (FormationCost, Vec<f64>) {
-        let start = vec![State::new(60.0, 0.0, -27.0, 0.0), State::new(60.0, PI, 27.0, lateral)];
+        let start = vec![
+            State::new(60.0, 0.0, -27.0, 0.0),
+            State::new(60.0, PI, 27.0, lateral),
+        ];
         let slots = vec![[0.0; 4], [0.0, PI, 54.0, lateral]];
         // They end 66 m apart: keep Dcom out of the way.
-        let p = CostParams { d_com_m: 1000.0, ..params() };
+        let p = CostParams {
+            d_com_m: 1000.0,
+            ..params()
+        };
         let cost = FormationCost::new(AircraftParams::default(), p, start, slots, 0);
         let trim = [2000.0, 0.0, 2000.0, 0.0].to_vec();
         (cost, trim)
@@ -325,19 +339,31 @@ mod tests {
 
     #[test]
     fn too_far_apart_is_penalized() {
-        let start = vec![State::new(2.0, 0.0, 0.0, 0.0), State::new(2.0, 0.0, 0.0, 60.0)];
+        let start = vec![
+            State::new(2.0, 0.0, 0.0, 0.0),
+            State::new(2.0, 0.0, 0.0, 60.0),
+        ];
         let slots = vec![[0.0; 4], [0.0, 0.0, 0.0, 60.0]];
         let mut cost = FormationCost::new(AircraftParams::default(), params(), start, slots, 0);
         let b = cost.breakdown(&[2000.0, 0.0, 2000.0, 0.0]);
         // 10 m beyond Dcom for the whole second, both orderings.
-        assert!((b.penalty_integral - 2.0 * 10.0 * 1.0).abs() < 1e-6, "{b:?}");
-        assert!(b.tracking.abs() < 1e-18, "the pair sits exactly in its slots: {b:?}");
+        assert!(
+            (b.penalty_integral - 2.0 * 10.0 * 1.0).abs() < 1e-6,
+            "{b:?}"
+        );
+        assert!(
+            b.tracking.abs() < 1e-18,
+            "the pair sits exactly in its slots: {b:?}"
+        );
     }
 
     #[test]
     fn tracking_term_and_heading_wrap() {
         let p = AircraftParams::default();
-        let start = vec![State::new(2.0, 0.0, 0.0, 0.0), State::new(3.0, 0.1, 0.0, 20.0)];
+        let start = vec![
+            State::new(2.0, 0.0, 0.0, 0.0),
+            State::new(3.0, 0.1, 0.0, 20.0),
+        ];
         // Slot asks for a heading 2 pi - 0.05 ahead of the leader: the same as -0.05.
         let slots = vec![[0.0; 4], [0.0, 2.0 * PI - 0.05, -5.0, 10.0]];
         let mut cost = FormationCost::new(p, params(), start.clone(), slots.clone(), 0);
@@ -352,7 +378,11 @@ mod tests {
             10.0 - (f.y_m - l.y_m),
         ];
         let want: f64 = e.iter().map(|v| v * v).sum();
-        assert!((b.tracking - want).abs() < 1e-9 * want.max(1.0), "{} vs {want}", b.tracking);
+        assert!(
+            (b.tracking - want).abs() < 1e-9 * want.max(1.0),
+            "{} vs {want}",
+            b.tracking
+        );
         assert_eq!(b.penalty_integral, 0.0);
         assert_eq!(cost.cost(&x), b.total);
     }

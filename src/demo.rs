@@ -3,9 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::companion::{self, RunError, RunOptions};
+use crate::companion::{self, HorizonCallback, RunError, RunOptions};
 use crate::mission::MissionConfig;
-use crate::record::{HorizonRecord, RunRecord};
+use crate::record::RunRecord;
 
 /// Which fleet and mission to fly.
 pub struct DemoSetup {
@@ -44,7 +44,7 @@ pub struct DemoOutcome {
 pub async fn run(
     setup: &DemoSetup,
     record_dir: Option<PathBuf>,
-    on_horizon: Option<Box<dyn FnMut(&HorizonRecord) + Send>>,
+    on_horizon: Option<HorizonCallback>,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<DemoOutcome, Box<dyn std::error::Error>> {
     let mut fleet_cfg = wingman_sitl::FleetConfig::from_file(&setup.fleet)?;

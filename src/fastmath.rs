@@ -7,6 +7,9 @@
 //! and evaluates the degree-13/14 kernels on [-pi/4, pi/4]. Errors are within a few ulp of libm
 //! for the arguments used here (positive normal `x`; `|x| < 1e5` rad), checked by the tests below.
 
+// The coefficients are fdlibm's, quoted digit for digit.
+#![allow(clippy::excessive_precision)]
+
 const LG1: f64 = 6.666666666666735130e-01;
 const LG2: f64 = 3.999999999940941908e-01;
 const LG3: f64 = 2.857142874366239149e-01;
