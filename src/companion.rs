@@ -70,6 +70,11 @@ pub async fn run(
         .planner_params()
         .map_err(|e| RunError::Config(e.message))?;
     let clock = MissionClock::new(cfg.mission.time_scale)?;
+    // Without a configured origin the shared frame is centred on the leader's first fix.
+    let mut link_cfg = cfg.link.clone();
+    if link_cfg.origin.is_none() && link_cfg.reference_sys_id.is_none() {
+        link_cfg.reference_sys_id = Some(cfg.formation.leader);
+    }
     let tlog = match &opts.record_dir {
         Some(dir) => {
             std::fs::create_dir_all(dir)?;
@@ -77,7 +82,7 @@ pub async fn run(
         }
         None => None,
     };
-    let (links, mut events) = Links::open(&cfg.link, &cfg.vehicle_links(), clock, tlog).await?;
+    let (links, mut events) = Links::open(&link_cfg, &cfg.vehicle_links(), clock, tlog).await?;
     let n = cfg.vehicles.len();
     let sys: Vec<u8> = cfg.vehicles.iter().map(|v| v.sys_id).collect();
     let view = Arc::new(Mutex::new(FleetView {

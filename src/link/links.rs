@@ -106,7 +106,9 @@ impl Inner {
     }
 
     fn reject(&self, sys_id: SysId, r: &Reject) {
-        if r.field != "origin" || self.should_warn(sys_id, "origin") {
+        let quiet = r.reason == super::telemetry::DUPLICATE_FIX
+            || (r.field == "origin" && !self.should_warn(sys_id, "origin"));
+        if !quiet {
             tracing::warn!(sys_id, field = r.field, value = %r.value, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
         } else {
             tracing::debug!(sys_id, field = r.field, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");

@@ -31,6 +31,10 @@ fn reject(field: &'static str, value: impl std::fmt::Display, reason: impl Into<
     }
 }
 
+/// The reason given for a fix with the same `time_boot_ms` as the previous one; such repeats are
+/// dropped quietly (debug level), not warned about.
+pub const DUPLICATE_FIX: &str = "duplicate of the previous fix";
+
 /// A backwards step of `time_boot_ms` larger than this is a reboot, ms.
 const REBOOT_STEP_MS: u32 = 1000;
 /// How fast the offset estimate may relax upwards (clock drift allowance), s per s.
@@ -189,7 +193,16 @@ impl Track {
         let rebooted = self.check_reboot(gp.time_boot_ms);
         let (x, y) = plane.to_local(lat_lon_deg.0, lat_lon_deg.1);
         if let Some(prev) = self.last_fix {
-            if gp.time_boot_ms <= prev.boot_ms {
+            if gp.time_boot_ms == prev.boot_ms {
+                // The same fix again (a stream restarted by SET_MESSAGE_INTERVAL, or a frame
+                // that reached us by two routes): nothing new, and nothing wrong.
+                return Err(reject(
+                    "GLOBAL_POSITION_INT.time_boot_ms",
+                    gp.time_boot_ms,
+                    DUPLICATE_FIX,
+                ));
+            }
+            if gp.time_boot_ms < prev.boot_ms {
                 return Err(reject(
                     "GLOBAL_POSITION_INT.time_boot_ms",
                     gp.time_boot_ms,
