@@ -106,8 +106,9 @@ impl Inner {
     }
 
     fn reject(&self, sys_id: SysId, r: &Reject) {
-        let quiet = r.reason == super::telemetry::DUPLICATE_FIX
-            || (r.field == "origin" && !self.should_warn(sys_id, "origin"));
+        // Fixes that arrive before the reference vehicle's first fix has set the origin are not
+        // bad input: they are dropped at debug level, like duplicates.
+        let quiet = r.reason == super::telemetry::DUPLICATE_FIX || r.field == "origin";
         if !quiet {
             tracing::warn!(sys_id, field = r.field, value = %r.value, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
         } else {
@@ -137,14 +138,18 @@ impl Inner {
         );
         let Some((v, vlink)) = self.vehicles.get(&f.sys_id) else {
             if is_telemetry {
-                tracing::warn!(
-                    sys_id = f.sys_id,
-                    link = name,
-                    field = "system_id",
-                    value = f.sys_id,
-                    "telemetry from unknown system id {} rejected",
-                    f.sys_id
-                );
+                // Warned on the 1st, 2nd, 4th, 8th... frame: a stranger streaming at 10 Hz must
+                // not drown the log.
+                if self.should_warn(f.sys_id, "unknown") {
+                    tracing::warn!(
+                        sys_id = f.sys_id,
+                        link = name,
+                        field = "system_id",
+                        value = f.sys_id,
+                        "telemetry from unknown system id {} rejected",
+                        f.sys_id
+                    );
+                }
                 self.emit(LinkEvent::Rejected {
                     sys_id: Some(f.sys_id),
                     reason: format!(
