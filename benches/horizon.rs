@@ -66,14 +66,16 @@ fn main() {
     );
     println!("one candidate's cost (N = 5, p = 1, 10 samples): median {per_candidate:.0} ns");
 
-    let mut xs = [0.0; 11];
-    let mut ys = [0.0; 11];
+    let mut batch = wingman::model::ArcBatch::new();
     let per_arc = median_ns(
         || {
             k = (k + 1) % candidates.len();
             let c = &candidates[k];
             let arc = Arc::new(&params.aircraft, &states[k % 5], &Control::new(c[0], c[1]));
-            black_box(arc.sample_uniform(0.1, 10, &mut xs, &mut ys));
+            batch.clear();
+            batch.push(&arc, 0.1, 10);
+            batch.run();
+            black_box(&batch.x);
         },
         100_000,
         11,

@@ -20,7 +20,7 @@
 //! predicted step in turn, `2 N p` numbers.
 
 use crate::de::Problem;
-use crate::model::{wrap_pi, AircraftParams, Arc, Control, State};
+use crate::model::{wrap_pi, AircraftParams, Arc, ArcBatch, Control, State};
 
 /// Weights and limits of the cost.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -55,6 +55,7 @@ pub struct FormationCost {
     /// Largest speed of each UAV during the current step (speed is monotone over a step).
     vmax: Vec<f64>,
     d2: Vec<f64>,
+    batch: ArcBatch,
 }
 
 /// What a control sequence does, for reporting (not used while optimizing).
@@ -104,6 +105,7 @@ impl FormationCost {
             ys: vec![0.0; n * stride],
             vmax: vec![0.0; n],
             d2: vec![0.0; stride],
+            batch: ArcBatch::new(),
         }
     }
 
@@ -151,18 +153,33 @@ impl FormationCost {
         let s_count = self.params.samples_per_step;
         let stride = s_count + 1;
         let dt = self.params.horizon_s / s_count as f64;
+        self.batch.clear();
         for i in 0..n {
             let k = 2 * (step * n + i);
-            let u = Control::new(x[k], x[k + 1]);
-            let s = &self.states[i];
-            let arc = Arc::new(&self.aircraft, s, &u);
+            let arc = Arc::new(
+                &self.aircraft,
+                &self.states[i],
+                &Control::new(x[k], x[k + 1]),
+            );
+            self.batch.push(&arc, dt, s_count);
+        }
+        self.batch.run();
+        for i in 0..n {
+            let s = self.states[i];
             let xs = &mut self.xs[i * stride..(i + 1) * stride];
             let ys = &mut self.ys[i * stride..(i + 1) * stride];
+            let first = i * s_count;
             xs[0] = s.x_m;
             ys[0] = s.y_m;
-            let end = arc.sample_uniform(dt, s_count, xs, ys);
-            xs[s_count] = end.x_m;
-            ys[s_count] = end.y_m;
+            xs[1..].copy_from_slice(&self.batch.x[first..first + s_count]);
+            ys[1..].copy_from_slice(&self.batch.y[first..first + s_count]);
+            let last = first + s_count - 1;
+            let end = State::new(
+                self.batch.v[last],
+                self.batch.psi[last],
+                xs[s_count],
+                ys[s_count],
+            );
             self.vmax[i] = s.v_mps.max(end.v_mps);
             self.states[i] = end;
         }

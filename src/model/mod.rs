@@ -29,6 +29,9 @@
 
 use serde::{Deserialize, Serialize};
 
+mod batch;
+pub use batch::ArcBatch;
+
 /// Which law turns roll into turn rate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -295,94 +298,6 @@ impl Segment {
     }
 }
 
-impl Segment {
-    /// The state at `t` given its already computed position.
-    #[inline(always)]
-    fn end_state(&self, t: f64, x: f64, y: f64) -> State {
-        let v = self.v0 + self.a * t;
-        let dpsi = if self.a == 0.0 {
-            self.k * t
-        } else {
-            self.k * crate::fastmath::ln(v / self.v0)
-        };
-        State::new(v, self.psi0 + dpsi, x, y)
-    }
-
-    /// Positions at `t = q dt - t_offset` for `q` in `range` into `xs[q]`, `ys[q]`: the same closed
-    /// form as [`Segment::at`], with loop-invariant branches hoisted and [`crate::fastmath`] in
-    /// place of libm, so that the loop vectorizes.
-    #[inline(always)]
-    fn fill(
-        &self,
-        dt: f64,
-        t_offset: f64,
-        range: std::ops::Range<usize>,
-        xs: &mut [f64],
-        ys: &mut [f64],
-    ) {
-        use crate::fastmath::{ln, sin_cos};
-        let xs = &mut xs[range.clone()];
-        let ys = &mut ys[range.clone()];
-        // Times kept as a float counter: a usize-to-f64 conversion per sample would stop the
-        // loop from vectorizing.
-        let t_first = range.start as f64 * dt - t_offset;
-        if self.series {
-            let mut jf = 0.0;
-            for (x, y) in xs.iter_mut().zip(ys.iter_mut()) {
-                let t = t_first + jf * dt;
-                jf += 1.0;
-                let along = self.v0 * t + 0.5 * self.a * t * t;
-                let across = 0.5 * self.c * t * t;
-                *x = self.x0 + along * self.cos0 - across * self.sin0;
-                *y = self.y0 + along * self.sin0 + across * self.cos0;
-            }
-            return;
-        }
-        let w2 = self.v0 * self.v0;
-        let b_re = self.x0 - w2 * (self.cos0 * self.inv_re - self.sin0 * self.inv_im);
-        let b_im = self.y0 - w2 * (self.cos0 * self.inv_im + self.sin0 * self.inv_re);
-        let (inv_re, inv_im, psi0, k, v0, a) =
-            (self.inv_re, self.inv_im, self.psi0, self.k, self.v0, self.a);
-        let inv_v0 = 1.0 / v0;
-        let mut jf = 0.0;
-        if a == 0.0 {
-            for (x, y) in xs.iter_mut().zip(ys.iter_mut()) {
-                let t = t_first + jf * dt;
-                jf += 1.0;
-                let (sn, cs) = sin_cos(psi0 + k * t);
-                let v2 = v0 * v0;
-                *x = b_re + v2 * (cs * inv_re - sn * inv_im);
-                *y = b_im + v2 * (cs * inv_im + sn * inv_re);
-            }
-        } else {
-            // Blocks of four independent samples, written lane by lane so that the compiler's
-            // SLP vectorizer packs them into SIMD registers.
-            let n = xs.len();
-            let mut j = 0;
-            while j < n {
-                let mut t = [0.0; 4];
-                for (l, tl) in t.iter_mut().enumerate() {
-                    *tl = t_first + ((j + l).min(n - 1)) as f64 * dt;
-                }
-                let mut v = [0.0; 4];
-                let mut sn = [0.0; 4];
-                let mut cs = [0.0; 4];
-                for l in 0..4 {
-                    v[l] = v0 + a * t[l];
-                    (sn[l], cs[l]) = sin_cos(psi0 + k * ln(v[l] * inv_v0));
-                }
-                for l in 0..4.min(n - j) {
-                    let v2 = v[l] * v[l];
-                    let (sn, cs) = (sn[l], cs[l]);
-                    xs[j + l] = b_re + v2 * (cs * inv_re - sn * inv_im);
-                    ys[j + l] = b_im + v2 * (cs * inv_im + sn * inv_re);
-                }
-                j += 4;
-            }
-        }
-    }
-}
-
 impl Arc {
     pub fn new(p: &AircraftParams, s: &State, u: &Control) -> Self {
         let v0 = s.v_mps.max(p.speed_min_mps);
@@ -413,26 +328,6 @@ impl Arc {
                 first,
                 t_floor: f64::INFINITY,
                 tail: None,
-            }
-        }
-    }
-
-    /// Sample the arc at `t = q dt` for `q = 1..=count` into `xs[q]`, `ys[q]` (index 0 is left to
-    /// the caller) and return the exact state at `count * dt`. Used by the cost's inner loop.
-    #[inline]
-    pub fn sample_uniform(&self, dt: f64, count: usize, xs: &mut [f64], ys: &mut [f64]) -> State {
-        let end = count as f64 * dt;
-        match &self.tail {
-            Some(tail) if end > self.t_floor => {
-                // Samples up to t_floor on the first segment, the rest on the tail.
-                let split = ((self.t_floor / dt).floor() as usize).min(count) + 1;
-                self.first.fill(dt, 0.0, 1..split, xs, ys);
-                tail.fill(dt, self.t_floor, split..count + 1, xs, ys);
-                tail.end_state(end - self.t_floor, xs[count], ys[count])
-            }
-            _ => {
-                self.first.fill(dt, 0.0, 1..count + 1, xs, ys);
-                self.first.end_state(end, xs[count], ys[count])
             }
         }
     }
