@@ -396,23 +396,40 @@ impl PlanConfig {
     }
 
     pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
-        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            path: path.to_string(),
-            message: e.to_string(),
-        })?;
-        cfg.controller_config().validate().map_err(|e| e.at(path))?;
-        cfg.fleet.validate().map_err(|e| e.at(path))?;
-        Ok(cfg)
+        parse_toml(text, path, |c: &Self| {
+            c.controller_config().validate()?;
+            c.fleet.validate()
+        })
     }
 
     pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
-        let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: p.clone(),
-            source,
-        })?;
+        let (text, p) = read_config(path)?;
         Self::from_toml(&text, &p)
     }
+}
+
+/// Parse a TOML config and validate it; errors name the file, the key and the value.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    path: &str,
+    validate: impl Fn(&T) -> Result<(), Invalid>,
+) -> Result<T, ConfigError> {
+    let cfg: T = toml::from_str(text).map_err(|e| ConfigError::Parse {
+        path: path.to_string(),
+        message: e.to_string(),
+    })?;
+    validate(&cfg).map_err(|e| e.at(path))?;
+    Ok(cfg)
+}
+
+/// A config file's text and its path as shown in errors.
+pub fn read_config(path: &std::path::Path) -> Result<(String, String), ConfigError> {
+    let p = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: p.clone(),
+        source,
+    })?;
+    Ok((text, p))
 }
 
 #[cfg(test)]

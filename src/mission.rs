@@ -5,7 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::{
-    ConfigError, ControllerConfig, Invalid, RhcSection, SolverSection, ToleranceSection,
+    parse_toml, read_config, ConfigError, ControllerConfig, Invalid, RhcSection, SolverSection,
+    ToleranceSection,
 };
 use crate::link::{LinkConfig, ModeSpec, Profile, VehicleLink};
 use crate::model::AircraftParams;
@@ -222,20 +223,11 @@ impl MissionConfig {
     }
 
     pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
-        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            path: path.to_string(),
-            message: e.to_string(),
-        })?;
-        cfg.validate().map_err(|e| e.at(path))?;
-        Ok(cfg)
+        parse_toml(text, path, Self::validate)
     }
 
     pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
-        let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: p.clone(),
-            source,
-        })?;
+        let (text, p) = read_config(path)?;
         Self::from_toml(&text, &p)
     }
 }

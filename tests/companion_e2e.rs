@@ -1,6 +1,9 @@
 //! End to end: the companion (`wingman::companion::run`) flies the bundled fake autopilot fleet
 //! (`wingman_sitl`) over real loopback UDP, and the fleet's ground truth is checked.
 
+mod common;
+use common::{require_pymavlink, root};
+
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -18,10 +21,6 @@ use wingman_sitl::{Faults, Fleet, FleetConfig};
 static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 const SPEEDUP: f64 = 5.0;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 async fn start_fleet(file: &str) -> Fleet {
     let mut cfg = FleetConfig::from_file(root().join("configs").join(file)).expect("fleet config");
@@ -351,18 +350,6 @@ fn bad_frames(sys: u8, boot_ms: u32) -> Vec<Vec<u8>> {
         frame(77, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())),
         frame(77, &gp(473_977_420, 85_455_940)),
     ]
-}
-
-fn require_pymavlink() {
-    let ok = Command::new("python3")
-        .args(["-c", "import pymavlink"])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    assert!(
-        ok,
-        "python3 with pymavlink is required for this test: pip install -r tests/requirements.txt"
-    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -3,8 +3,11 @@
 //! roll (from the w, x, y, z quaternion) and thrust; the `.tlog` written meanwhile is read back
 //! by pymavlink with every frame intact. Needs `pip install -r tests/requirements.txt`.
 
+mod common;
+use common::{require_pymavlink, root};
+
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -12,22 +15,6 @@ use mavlink::Message;
 use wingman::link::framing::{Decoded, Decoder};
 use wingman::link::{LinkConfig, Links, MissionClock, Origin, Profile, VehicleLink};
 use wingman::vehicle::Setpoint;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn require_pymavlink() {
-    let ok = Command::new("python3")
-        .args(["-c", "import pymavlink"])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    assert!(
-        ok,
-        "python3 with pymavlink is required for this test: pip install -r tests/requirements.txt"
-    );
-}
 
 /// Our own reading of a tlog: (timestamp µs, message name) per frame.
 fn read_tlog(path: &Path) -> Vec<(u64, &'static str)> {
