@@ -142,7 +142,9 @@ impl Axis {
                 let major = t
                     .iter()
                     .map(|v| (*v, super::svg::escape(&ticks::linear_label(*v, step))));
-                Self::linear(t[0], *t.last().unwrap(), major.collect())
+                let first = t.first().copied().unwrap_or(plo);
+                let last = t.last().copied().unwrap_or(phi);
+                Self::linear(first, last, major.collect())
             }
             Kind::Log10 => {
                 let (e_lo, e_hi, major, minor) = ticks::log_ticks(lo, hi);
