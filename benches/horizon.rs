@@ -7,7 +7,8 @@ use std::time::Instant;
 use wingman::config::PlanConfig;
 use wingman::cost::FormationCost;
 use wingman::de::Problem;
-use wingman::model::{Arc, Control, State};
+use wingman::model::lanes::{sample_lanes, LANES};
+use wingman::model::{Control, State};
 
 fn median_ns(mut f: impl FnMut(), reps: usize, rounds: usize) -> f64 {
     let mut t: Vec<f64> = (0..rounds)
@@ -55,30 +56,39 @@ fn main() {
                 .collect()
         })
         .collect();
-    let mut k = 0;
+    let population: Vec<f64> = candidates.iter().flatten().copied().collect();
+    let mut out = vec![0.0; candidates.len()];
     let per_candidate = median_ns(
         || {
-            k = (k + 1) % candidates.len();
-            black_box(cost.cost(black_box(&candidates[k])));
+            cost.cost_population(black_box(&population), &mut out);
+            black_box(&out);
         },
-        20_000,
+        500,
         11,
-    );
-    println!("one candidate's cost (N = 5, p = 1, 10 samples): median {per_candidate:.0} ns");
-
-    let mut batch = wingman::model::ArcBatch::new();
-    let per_arc = median_ns(
+    ) / candidates.len() as f64;
+    println!("one candidate's cost in a whole-population call (N = 5, p = 1, 10 samples): median {per_candidate:.0} ns");
+    let mut k = 0;
+    let (mut xs, mut ys) = ([[0.0; LANES]; 10], [[0.0; LANES]; 10]);
+    let per_lanes = median_ns(
         || {
             k = (k + 1) % candidates.len();
-            let c = &candidates[k];
-            let arc = Arc::new(&params.aircraft, &states[k % 5], &Control::new(c[0], c[1]));
-            batch.clear();
-            batch.push(&arc, 0.1, 10);
-            batch.run();
-            black_box(&batch.x);
+            let u: [Control; LANES] = std::array::from_fn(|l| {
+                let c = &candidates[(k + l) % candidates.len()];
+                Control::new(c[0], c[1])
+            });
+            let start: [State; LANES] = std::array::from_fn(|l| states[(k + l) % 5]);
+            black_box(sample_lanes(
+                &params.aircraft,
+                &start,
+                &u,
+                0.1,
+                10,
+                &mut xs,
+                &mut ys,
+            ));
         },
         100_000,
         11,
     );
-    println!("one aircraft's arc, 10 samples: median {per_arc:.0} ns");
+    println!("{LANES} aircraft's arcs in SIMD lanes, 10 samples each (baseline x86-64 code, no AVX2 dispatch): median {per_lanes:.0} ns");
 }

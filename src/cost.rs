@@ -20,7 +20,8 @@
 //! predicted step in turn, `2 N p` numbers.
 
 use crate::de::Problem;
-use crate::model::{wrap_pi, AircraftParams, Arc, ArcBatch, Control, State};
+use crate::model::lanes::{resample_lane, sample_lanes, Lanes, LANES};
+use crate::model::{wrap_pi, AircraftParams, Control, State};
 
 /// Weights and limits of the cost.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,13 +50,11 @@ pub struct FormationCost {
     lo: Vec<f64>,
     hi: Vec<f64>,
     // Scratch, reused by every candidate so that evaluation allocates nothing.
-    states: Vec<State>,
-    xs: Vec<f64>,
-    ys: Vec<f64>,
+    states: Vec<[State; LANES]>,
+    xs: Vec<Lanes>,
+    ys: Vec<Lanes>,
     /// Largest speed of each UAV during the current step (speed is monotone over a step).
-    vmax: Vec<f64>,
-    d2: Vec<f64>,
-    batch: ArcBatch,
+    vmax: Vec<Lanes>,
 }
 
 /// What a control sequence does, for reporting (not used while optimizing).
@@ -100,12 +99,10 @@ impl FormationCost {
             leader,
             lo,
             hi,
-            states: vec![State::default(); n],
-            xs: vec![0.0; n * stride],
-            ys: vec![0.0; n * stride],
-            vmax: vec![0.0; n],
-            d2: vec![0.0; stride],
-            batch: ArcBatch::new(),
+            states: vec![[State::default(); LANES]; n],
+            xs: vec![[0.0; LANES]; n * stride],
+            ys: vec![[0.0; LANES]; n * stride],
+            vmax: vec![[0.0; LANES]; n],
         }
     }
 
@@ -136,87 +133,115 @@ impl FormationCost {
 
     /// Cost and its parts, with distance statistics.
     pub fn breakdown(&mut self, x: &[f64]) -> Breakdown {
-        let (tracking, pen, min, max) = self.evaluate(x);
+        let [tracking, pen, min2, max2] = self.evaluate(&[x; LANES]);
+        let pairs = self.fleet_size() >= 2;
         Breakdown {
-            tracking,
-            penalty_integral: pen,
-            total: tracking + self.params.omega * pen,
-            min_pair_m: min,
-            max_pair_m: max,
+            tracking: tracking[0],
+            penalty_integral: pen[0],
+            total: tracking[0] + self.params.omega * pen[0],
+            min_pair_m: if pairs { min2[0].sqrt() } else { f64::NAN },
+            max_pair_m: if pairs { max2[0].sqrt() } else { f64::NAN },
         }
     }
 
-    /// Sample every UAV's arc for one step into `xs`/`ys` (index 0 = step start) and advance
-    /// `states` to the step's end.
-    fn sample_step(&mut self, x: &[f64], step: usize) {
+    /// Sample every UAV's arc for one step, for all lanes, into `xs`/`ys` (index 0 = step
+    /// start) and advance `states` to the step's end.
+    #[inline(always)]
+    fn sample_step(&mut self, cands: &[&[f64]; LANES], step: usize) {
         let n = self.fleet_size();
         let s_count = self.params.samples_per_step;
         let stride = s_count + 1;
         let dt = self.params.horizon_s / s_count as f64;
-        self.batch.clear();
         for i in 0..n {
             let k = 2 * (step * n + i);
-            let arc = Arc::new(
-                &self.aircraft,
-                &self.states[i],
-                &Control::new(x[k], x[k + 1]),
-            );
-            self.batch.push(&arc, dt, s_count);
-        }
-        self.batch.run();
-        for i in 0..n {
-            let s = self.states[i];
+            let start = self.states[i];
+            let u: [Control; LANES] =
+                std::array::from_fn(|l| Control::new(cands[l][k], cands[l][k + 1]));
             let xs = &mut self.xs[i * stride..(i + 1) * stride];
             let ys = &mut self.ys[i * stride..(i + 1) * stride];
-            let first = i * s_count;
-            xs[0] = s.x_m;
-            ys[0] = s.y_m;
-            xs[1..].copy_from_slice(&self.batch.x[first..first + s_count]);
-            ys[1..].copy_from_slice(&self.batch.y[first..first + s_count]);
-            let last = first + s_count - 1;
-            let end = State::new(
-                self.batch.v[last],
-                self.batch.psi[last],
-                xs[s_count],
-                ys[s_count],
+            for l in 0..LANES {
+                xs[0][l] = start[l].x_m;
+                ys[0][l] = start[l].y_m;
+            }
+            let (mut end, series) = sample_lanes(
+                &self.aircraft,
+                &start,
+                &u,
+                dt,
+                s_count,
+                &mut xs[1..],
+                &mut ys[1..],
             );
-            self.vmax[i] = s.v_mps.max(end.v_mps);
+            for l in 0..LANES {
+                if series[l] {
+                    end[l] = resample_lane(
+                        &self.aircraft,
+                        &start[l],
+                        &u[l],
+                        dt,
+                        l,
+                        &mut xs[1..],
+                        &mut ys[1..],
+                    );
+                }
+                self.vmax[i][l] = start[l].v_mps.max(end[l].v_mps);
+            }
             self.states[i] = end;
         }
     }
 
-    /// (tracking, penalty integral, min pair distance, max pair distance).
-    fn evaluate(&mut self, x: &[f64]) -> (f64, f64, f64, f64) {
+    /// Per lane: (tracking, penalty integral, min squared pair distance, max squared). On
+    /// x86-64 CPUs with AVX2 the same code runs compiled for 256-bit vectors (chosen at run
+    /// time; no fused multiply-add, so both give bit-identical results).
+    fn evaluate(&mut self, cands: &[&[f64]; LANES]) -> [[f64; LANES]; 4] {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                return unsafe { self.evaluate_avx2(cands) };
+            }
+        }
+        self.evaluate_lanes(cands)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn evaluate_avx2(&mut self, cands: &[&[f64]; LANES]) -> [[f64; LANES]; 4] {
+        self.evaluate_lanes(cands)
+    }
+
+    #[inline(always)]
+    fn evaluate_lanes(&mut self, cands: &[&[f64]; LANES]) -> [[f64; LANES]; 4] {
         let n = self.fleet_size();
         let p = self.params;
         let stride = p.samples_per_step + 1;
         let dt = p.horizon_s / p.samples_per_step as f64;
         let safe2 = p.d_safe_m * p.d_safe_m;
         let com2 = p.d_com_m * p.d_com_m;
-        self.states.copy_from_slice(&self.start);
-        let mut tracking = 0.0;
-        let mut penalty = 0.0;
-        let mut min2 = f64::INFINITY;
-        let mut max2 = 0.0f64;
+        for (lanes, s) in self.states.iter_mut().zip(&self.start) {
+            *lanes = [*s; LANES];
+        }
+        let mut tracking = [0.0; LANES];
+        let mut penalty = [0.0; LANES];
+        let mut min2 = [f64::INFINITY; LANES];
+        let mut max2 = [0.0f64; LANES];
         for step in 0..p.prediction_steps {
-            self.sample_step(x, step);
+            self.sample_step(cands, step);
             let lead = self.states[self.leader];
             for (s, slot) in self.states.iter().zip(&self.slots) {
-                let e = [
-                    slot[0] - (s.v_mps - lead.v_mps),
-                    wrap_pi(slot[1] - (s.psi_rad - lead.psi_rad)),
-                    slot[2] - (s.x_m - lead.x_m),
-                    slot[3] - (s.y_m - lead.y_m),
-                ];
-                tracking += p.q_diag[0] * e[0] * e[0]
-                    + p.q_diag[1] * e[1] * e[1]
-                    + p.q_diag[2] * e[2] * e[2]
-                    + p.q_diag[3] * e[3] * e[3];
+                for l in 0..LANES {
+                    let e0 = slot[0] - (s[l].v_mps - lead[l].v_mps);
+                    let e1 = wrap_pi(slot[1] - (s[l].psi_rad - lead[l].psi_rad));
+                    let e2 = slot[2] - (s[l].x_m - lead[l].x_m);
+                    let e3 = slot[3] - (s[l].y_m - lead[l].y_m);
+                    tracking[l] += p.q_diag[0] * e0 * e0
+                        + p.q_diag[1] * e1 * e1
+                        + p.q_diag[2] * e2 * e2
+                        + p.q_diag[3] * e3 * e3;
+                }
             }
             for a in 0..n {
                 for b in a + 1..n {
-                    // Squared distances at the step's sample instants (index 0 = step start).
-                    let d2 = &mut self.d2[..stride];
                     let (xa, xb) = (
                         &self.xs[a * stride..][..stride],
                         &self.xs[b * stride..][..stride],
@@ -225,67 +250,67 @@ impl FormationCost {
                         &self.ys[a * stride..][..stride],
                         &self.ys[b * stride..][..stride],
                     );
-                    for (q, d) in d2.iter_mut().enumerate() {
-                        let rx = xa[q] - xb[q];
-                        let ry = ya[q] - yb[q];
-                        *d = rx * rx + ry * ry;
-                    }
-                    let (mut lo2, mut hi2) = (d2[0], 0.0f64);
-                    for &v in &d2[1..] {
-                        lo2 = lo2.min(v);
-                        hi2 = hi2.max(v);
-                    }
-                    max2 = max2.max(hi2);
-                    if hi2 > com2 {
-                        for &v in &d2[1..] {
-                            if v > com2 {
-                                penalty += 2.0 * (v.sqrt() - p.d_com_m) * dt;
+                    // Squared distances at the sample instants; the start (q = 0) only bounds
+                    // the first interval.
+                    let mut lo2 = [f64::INFINITY; LANES];
+                    let mut hi2 = [0.0f64; LANES];
+                    let mut start2 = [0.0; LANES];
+                    for q in 0..stride {
+                        for l in 0..LANES {
+                            let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
+                            let d2 = rx * rx + ry * ry;
+                            if q == 0 {
+                                start2[l] = d2;
+                            } else {
+                                lo2[l] = if d2 < lo2[l] { d2 } else { lo2[l] };
+                                hi2[l] = if d2 > hi2[l] { d2 } else { hi2[l] };
                             }
                         }
                     }
-                    // Any point of a sample interval's relative segment lies within half its
-                    // length (at most (vmax_a + vmax_b) dt) of an end, so if every end is that far
-                    // beyond Dsafe no closest approach can violate it.
-                    let reach = 0.5 * (self.vmax[a] + self.vmax[b]) * dt;
-                    let thr = p.d_safe_m + reach;
-                    if lo2 >= thr * thr {
-                        min2 = min2.min(lo2);
-                        continue;
-                    }
-                    let at = |q: usize| {
-                        (
-                            self.xs[a * stride + q] - self.xs[b * stride + q],
-                            self.ys[a * stride + q] - self.ys[b * stride + q],
-                        )
-                    };
-                    let (mut rx0, mut ry0) = at(0);
-                    for q in 1..stride {
-                        let (rx1, ry1) = at(q);
-                        // Closest approach on the segment from r0 to r1.
-                        let (dx, dy) = (rx1 - rx0, ry1 - ry0);
-                        let len2 = dx * dx + dy * dy;
-                        let t = if len2 > 0.0 {
-                            (-(rx0 * dx + ry0 * dy) / len2).clamp(0.0, 1.0)
-                        } else {
-                            1.0
-                        };
-                        let (cx, cy) = (rx0 + t * dx, ry0 + t * dy);
-                        let c2 = cx * cx + cy * cy;
-                        min2 = min2.min(c2);
-                        if c2 < safe2 {
-                            penalty += 2.0 * (p.d_safe_m - c2.sqrt()) * dt;
+                    for l in 0..LANES {
+                        max2[l] = max2[l].max(hi2[l]);
+                        if hi2[l] > com2 {
+                            for q in 1..stride {
+                                let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
+                                let d2 = rx * rx + ry * ry;
+                                if d2 > com2 {
+                                    penalty[l] += 2.0 * (d2.sqrt() - p.d_com_m) * dt;
+                                }
+                            }
                         }
-                        rx0 = rx1;
-                        ry0 = ry1;
+                        // Any point of a sample interval's relative segment lies within half
+                        // its length (at most (vmax_a + vmax_b) dt) of an end, so if every end
+                        // is that far beyond Dsafe no closest approach can violate it.
+                        let thr = p.d_safe_m + 0.5 * (self.vmax[a][l] + self.vmax[b][l]) * dt;
+                        if lo2[l].min(start2[l]) >= thr * thr {
+                            min2[l] = min2[l].min(lo2[l]);
+                            continue;
+                        }
+                        let at = |q: usize| (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
+                        let (mut rx0, mut ry0) = at(0);
+                        for q in 1..stride {
+                            let (rx1, ry1) = at(q);
+                            // Closest approach on the segment from r0 to r1.
+                            let (dx, dy) = (rx1 - rx0, ry1 - ry0);
+                            let len2 = dx * dx + dy * dy;
+                            let t = if len2 > 0.0 {
+                                (-(rx0 * dx + ry0 * dy) / len2).clamp(0.0, 1.0)
+                            } else {
+                                1.0
+                            };
+                            let (cx, cy) = (rx0 + t * dx, ry0 + t * dy);
+                            let c2 = cx * cx + cy * cy;
+                            min2[l] = min2[l].min(c2);
+                            if c2 < safe2 {
+                                penalty[l] += 2.0 * (p.d_safe_m - c2.sqrt()) * dt;
+                            }
+                            (rx0, ry0) = (rx1, ry1);
+                        }
                     }
                 }
             }
         }
-        if n < 2 {
-            min2 = f64::NAN;
-            max2 = f64::NAN;
-        }
-        (tracking, penalty, min2.sqrt(), max2.sqrt())
+        [tracking, penalty, min2, max2]
     }
 }
 
@@ -295,8 +320,24 @@ impl Problem for FormationCost {
     }
 
     fn cost(&mut self, x: &[f64]) -> f64 {
-        let (tracking, penalty, _, _) = self.evaluate(x);
-        tracking + self.params.omega * penalty
+        self.breakdown(x).total
+    }
+
+    /// Candidates in groups of [`LANES`], one per SIMD lane (the last group padded with
+    /// copies of its first candidate).
+    fn cost_population(&mut self, population: &[f64], out: &mut [f64]) {
+        let dim = self.lo.len();
+        let rows: Vec<&[f64]> = population.chunks_exact(dim).collect();
+        for (g, group) in rows.chunks(LANES).enumerate() {
+            let cands: [&[f64]; LANES] =
+                std::array::from_fn(|l| group.get(l).copied().unwrap_or(group[0]));
+            let [tracking, penalty, _, _] = self.evaluate(&cands);
+            for l in 0..group.len() {
+                if let Some(o) = out.get_mut(g * LANES + l) {
+                    *o = tracking[l] + self.params.omega * penalty[l];
+                }
+            }
+        }
     }
 }
 

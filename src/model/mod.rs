@@ -29,8 +29,7 @@
 
 use serde::{Deserialize, Serialize};
 
-mod batch;
-pub use batch::ArcBatch;
+pub mod lanes;
 
 /// Which law turns roll into turn rate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

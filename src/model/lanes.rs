@@ -1,0 +1,285 @@
+//! The closed form for [`LANES`] aircraft-controls at once, one per SIMD lane: the cost's inner
+//! loop evaluates that many DE candidates together. Every stage is a loop over the lanes with
+//! straight-line arithmetic (branches become selects), so the compiler packs it into vectors,
+//! and the speed floor's two segments are chosen per sample by selecting their constants. The
+//! rare near-singular case (`|2a + ic|` tiny, see [`Arc`]) is reported per lane for the caller
+//! to redo with the scalar [`Arc`].
+
+// Index loops over lanes are the point: they are what the vectorizer packs.
+#![allow(clippy::needless_range_loop)]
+
+use super::{AircraftParams, Arc, Control, State, TurnLaw, SERIES_EPS};
+use crate::fastmath::{ln, sin_cos};
+
+/// Candidates evaluated together.
+pub const LANES: usize = 4;
+/// One number per lane.
+pub type Lanes = [f64; LANES];
+
+/// Closed-form constants of one segment, per lane.
+#[derive(Clone, Copy, Default)]
+struct SegLanes {
+    v0: Lanes,
+    a: Lanes,
+    inv_v0: Lanes,
+    k: Lanes,
+    psi0: Lanes,
+    b_re: Lanes,
+    b_im: Lanes,
+    i_re: Lanes,
+    i_im: Lanes,
+}
+
+/// Constants of the segment starting at (v0, psi0, x0, y0) with acceleration a and turn
+/// numerator c; `series[l]` is set where the closed form cannot be used.
+#[inline(always)]
+fn segment(
+    v0: &Lanes,
+    psi0: &Lanes,
+    x0: &Lanes,
+    y0: &Lanes,
+    a: &Lanes,
+    c: &Lanes,
+    series: &mut [bool; LANES],
+) -> SegLanes {
+    let mut s = SegLanes::default();
+    for l in 0..LANES {
+        let den = 4.0 * a[l] * a[l] + c[l] * c[l];
+        let tiny = den < SERIES_EPS * SERIES_EPS;
+        series[l] |= tiny;
+        let den = if tiny { 1.0 } else { den };
+        let (i_re, i_im) = (2.0 * a[l] / den, -c[l] / den);
+        let (sn, cs) = sin_cos(psi0[l]);
+        let w2 = v0[l] * v0[l];
+        s.v0[l] = v0[l];
+        s.a[l] = a[l];
+        s.inv_v0[l] = 1.0 / v0[l];
+        s.k[l] = if a[l] == 0.0 {
+            c[l] / v0[l]
+        } else {
+            c[l] / a[l]
+        };
+        s.psi0[l] = psi0[l];
+        s.b_re[l] = x0[l] - w2 * (cs * i_re - sn * i_im);
+        s.b_im[l] = y0[l] - w2 * (cs * i_im + sn * i_re);
+        s.i_re[l] = i_re;
+        s.i_im[l] = i_im;
+    }
+    s
+}
+
+/// (v, psi, x, y) of every lane at local times `t` on segment `s`.
+#[inline(always)]
+fn eval(s: &SegLanes, t: &Lanes) -> [Lanes; 4] {
+    let mut out = [[0.0; LANES]; 4];
+    for l in 0..LANES {
+        let v = s.v0[l] + s.a[l] * t[l];
+        // psi - psi0 = k ln(v / v0), or k t at constant speed (ln(1) = 0 is then computed and
+        // discarded: selecting keeps the loop free of branches).
+        let logarithmic = s.k[l] * ln(v * s.inv_v0[l]);
+        let linear = s.k[l] * t[l];
+        let psi = s.psi0[l] + if s.a[l] == 0.0 { linear } else { logarithmic };
+        let (sn, cs) = sin_cos(psi);
+        let v2 = v * v;
+        out[0][l] = v;
+        out[1][l] = psi;
+        out[2][l] = s.b_re[l] + v2 * (cs * s.i_re[l] - sn * s.i_im[l]);
+        out[3][l] = s.b_im[l] + v2 * (cs * s.i_im[l] + sn * s.i_re[l]);
+    }
+    out
+}
+
+/// Per lane, the constants of `b` where `m` is set, else of `a`.
+#[inline(always)]
+fn pick(m: &[bool; LANES], a: &SegLanes, b: &SegLanes) -> SegLanes {
+    let mut s = *a;
+    for l in 0..LANES {
+        if m[l] {
+            s.v0[l] = b.v0[l];
+            s.a[l] = b.a[l];
+            s.inv_v0[l] = b.inv_v0[l];
+            s.k[l] = b.k[l];
+            s.psi0[l] = b.psi0[l];
+            s.b_re[l] = b.b_re[l];
+            s.b_im[l] = b.b_im[l];
+            s.i_re[l] = b.i_re[l];
+            s.i_im[l] = b.i_im[l];
+        }
+    }
+    s
+}
+
+/// Fly `LANES` aircraft from `start` under `u` (per lane) and sample each at `t = q dt`,
+/// `q = 1..=count`, into `xs[q - 1]`, `ys[q - 1]`. Returns the end states (at `count * dt`) and,
+/// per lane, whether the closed form was unusable there (then the lane's samples are invalid and
+/// the caller must use the scalar [`Arc`]; [`resample_lane`] does that).
+#[inline(always)]
+pub fn sample_lanes(
+    p: &AircraftParams,
+    start: &[State; LANES],
+    u: &[Control; LANES],
+    dt: f64,
+    count: usize,
+    xs: &mut [Lanes],
+    ys: &mut [Lanes],
+) -> ([State; LANES], [bool; LANES]) {
+    let (mut v0, mut psi0, mut x0, mut y0, mut a, mut c) = (
+        [0.0; LANES],
+        [0.0; LANES],
+        [0.0; LANES],
+        [0.0; LANES],
+        [0.0; LANES],
+        [0.0; LANES],
+    );
+    let mut t_floor = [0.0; LANES];
+    for l in 0..LANES {
+        v0[l] = start[l].v_mps.max(p.speed_min_mps);
+        psi0[l] = start[l].psi_rad;
+        x0[l] = start[l].x_m;
+        y0[l] = start[l].y_m;
+        let acc = p.accel(u[l].thrust_n);
+        // Already at the floor with thrust below drag: it stays there.
+        a[l] = if acc < 0.0 && v0[l] <= p.speed_min_mps {
+            0.0
+        } else {
+            acc
+        };
+        let (sn, cs) = sin_cos(u[l].roll_rad);
+        c[l] = p.g_mps2
+            * if p.turn_law == TurnLaw::Tan {
+                sn / cs
+            } else {
+                sn
+            };
+        t_floor[l] = if a[l] < 0.0 {
+            (p.speed_min_mps - v0[l]) / a[l]
+        } else {
+            f64::INFINITY
+        };
+    }
+    let mut series = [false; LANES];
+    let first = segment(&v0, &psi0, &x0, &y0, &a, &c, &mut series);
+    // The tail at the floor speed, from the state where the floor is met (or from the end, for
+    // lanes that never meet it within the samples: those never use the tail).
+    let end_t = count as f64 * dt;
+    let mut tf = [0.0; LANES];
+    for l in 0..LANES {
+        tf[l] = t_floor[l].min(end_t);
+    }
+    let at_floor = eval(&first, &tf);
+    let vmin = [p.speed_min_mps; LANES];
+    let zero = [0.0; LANES];
+    let mut tail_series = [false; LANES];
+    let tail = segment(
+        &vmin,
+        &at_floor[1],
+        &at_floor[2],
+        &at_floor[3],
+        &zero,
+        &c,
+        &mut tail_series,
+    );
+    for l in 0..LANES {
+        series[l] |= tail_series[l] && t_floor[l] < end_t;
+    }
+    let mut last = [[0.0; LANES]; 4];
+    for q in 1..=count {
+        let t = q as f64 * dt;
+        let mut on_tail = [false; LANES];
+        let mut local = [t; LANES];
+        for l in 0..LANES {
+            on_tail[l] = t > t_floor[l];
+            local[l] = if on_tail[l] { t - t_floor[l] } else { t };
+        }
+        let seg = pick(&on_tail, &first, &tail);
+        last = eval(&seg, &local);
+        xs[q - 1] = last[2];
+        ys[q - 1] = last[3];
+    }
+    let mut end = [State::default(); LANES];
+    for l in 0..LANES {
+        end[l] = State::new(last[0][l], last[1][l], last[2][l], last[3][l]);
+    }
+    (end, series)
+}
+
+/// Redo lane `l` of a [`sample_lanes`] call with the scalar [`Arc`] (for lanes it flagged).
+pub fn resample_lane(
+    p: &AircraftParams,
+    start: &State,
+    u: &Control,
+    dt: f64,
+    l: usize,
+    xs: &mut [Lanes],
+    ys: &mut [Lanes],
+) -> State {
+    let arc = Arc::new(p, start, u);
+    let mut s = *start;
+    for q in 1..=xs.len().min(ys.len()) {
+        s = arc.at(q as f64 * dt);
+        xs[q - 1][l] = s.x_m;
+        ys[q - 1][l] = s.y_m;
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn lanes_agree_with_the_scalar_closed_form() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for law in [TurnLaw::Sin, TurnLaw::Tan] {
+            let p = AircraftParams {
+                turn_law: law,
+                ..Default::default()
+            };
+            for round in 0..300 {
+                let mut start = [State::default(); LANES];
+                let mut u = [Control::default(); LANES];
+                for l in 0..LANES {
+                    start[l] = State::new(
+                        rng.random_range(0.5..10.0),
+                        rng.random_range(-7.0..7.0),
+                        rng.random_range(-9.0..9.0),
+                        4.0,
+                    );
+                    u[l] = match (round + l) % 9 {
+                        0 => Control::new(2000.0, 0.0),         // straight
+                        1 => Control::new(2000.0, 0.5),         // constant-speed turn
+                        2 => Control::new(2000.0 + 1e-7, 1e-9), // near-singular: scalar
+                        3 => Control::new(0.0, 0.3),            // meets the floor
+                        _ => {
+                            Control::new(rng.random_range(0.0..6000.0), rng.random_range(-1.0..1.0))
+                        }
+                    };
+                }
+                let (mut xs, mut ys) = ([[0.0; LANES]; 10], [[0.0; LANES]; 10]);
+                let (mut end, series) = sample_lanes(&p, &start, &u, 0.1, 10, &mut xs, &mut ys);
+                for l in 0..LANES {
+                    if series[l] {
+                        end[l] = resample_lane(&p, &start[l], &u[l], 0.1, l, &mut xs, &mut ys);
+                    }
+                    let arc = Arc::new(&p, &start[l], &u[l]);
+                    for q in 1..=10 {
+                        let want = arc.at(q as f64 * 0.1);
+                        assert!(
+                            (xs[q - 1][l] - want.x_m).abs() < 1e-9
+                                && (ys[q - 1][l] - want.y_m).abs() < 1e-9,
+                            "{:?} {:?} q {q}",
+                            start[l],
+                            u[l]
+                        );
+                    }
+                    let want = arc.at(1.0);
+                    assert!(
+                        (end[l].v_mps - want.v_mps).abs() < 1e-12
+                            && (end[l].psi_rad - want.psi_rad).abs() < 1e-12
+                    );
+                }
+            }
+        }
+    }
+}
