@@ -162,39 +162,50 @@ pub fn sample_lanes(
     // The tail at the floor speed, from the state where the floor is met (or from the end, for
     // lanes that never meet it within the samples: those never use the tail).
     let end_t = count as f64 * dt;
-    let mut tf = [0.0; LANES];
-    for l in 0..LANES {
-        tf[l] = t_floor[l].min(end_t);
-    }
-    let at_floor = eval(&first, &tf);
-    let vmin = [p.speed_min_mps; LANES];
-    let zero = [0.0; LANES];
-    let mut tail_series = [false; LANES];
-    let tail = segment(
-        &vmin,
-        &at_floor[1],
-        &at_floor[2],
-        &at_floor[3],
-        &zero,
-        &c,
-        &mut tail_series,
-    );
-    for l in 0..LANES {
-        series[l] |= tail_series[l] && t_floor[l] < end_t;
-    }
     let mut last = [[0.0; LANES]; 4];
-    for q in 1..=count {
-        let t = q as f64 * dt;
-        let mut on_tail = [false; LANES];
-        let mut local = [t; LANES];
-        for l in 0..LANES {
-            on_tail[l] = t > t_floor[l];
-            local[l] = if on_tail[l] { t - t_floor[l] } else { t };
+    if t_floor.iter().all(|&t| t >= end_t) {
+        // No lane meets the speed floor within the samples: one segment, nothing to select.
+        for q in 1..=count {
+            last = eval(&first, &[q as f64 * dt; LANES]);
+            xs[q - 1] = last[2];
+            ys[q - 1] = last[3];
         }
-        let seg = pick(&on_tail, &first, &tail);
-        last = eval(&seg, &local);
-        xs[q - 1] = last[2];
-        ys[q - 1] = last[3];
+    } else {
+        // The tail at the floor speed, from the state where the floor is met (lanes that never
+        // meet it get a tail from the end, which they never use).
+        let mut tf = [0.0; LANES];
+        for l in 0..LANES {
+            tf[l] = t_floor[l].min(end_t);
+        }
+        let at_floor = eval(&first, &tf);
+        let vmin = [p.speed_min_mps; LANES];
+        let zero = [0.0; LANES];
+        let mut tail_series = [false; LANES];
+        let tail = segment(
+            &vmin,
+            &at_floor[1],
+            &at_floor[2],
+            &at_floor[3],
+            &zero,
+            &c,
+            &mut tail_series,
+        );
+        for l in 0..LANES {
+            series[l] |= tail_series[l] && t_floor[l] < end_t;
+        }
+        for q in 1..=count {
+            let t = q as f64 * dt;
+            let mut on_tail = [false; LANES];
+            let mut local = [t; LANES];
+            for l in 0..LANES {
+                on_tail[l] = t > t_floor[l];
+                local[l] = if on_tail[l] { t - t_floor[l] } else { t };
+            }
+            let seg = pick(&on_tail, &first, &tail);
+            last = eval(&seg, &local);
+            xs[q - 1] = last[2];
+            ys[q - 1] = last[3];
+        }
     }
     let mut end = [State::default(); LANES];
     for l in 0..LANES {
