@@ -102,19 +102,26 @@ pub async fn run(
     };
     let truth = fleet.true_states();
     let min_pair = min_pair.get().min(pair_min(&truth));
-    let lead = truth.iter().find(|(s, _)| *s == leader).map(|(_, t)| *t);
-    let mut worst = f64::NAN;
-    if let Some(l) = lead {
-        worst = 0.0;
-        for (s, slot) in &slots {
-            if let Some((_, t)) = truth.iter().find(|(q, _)| q == s) {
-                worst = f64::max(
-                    worst,
-                    (slot[2] - (t.x_m - l.x_m)).hypot(slot[3] - (t.y_m - l.y_m)),
-                );
+    // The same slot error the controller uses, on the simulator's ground truth.
+    let mut states = Vec::new();
+    let mut own_slots = Vec::new();
+    let mut leader_pos = None;
+    for (sys, slot) in &slots {
+        if let Some((_, t)) = truth.iter().find(|(q, _)| q == sys) {
+            if *sys == leader {
+                leader_pos = Some(states.len());
             }
+            states.push(crate::model::State::new(t.v_mps, t.psi_rad, t.x_m, t.y_m));
+            own_slots.push(*slot);
         }
     }
+    let worst = match leader_pos {
+        Some(lp) => crate::rhc::slot_errors(&states, &own_slots, lp)
+            .iter()
+            .map(|e| e.position_m)
+            .fold(0.0, f64::max),
+        None => f64::NAN,
+    };
     fleet.shutdown().await;
     Ok(DemoOutcome {
         record: record?,
