@@ -454,3 +454,68 @@ mod tests {
         assert_eq!(cost.decode(&x), seq);
     }
 }
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod simd_tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The AVX2 build of the cost and the baseline build give the same bits (no fused
+    /// multiply-add, no reassociation), so a seed means the same plan on any x86-64 CPU.
+    #[test]
+    fn avx2_and_baseline_paths_agree_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx2") {
+            eprintln!("this CPU has no AVX2: only the baseline path exists here");
+            return;
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let start: Vec<State> = (0..5)
+            .map(|i| State::new(2.0, 0.1 * i as f64, 0.0, 10.0 * i as f64))
+            .collect();
+        let slots = vec![
+            [0.0, 0.0, -20.0, 20.0],
+            [0.0, 0.0, -10.0, 10.0],
+            [0.0; 4],
+            [0.0, 0.0, -10.0, -10.0],
+            [0.0, 0.0, -20.0, -20.0],
+        ];
+        let params = CostParams {
+            horizon_s: 1.0,
+            prediction_steps: 2,
+            samples_per_step: 10,
+            q_diag: [1.0; 4],
+            omega: 1e10,
+            d_safe_m: 5.0,
+            d_com_m: 50.0,
+        };
+        let mut cost = FormationCost::new(AircraftParams::default(), params, start, slots, 2);
+        for _ in 0..200 {
+            let cands: Vec<Vec<f64>> = (0..LANES)
+                .map(|_| {
+                    (0..20)
+                        .map(|d| {
+                            if d % 2 == 0 {
+                                rng.random_range(0.0..6000.0)
+                            } else {
+                                rng.random_range(-1.0..1.0)
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            let refs: [&[f64]; LANES] = std::array::from_fn(|l| cands[l].as_slice());
+            let base = cost.evaluate_lanes(&refs);
+            // SAFETY: AVX2 is available, checked above.
+            let wide = unsafe { cost.evaluate_avx2(&refs) };
+            for k in 0..4 {
+                for l in 0..LANES {
+                    assert_eq!(
+                        base[k][l].to_bits(),
+                        wide[k][l].to_bits(),
+                        "part {k} lane {l}"
+                    );
+                }
+            }
+        }
+    }
+}
