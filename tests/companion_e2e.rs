@@ -298,8 +298,8 @@ fn global_position_time(datagram: &[u8]) -> Option<u32> {
 }
 
 /// Frames no vehicle should be believed for, stamped just after the vehicle's latest real fix:
-/// garbage, a bad CRC, a latitude out of range, NaN attitude, a teleport, and telemetry from a
-/// system id that is not in the mission.
+/// garbage, a bad CRC, a latitude out of range, NaN attitude, a teleport (also one that claims a
+/// reboot), and telemetry from a system id that is not in the mission.
 fn bad_frames(sys: u8, boot_ms: u32) -> Vec<Vec<u8>> {
     use mavlink::dialects::common::{
         MavMessage, ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA,
@@ -327,6 +327,13 @@ fn bad_frames(sys: u8, boot_ms: u32) -> Vec<Vec<u8>> {
             hdg: 0,
         })
     };
+    let teleport_after_reboot = match gp(475_000_000, 86_000_000) {
+        MavMessage::GLOBAL_POSITION_INT(mut g) => {
+            g.time_boot_ms = 1;
+            MavMessage::GLOBAL_POSITION_INT(g)
+        }
+        other => other,
+    };
     let mut bad_crc = frame(sys, &gp(473_977_420, 85_455_940));
     let last = bad_crc.len() - 1;
     bad_crc[last] ^= 0xff;
@@ -347,6 +354,8 @@ fn bad_frames(sys: u8, boot_ms: u32) -> Vec<Vec<u8>> {
             }),
         ),
         frame(sys, &gp(475_000_000, 86_000_000)),
+        // The same teleport claiming the vehicle just rebooted (time_boot_ms = 1).
+        frame(sys, &teleport_after_reboot),
         frame(77, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())),
         frame(77, &gp(473_977_420, 85_455_940)),
     ]

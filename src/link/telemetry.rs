@@ -95,8 +95,34 @@ pub struct TrackLimits {
 #[derive(Debug, Clone, Copy)]
 struct Fix {
     boot_ms: u32,
+    /// When it arrived, mission s.
+    arrival_s: f64,
     x_m: f64,
     y_m: f64,
+}
+
+/// Reject a fix `dt` seconds after `prev` that implies more than `max_speed_mps`.
+fn check_jump(
+    prev: &Fix,
+    x: f64,
+    y: f64,
+    dt: f64,
+    lat_lon_deg: (f64, f64),
+    limits: TrackLimits,
+) -> Result<(), Reject> {
+    let d = (x - prev.x_m).hypot(y - prev.y_m);
+    let implied = d / dt;
+    if implied > limits.max_speed_mps {
+        return Err(reject(
+            "GLOBAL_POSITION_INT.lat/lon",
+            format!("{:.7}, {:.7}", lat_lon_deg.0, lat_lon_deg.1),
+            format!(
+                "jump of {d:.1} m in {dt:.3} s implies {implied:.0} m/s > max_speed_mps {}",
+                limits.max_speed_mps
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Validate the geodetic part of a GLOBAL_POSITION_INT: `(lat_deg, lon_deg)`.
@@ -132,6 +158,11 @@ pub fn check_position(gp: &GLOBAL_POSITION_INT_DATA) -> Result<(f64, f64), Rejec
 pub struct Track {
     sync: TimeSync,
     last_fix: Option<Fix>,
+    /// The last fix before a reboot: an aircraft that restarts its autopilot in flight is still
+    /// where it was, so the first fix after the reboot is checked against this one by arrival
+    /// time. (Otherwise a single frame with an old `time_boot_ms` would reset the jump check and
+    /// let a teleport through.)
+    before_reboot: Option<Fix>,
     psi_rad: Option<f64>,
     roll_rad: Option<f64>,
     yaw_rad: Option<f64>,
@@ -151,7 +182,11 @@ impl Track {
     /// Handle a reboot: returns true if `boot_ms` says the vehicle restarted (track reset).
     fn check_reboot(&mut self, boot_ms: u32) -> bool {
         if self.sync.is_reboot(boot_ms) {
-            *self = Self::default();
+            let before_reboot = self.last_fix.or(self.before_reboot);
+            *self = Self {
+                before_reboot,
+                ..Self::default()
+            };
             true
         } else {
             false
@@ -213,18 +248,11 @@ impl Track {
                 ));
             }
             let dt = f64::from(gp.time_boot_ms - prev.boot_ms) / 1000.0;
-            let d = (x - prev.x_m).hypot(y - prev.y_m);
-            let implied = d / dt;
-            if implied > limits.max_speed_mps {
-                return Err(reject(
-                    "GLOBAL_POSITION_INT.lat/lon",
-                    format!("{:.7}, {:.7}", lat_lon_deg.0, lat_lon_deg.1),
-                    format!(
-                        "jump of {d:.1} m in {dt:.3} s implies {implied:.0} m/s > max_speed_mps {}",
-                        limits.max_speed_mps
-                    ),
-                ));
-            }
+            check_jump(&prev, x, y, dt, lat_lon_deg, limits)?;
+        } else if let Some(prev) = self.before_reboot {
+            // First fix after a reboot: the vehicle's clock restarted, ours did not.
+            let dt = (arrival_s - prev.arrival_s).max(1e-3);
+            check_jump(&prev, x, y, dt, lat_lon_deg, limits)?;
         }
         let vn = f64::from(gp.vx) / 100.0;
         let ve = f64::from(gp.vy) / 100.0;
@@ -246,9 +274,11 @@ impl Track {
         self.psi_rad = Some(psi);
         self.last_fix = Some(Fix {
             boot_ms: gp.time_boot_ms,
+            arrival_s,
             x_m: x,
             y_m: y,
         });
+        self.before_reboot = None;
         Ok((
             Telemetry {
                 sys_id,
@@ -406,9 +436,28 @@ mod tests {
         let mut t2 = Track::default();
         let plane = TangentPlane::new(47.0, 8.0);
         feed(&mut t2, &plane, &gp(50_000, 47.0, 8.0, 0, 0, 0), 50.0).expect("a");
+        // After a reboot the vehicle is still where it was: a fix 3 km away 10 s later is a
+        // jump (300 m/s), whatever its new time_boot_ms says; one 500 m away is possible.
         let (lat, lon) = plane.to_geodetic(3000.0, 0.0);
-        // After a reboot the jump check restarts too.
-        let tel = feed(&mut t2, &plane, &gp(100, lat, lon, 0, 0, 0), 60.0).expect("reboot");
-        assert!((tel.time_s - 60.0).abs() < 1e-9);
+        assert!(feed(&mut t2, &plane, &gp(100, lat, lon, 0, 0, 0), 60.0).is_err());
+        let (lat, lon) = plane.to_geodetic(500.0, 0.0);
+        let tel = feed(&mut t2, &plane, &gp(200, lat, lon, 0, 0, 0), 60.1).expect("reboot");
+        assert!((tel.time_s - 60.1).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_fake_reboot_does_not_let_a_teleport_through() {
+        let plane = TangentPlane::new(47.0, 8.0);
+        let mut t = Track::default();
+        let at = |x: f64| plane.to_geodetic(x, 0.0);
+        let (lat, lon) = at(0.0);
+        feed(&mut t, &plane, &gp(50_000, lat, lon, 200, 0, 0), 50.0).expect("first fix");
+        // A frame claiming time_boot_ms = 1 (a "reboot"), then a fix 11 km away at once.
+        let (lat2, lon2) = at(11_000.0);
+        assert!(feed(&mut t, &plane, &gp(1, lat2, lon2, 200, 0, 0), 50.05).is_err());
+        assert!(feed(&mut t, &plane, &gp(2, lat2, lon2, 200, 0, 0), 50.1).is_err());
+        // The real stream goes on and is believed.
+        let (lat3, lon3) = at(0.4);
+        feed(&mut t, &plane, &gp(50_200, lat3, lon3, 200, 0, 0), 50.2).expect("real fix");
     }
 }
