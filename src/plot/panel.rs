@@ -10,6 +10,8 @@ use super::svg::{escape, Anchor, Stroke, Svg};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Marker {
     Circle,
+    /// A hollow circle (a target position).
+    Ring,
     /// A triangle pointing along a heading, rad clockwise from screen-up (North when the panel
     /// has East rightwards and North upwards).
     Triangle(f64),
@@ -326,6 +328,7 @@ pub fn draw_marker(svg: &mut Svg, c: (f64, f64), m: Marker, r: f64, colour: &'st
     let rim = Stroke::solid("white", 1.0);
     match m {
         Marker::Circle => svg.circle(c, r, colour, &rim),
+        Marker::Ring => svg.circle(c, r, "none", &Stroke::solid(colour, 1.5)),
         Marker::Triangle(heading) => {
             let (s, co) = heading.sin_cos();
             let d = (s, -co); // screen direction of the heading

@@ -1,6 +1,7 @@
 //! Figure 8: every UAV's path in the horizontal plane, East rightwards and North upwards at equal
 //! scale, with a circle at its first known position, a triangle pointing along its heading at its
-//! last, and the leader drawn thicker.
+//! last, the leader drawn thicker, and a ring where each UAV's slot is at the end (the slots are
+//! offsets from the leader in the earth frame, as in the paper).
 
 use super::axis::AxisSpec;
 use super::figure::{Figure, LegendEntry};
@@ -14,6 +15,13 @@ pub fn figure(r: &RunRecord) -> Figure {
     let y = AxisSpec::linear("North x (m)").pad(0.05);
     let mut panel = Panel::new(x, y);
     let mut legend = vec![];
+    let last_of = |i: usize| {
+        r.samples
+            .iter()
+            .rev()
+            .find_map(|s| s.states.get(i).copied().flatten().filter(|s| s.is_finite()))
+    };
+    let leader_end = last_of(r.leader);
     for i in 0..n {
         let states = r.samples.iter().map(|s| s.states.get(i).copied().flatten());
         let known: Vec<_> = states.map(|s| s.filter(|s| s.is_finite())).collect();
@@ -41,6 +49,14 @@ pub fn figure(r: &RunRecord) -> Figure {
                 size,
             });
         }
+        if let (Some(l), Some(slot)) = (leader_end, r.slots.get(i)) {
+            panel.marks.push(Mark {
+                at: (l.y_m + slot[3], l.x_m + slot[2]),
+                marker: Marker::Ring,
+                style: i,
+                size: 6.0,
+            });
+        }
         if let Some(s) = last {
             let marker = Marker::Triangle(s.psi_rad);
             let size = if leader { 6.0 } else { 4.5 };
@@ -60,6 +76,7 @@ pub fn figure(r: &RunRecord) -> Figure {
         marker: Some(marker),
     };
     legend.push(neutral("start", Marker::Circle));
+    legend.push(neutral("slot at the end", Marker::Ring));
     legend.push(neutral(
         "end (heading)",
         Marker::Triangle(std::f64::consts::FRAC_PI_2),
