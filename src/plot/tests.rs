@@ -221,8 +221,13 @@ fn writes_every_figure() {
         }
     }
     let traj = std::fs::read_to_string(&paths[0]).unwrap();
-    // Start circles and end triangles for 3 UAVs, plus the two legend keys.
-    assert_eq!(count(&traj, "<circle"), 4);
+    // Start circles, slot rings and end triangles for 3 UAVs, plus their legend keys.
+    assert_eq!(count(&traj, "<circle"), 8);
+    let rings = traj
+        .lines()
+        .filter(|l| l.contains("<circle") && l.contains(r#"fill="none""#))
+        .count();
+    assert_eq!(rings, 4, "3 slot rings and their key");
     assert_eq!(count(&traj, "<polygon"), 4);
     let horizons = std::fs::read_to_string(&paths[2]).unwrap();
     assert_eq!(count(&horizons, "<circle"), 3, "one marker per horizon");
