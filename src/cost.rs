@@ -252,24 +252,47 @@ impl FormationCost {
                     );
                     // Squared distances at the sample instants; the start (q = 0) only bounds
                     // the first interval.
+                    let mut start2 = [0.0; LANES];
+                    for l in 0..LANES {
+                        let (rx, ry) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
+                        start2[l] = rx * rx + ry * ry;
+                    }
                     let mut lo2 = [f64::INFINITY; LANES];
                     let mut hi2 = [0.0f64; LANES];
-                    let mut start2 = [0.0; LANES];
-                    for q in 0..stride {
+                    for q in 1..stride {
                         for l in 0..LANES {
                             let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
                             let d2 = rx * rx + ry * ry;
-                            if q == 0 {
-                                start2[l] = d2;
-                            } else {
-                                lo2[l] = if d2 < lo2[l] { d2 } else { lo2[l] };
-                                hi2[l] = if d2 > hi2[l] { d2 } else { hi2[l] };
-                            }
+                            lo2[l] = if d2 < lo2[l] { d2 } else { lo2[l] };
+                            hi2[l] = if d2 > hi2[l] { d2 } else { hi2[l] };
                         }
                     }
+                    // Any point of a sample interval's relative segment lies within half its
+                    // length (at most (vmax_a + vmax_b) dt) of an end, so if every end is that
+                    // far beyond Dsafe no closest approach can violate it.
+                    let mut exact = [false; LANES];
+                    let mut far = [false; LANES];
                     for l in 0..LANES {
-                        max2[l] = max2[l].max(hi2[l]);
-                        if hi2[l] > com2 {
+                        let thr = p.d_safe_m + 0.5 * (self.vmax[a][l] + self.vmax[b][l]) * dt;
+                        let lo = if start2[l] < lo2[l] {
+                            start2[l]
+                        } else {
+                            lo2[l]
+                        };
+                        exact[l] = lo < thr * thr;
+                        far[l] = hi2[l] > com2;
+                        max2[l] = if hi2[l] > max2[l] { hi2[l] } else { max2[l] };
+                        min2[l] = if !exact[l] && lo2[l] < min2[l] {
+                            lo2[l]
+                        } else {
+                            min2[l]
+                        };
+                    }
+                    if !exact.contains(&true) && !far.contains(&true) {
+                        continue;
+                    }
+                    for l in 0..LANES {
+                        if far[l] {
                             for q in 1..stride {
                                 let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
                                 let d2 = rx * rx + ry * ry;
@@ -278,12 +301,7 @@ impl FormationCost {
                                 }
                             }
                         }
-                        // Any point of a sample interval's relative segment lies within half
-                        // its length (at most (vmax_a + vmax_b) dt) of an end, so if every end
-                        // is that far beyond Dsafe no closest approach can violate it.
-                        let thr = p.d_safe_m + 0.5 * (self.vmax[a][l] + self.vmax[b][l]) * dt;
-                        if lo2[l].min(start2[l]) >= thr * thr {
-                            min2[l] = min2[l].min(lo2[l]);
+                        if !exact[l] {
                             continue;
                         }
                         let at = |q: usize| (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
