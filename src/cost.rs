@@ -345,15 +345,13 @@ impl Problem for FormationCost {
     /// copies of its first candidate).
     fn cost_population(&mut self, population: &[f64], out: &mut [f64]) {
         let dim = self.lo.len();
-        let rows: Vec<&[f64]> = population.chunks_exact(dim).collect();
-        for (g, group) in rows.chunks(LANES).enumerate() {
+        for (group, costs) in population.chunks(dim * LANES).zip(out.chunks_mut(LANES)) {
+            let first = &group[..dim.min(group.len())];
             let cands: [&[f64]; LANES] =
-                std::array::from_fn(|l| group.get(l).copied().unwrap_or(group[0]));
+                std::array::from_fn(|l| group.get(l * dim..(l + 1) * dim).unwrap_or(first));
             let [tracking, penalty, _, _] = self.evaluate(&cands);
-            for l in 0..group.len() {
-                if let Some(o) = out.get_mut(g * LANES + l) {
-                    *o = tracking[l] + self.params.omega * penalty[l];
-                }
+            for (l, c) in costs.iter_mut().enumerate() {
+                *c = tracking[l] + self.params.omega * penalty[l];
             }
         }
     }

@@ -58,10 +58,6 @@ impl Planner {
         }
     }
 
-    pub fn params(&self) -> &PlannerParams {
-        &self.params
-    }
-
     /// Solve one horizon for the UAVs `ids` (fleet indices) at `states`, with `slots` relative
     /// to the UAV at position `leader` of these lists. `should_stop` is asked once per
     /// generation.

@@ -106,10 +106,7 @@ impl Inner {
     }
 
     fn reject(&self, sys_id: SysId, r: &Reject) {
-        // Fixes that arrive before the reference vehicle's first fix has set the origin are not
-        // bad input: they are dropped at debug level, like duplicates.
-        let quiet = r.reason == super::telemetry::DUPLICATE_FIX || r.field == "origin";
-        if !quiet {
+        if !r.benign {
             tracing::warn!(sys_id, field = r.field, value = %r.value, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
         } else {
             tracing::debug!(sys_id, field = r.field, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
@@ -294,7 +291,9 @@ impl Inner {
                     p
                 }
                 None => {
+                    // Not bad input: the fix came before the origin was known.
                     let r = Reject {
+                        benign: true,
                         field: "origin",
                         value: "unset".into(),
                         reason: format!(

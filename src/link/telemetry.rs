@@ -15,6 +15,9 @@ pub struct Reject {
     pub field: &'static str,
     pub value: String,
     pub reason: String,
+    /// Nothing is wrong with the input (a repeated fix, or one that arrived before the origin
+    /// was known): it is dropped at debug level instead of warned about.
+    pub benign: bool,
 }
 
 impl std::fmt::Display for Reject {
@@ -28,12 +31,9 @@ fn reject(field: &'static str, value: impl std::fmt::Display, reason: impl Into<
         field,
         value: value.to_string(),
         reason: reason.into(),
+        benign: false,
     }
 }
-
-/// The reason given for a fix with the same `time_boot_ms` as the previous one; such repeats are
-/// dropped quietly (debug level), not warned about.
-pub const DUPLICATE_FIX: &str = "duplicate of the previous fix";
 
 /// A backwards step of `time_boot_ms` larger than this is a reboot, ms.
 const REBOOT_STEP_MS: u32 = 1000;
@@ -231,11 +231,14 @@ impl Track {
             if gp.time_boot_ms == prev.boot_ms {
                 // The same fix again (a stream restarted by SET_MESSAGE_INTERVAL, or a frame
                 // that reached us by two routes): nothing new, and nothing wrong.
-                return Err(reject(
-                    "GLOBAL_POSITION_INT.time_boot_ms",
-                    gp.time_boot_ms,
-                    DUPLICATE_FIX,
-                ));
+                return Err(Reject {
+                    benign: true,
+                    ..reject(
+                        "GLOBAL_POSITION_INT.time_boot_ms",
+                        gp.time_boot_ms,
+                        "duplicate of the previous fix",
+                    )
+                });
             }
             if gp.time_boot_ms < prev.boot_ms {
                 return Err(reject(
