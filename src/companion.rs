@@ -17,7 +17,7 @@ use crate::mission::{MissionConfig, OnReached};
 use crate::model::{Control, State};
 use crate::plan::pair_range;
 use crate::record::{HorizonRecord, RunRecord, Sample};
-use crate::rhc::{slot_errors, Planner};
+use crate::rhc::{slot_errors_in, Planner};
 use crate::vehicle::Telemetry;
 
 #[derive(Debug, thiserror::Error)]
@@ -221,7 +221,12 @@ pub async fn run(
                     p.forget(i);
                 }
             }
-            let errors = slot_errors(&snap.states, &snap.slots, snap.leader_pos);
+            let errors = slot_errors_in(
+                cfg.controller.slot_frame,
+                &snap.states,
+                &snap.slots,
+                snap.leader_pos,
+            );
             let max_err = errors.iter().map(|e| e.position_m).fold(0.0, f64::max);
             if tol.reached(&errors) && snap.excluded.is_empty() {
                 info!(
@@ -245,6 +250,7 @@ pub async fn run(
                 snap.leader_pos,
             );
             let started = Instant::now();
+            p.set_leader_reference(cfg.leader.reference_at(apply_at - t0));
             let (p, plan) = tokio::task::spawn_blocking(move || {
                 let r = p.solve(&ids, &states, &slots, lp, &mut || {
                     Instant::now() >= wall_deadline

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::cost::CostParams;
+use crate::cost::{CostParams, LeaderReference, SlotFrame, SpeedBounds};
 use crate::de::DeParams;
 use crate::model::AircraftParams;
 use crate::rhc::{PlannerParams, Tolerances};
@@ -74,6 +74,134 @@ pub struct RhcSection {
     pub d_safe_m: f64,
     /// Communication distance Dcom, m.
     pub d_com_m: f64,
+    /// Frame of the slots' positions: `"earth"` (default, the paper: `[dv, dpsi, north,
+    /// east]`) or `"leader"` (`[dv, dpsi, forward, right]` of the leader, turning with its
+    /// course).
+    pub slot_frame: SlotFrame,
+    /// Every aircraft's speed floor, m/s (default none): a speed below it over the prediction
+    /// is penalized with omega like a Dsafe violation (m/s times s).
+    pub speed_floor_mps: Option<f64>,
+    /// Every aircraft's speed ceiling, m/s (default none), penalized like the floor.
+    pub speed_ceiling_mps: Option<f64>,
+}
+
+impl RhcSection {
+    /// The speed bounds, if either is set.
+    pub fn speed_bounds(&self) -> Option<SpeedBounds> {
+        if self.speed_floor_mps.is_none() && self.speed_ceiling_mps.is_none() {
+            return None;
+        }
+        Some(SpeedBounds {
+            floor_mps: self.speed_floor_mps.unwrap_or(f64::NEG_INFINITY),
+            ceiling_mps: self.speed_ceiling_mps.unwrap_or(f64::INFINITY),
+        })
+    }
+}
+
+/// How the leader's own flight is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LeaderMode {
+    /// The leader is optimized like every UAV and has no aim of its own (the paper).
+    #[default]
+    Free,
+    /// The leader holds `airspeed_mps` and the course of the current leg, as cost terms.
+    Commanded,
+}
+
+/// One leg of the leader's commanded flight.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Leg {
+    /// Course, degrees clockwise from North.
+    pub course_deg: f64,
+    /// How long to fly it, s; the last leg is held after its time is up.
+    pub duration_s: f64,
+}
+
+/// `[leader]`: what the formation flies.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LeaderSection {
+    /// `"free"` (default, the paper) or `"commanded"`.
+    pub mode: LeaderMode,
+    /// Commanded speed, m/s (default 0; required with `commanded`).
+    pub airspeed_mps: f64,
+    /// Weight of the leader's squared speed error, per (m/s)^2 (default 1).
+    pub speed_weight: f64,
+    /// Weight of the leader's squared course error, per rad^2 (default 100).
+    pub course_weight: f64,
+    /// Course legs flown in turn from the start of the run (at least one with `commanded`).
+    pub legs: Vec<Leg>,
+}
+
+impl Default for LeaderSection {
+    fn default() -> Self {
+        Self {
+            mode: LeaderMode::Free,
+            airspeed_mps: 0.0,
+            speed_weight: 1.0,
+            course_weight: 100.0,
+            legs: Vec::new(),
+        }
+    }
+}
+
+impl LeaderSection {
+    /// The reference `t_s` seconds after the start of the run (`None` unless commanded).
+    pub fn reference_at(&self, t_s: f64) -> Option<LeaderReference> {
+        if self.mode != LeaderMode::Commanded {
+            return None;
+        }
+        let mut end = 0.0;
+        let mut leg = self.legs.last()?;
+        for l in &self.legs {
+            end += l.duration_s;
+            if t_s < end {
+                leg = l;
+                break;
+            }
+        }
+        Some(LeaderReference {
+            speed_mps: self.airspeed_mps,
+            course_rad: leg.course_deg.to_radians(),
+            speed_weight: self.speed_weight,
+            course_weight: self.course_weight,
+        })
+    }
+
+    fn validate(&self) -> Result<(), Invalid> {
+        if self.mode == LeaderMode::Free {
+            return Ok(());
+        }
+        positive("leader.airspeed_mps", self.airspeed_mps)?;
+        for (key, w) in [
+            ("leader.speed_weight", self.speed_weight),
+            ("leader.course_weight", self.course_weight),
+        ] {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(Invalid::new(key, w, "must be finite and >= 0"));
+            }
+        }
+        if self.legs.is_empty() {
+            return Err(Invalid::new(
+                "leader.legs",
+                "[]",
+                "a commanded leader needs at least one leg",
+            ));
+        }
+        for (i, l) in self.legs.iter().enumerate() {
+            if !l.course_deg.is_finite() {
+                return Err(Invalid::new(
+                    &format!("leader.legs[{i}].course_deg"),
+                    l.course_deg,
+                    "must be finite",
+                ));
+            }
+            positive(&format!("leader.legs[{i}].duration_s"), l.duration_s)?;
+        }
+        Ok(())
+    }
 }
 
 impl Default for RhcSection {
@@ -87,6 +215,9 @@ impl Default for RhcSection {
             omega: 1e10,
             d_safe_m: 5.0,
             d_com_m: 50.0,
+            slot_frame: SlotFrame::Earth,
+            speed_floor_mps: None,
+            speed_ceiling_mps: None,
         }
     }
 }
@@ -165,6 +296,7 @@ pub struct ControllerConfig {
     pub controller: RhcSection,
     pub solver: SolverSection,
     pub tolerance: ToleranceSection,
+    pub leader: LeaderSection,
 }
 
 fn positive(key: &str, v: f64) -> Result<(), Invalid> {
@@ -212,6 +344,15 @@ impl ControllerConfig {
             ));
         }
         positive("aircraft.speed_min_mps", a.speed_min_mps)?;
+        positive("aircraft.drag_ref_speed_mps", a.drag_ref_speed_mps)?;
+        for (key, v) in [
+            ("aircraft.roll_tau_s", a.roll_tau_s),
+            ("aircraft.roll_rate_max_rad_s", a.roll_rate_max_rad_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Invalid::new(key, v, "must be finite and >= 0 (0 = off)"));
+            }
+        }
         let c = &self.controller;
         positive("controller.horizon_s", c.horizon_s)?;
         if c.prediction_steps == 0 {
@@ -258,6 +399,24 @@ impl ControllerConfig {
                 &format!("must be below d_com_m = {}", c.d_com_m),
             ));
         }
+        for (key, v) in [
+            ("controller.speed_floor_mps", c.speed_floor_mps),
+            ("controller.speed_ceiling_mps", c.speed_ceiling_mps),
+        ] {
+            if let Some(v) = v {
+                positive(key, v)?;
+            }
+        }
+        if let (Some(lo), Some(hi)) = (c.speed_floor_mps, c.speed_ceiling_mps) {
+            if lo >= hi {
+                return Err(Invalid::new(
+                    "controller.speed_floor_mps",
+                    lo,
+                    &format!("must be below speed_ceiling_mps = {hi}"),
+                ));
+            }
+        }
+        self.leader.validate()?;
         let s = &self.solver;
         DeParams::new(s.population, s.f, s.cr, s.generations).map_err(|e| {
             let (key, value) = match e {
@@ -297,13 +456,18 @@ impl ControllerConfig {
         Ok(PlannerParams {
             aircraft: self.aircraft,
             cost: CostParams {
-                horizon_s: c.horizon_s,
-                prediction_steps: c.prediction_steps,
-                samples_per_step: c.samples_per_horizon,
-                q_diag: c.q_diag,
-                omega: c.omega,
-                d_safe_m: c.d_safe_m,
-                d_com_m: c.d_com_m,
+                slot_frame: c.slot_frame,
+                leader_reference: None,
+                speed_bounds: c.speed_bounds(),
+                ..CostParams::paper(
+                    c.horizon_s,
+                    c.prediction_steps,
+                    c.samples_per_horizon,
+                    c.q_diag,
+                    c.omega,
+                    c.d_safe_m,
+                    c.d_com_m,
+                )
             },
             apply_steps: c.apply_steps,
             de,
@@ -382,6 +546,8 @@ pub struct PlanConfig {
     pub solver: SolverSection,
     #[serde(default)]
     pub tolerance: ToleranceSection,
+    #[serde(default)]
+    pub leader: LeaderSection,
     pub fleet: FleetSection,
 }
 
@@ -392,6 +558,7 @@ impl PlanConfig {
             controller: self.controller.clone(),
             solver: self.solver.clone(),
             tolerance: self.tolerance.clone(),
+            leader: self.leader.clone(),
         }
     }
 

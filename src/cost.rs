@@ -18,10 +18,63 @@
 //!
 //! The candidate vector is the whole control sequence: `[T_1, phi_1, ..., T_N, phi_N]` for each
 //! predicted step in turn, `2 N p` numbers.
+//!
+//! Beyond the paper, all opt-in ([`CostParams`]; the defaults are the paper's cost, bit for
+//! bit): slots given in the leader's frame ([`SlotFrame::Leader`], rotated with the leader's
+//! predicted course at every step, so a V stays a V through a turn); a [`LeaderReference`] (the
+//! leader's speed and course are held to a commanded airspeed and course by two more tracking
+//! terms); and [`SpeedBounds`], whose violation at every step end (speed is monotone over a
+//! step) is added to the penalty integral like a Dsafe violation. With a non-paper aircraft the
+//! arcs come from the lagged model ([`crate::model::lagged`]) instead of the closed form.
 
 use crate::de::Problem;
+use crate::fastmath::sin_cos;
 use crate::model::lanes::{resample_lane, sample_lanes, Lanes, LANES};
-use crate::model::{wrap_pi, AircraftParams, Control, State};
+use crate::model::{lagged, wrap_pi, AircraftParams, Control, State};
+
+/// The frame the slots' positions are given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SlotFrame {
+    /// `[dv, dpsi, north, east]` offsets from the leader (the paper).
+    #[default]
+    Earth,
+    /// `[dv, dpsi, forward, right]` offsets from the leader, along and across its course.
+    Leader,
+}
+
+impl SlotFrame {
+    /// The earth-frame (north, east) offset of a slot behind a leader flying course `psi`
+    /// (given as its sine and cosine).
+    #[inline(always)]
+    pub fn offset(self, slot: &[f64; 4], sin_psi: f64, cos_psi: f64) -> (f64, f64) {
+        match self {
+            Self::Earth => (slot[2], slot[3]),
+            Self::Leader => (
+                slot[2] * cos_psi - slot[3] * sin_psi,
+                slot[2] * sin_psi + slot[3] * cos_psi,
+            ),
+        }
+    }
+}
+
+/// What the leader is commanded to fly: two tracking terms on the leader's predicted state at
+/// every step, `speed_weight (v - speed)^2 + course_weight wrap(psi - course)^2`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LeaderReference {
+    pub speed_mps: f64,
+    /// Course, rad clockwise from North.
+    pub course_rad: f64,
+    pub speed_weight: f64,
+    pub course_weight: f64,
+}
+
+/// Speeds every aircraft must keep within (a floor above stall, a ceiling).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedBounds {
+    pub floor_mps: f64,
+    pub ceiling_mps: f64,
+}
 
 /// Weights and limits of the cost.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,6 +91,39 @@ pub struct CostParams {
     pub omega: f64,
     pub d_safe_m: f64,
     pub d_com_m: f64,
+    /// Frame of the slots' positions (paper: earth).
+    pub slot_frame: SlotFrame,
+    /// The leader's commanded speed and course (paper: none).
+    pub leader_reference: Option<LeaderReference>,
+    /// Speed bounds for every aircraft (paper: none).
+    pub speed_bounds: Option<SpeedBounds>,
+}
+
+impl CostParams {
+    /// The paper's cost with these weights and limits (earth-frame slots, no reference, no
+    /// speed bounds).
+    pub fn paper(
+        horizon_s: f64,
+        prediction_steps: usize,
+        samples_per_step: usize,
+        q_diag: [f64; 4],
+        omega: f64,
+        d_safe_m: f64,
+        d_com_m: f64,
+    ) -> Self {
+        Self {
+            horizon_s,
+            prediction_steps,
+            samples_per_step,
+            q_diag,
+            omega,
+            d_safe_m,
+            d_com_m,
+            slot_frame: SlotFrame::Earth,
+            leader_reference: None,
+            speed_bounds: None,
+        }
+    }
 }
 
 /// The formation cost of one horizon: the fleet's current states, slots and leader.
@@ -163,6 +249,22 @@ impl FormationCost {
                 xs[0][l] = start[l].x_m;
                 ys[0][l] = start[l].y_m;
             }
+            if !self.aircraft.is_paper_model() {
+                let end = lagged::sample_lanes(
+                    &self.aircraft,
+                    &start,
+                    &u,
+                    dt,
+                    s_count,
+                    &mut xs[1..],
+                    &mut ys[1..],
+                );
+                for l in 0..LANES {
+                    self.vmax[i][l] = start[l].v_mps.max(end[l].v_mps);
+                }
+                self.states[i] = end;
+                continue;
+            }
             let (mut end, series) = sample_lanes(
                 &self.aircraft,
                 &start,
@@ -228,16 +330,42 @@ impl FormationCost {
         for step in 0..p.prediction_steps {
             self.sample_step(cands, step);
             let lead = self.states[self.leader];
+            let mut lead_sc = [(0.0, 1.0); LANES];
+            if p.slot_frame == SlotFrame::Leader {
+                for l in 0..LANES {
+                    lead_sc[l] = sin_cos(lead[l].psi_rad);
+                }
+            }
             for (s, slot) in self.states.iter().zip(&self.slots) {
                 for l in 0..LANES {
+                    let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
                     let e0 = slot[0] - (s[l].v_mps - lead[l].v_mps);
                     let e1 = wrap_pi(slot[1] - (s[l].psi_rad - lead[l].psi_rad));
-                    let e2 = slot[2] - (s[l].x_m - lead[l].x_m);
-                    let e3 = slot[3] - (s[l].y_m - lead[l].y_m);
+                    let e2 = dx - (s[l].x_m - lead[l].x_m);
+                    let e3 = dy - (s[l].y_m - lead[l].y_m);
                     tracking[l] += p.q_diag[0] * e0 * e0
                         + p.q_diag[1] * e1 * e1
                         + p.q_diag[2] * e2 * e2
                         + p.q_diag[3] * e3 * e3;
+                }
+            }
+            if let Some(r) = p.leader_reference {
+                for l in 0..LANES {
+                    let ev = lead[l].v_mps - r.speed_mps;
+                    let ec = wrap_pi(lead[l].psi_rad - r.course_rad);
+                    tracking[l] += r.speed_weight * ev * ev + r.course_weight * ec * ec;
+                }
+            }
+            if let Some(b) = p.speed_bounds {
+                // Speed is monotone over a step: its worst value is at an end, and the start of
+                // this step is the end of the last (or the current state, which no control
+                // changes).
+                for s in &self.states {
+                    for l in 0..LANES {
+                        let v = s[l].v_mps;
+                        let out = (b.floor_mps - v).max(0.0) + (v - b.ceiling_mps).max(0.0);
+                        penalty[l] += out * p.horizon_s;
+                    }
                 }
             }
             for a in 0..n {
@@ -363,15 +491,7 @@ mod tests {
     use std::f64::consts::PI;
 
     fn params() -> CostParams {
-        CostParams {
-            horizon_s: 1.0,
-            prediction_steps: 1,
-            samples_per_step: 10,
-            q_diag: [1.0; 4],
-            omega: 1e10,
-            d_safe_m: 5.0,
-            d_com_m: 50.0,
-        }
+        CostParams::paper(1.0, 1, 10, [1.0; 4], 1e10, 5.0, 50.0)
     }
 
     /// Two UAVs flying head-on at 60 m/s along the same line, `lateral` m apart sideways, placed
@@ -495,15 +615,7 @@ mod simd_tests {
             [0.0, 0.0, -10.0, -10.0],
             [0.0, 0.0, -20.0, -20.0],
         ];
-        let params = CostParams {
-            horizon_s: 1.0,
-            prediction_steps: 2,
-            samples_per_step: 10,
-            q_diag: [1.0; 4],
-            omega: 1e10,
-            d_safe_m: 5.0,
-            d_com_m: 50.0,
-        };
+        let params = CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 50.0);
         let mut cost = FormationCost::new(AircraftParams::default(), params, start, slots, 2);
         for _ in 0..200 {
             let cands: Vec<Vec<f64>> = (0..LANES)

@@ -1,4 +1,4 @@
-//! Branch-free `ln` and `sin_cos` for the cost's inner loop, written so that the compiler can
+//! Branch-free `ln`, `exp` and `sin_cos` for the cost's inner loop, written so that the compiler can
 //! vectorize a loop over samples (libm's versions are opaque calls, one value at a time).
 //!
 //! Both are the classic fdlibm algorithms (Sun Microsystems, 1993; as in musl's `log.c`,
@@ -6,6 +6,8 @@
 //! polynomial in `s = f / (2 + f)`; `sin_cos` reduces by pi/2 with a two-part Cody-Waite constant
 //! and evaluates the degree-13/14 kernels on [-pi/4, pi/4]. Errors are within a few ulp of libm
 //! for the arguments used here (positive normal `x`; `|x| < 1e5` rad), checked by the tests below.
+//! `exp` (for the roll lag of the realistic aircraft model) reduces by ln 2 in the same
+//! Cody-Waite way and sums the Taylor series of `e^r`, `|r| <= ln 2 / 2`, to degree 13.
 
 // The coefficients are fdlibm's, quoted digit for digit.
 #![allow(clippy::excessive_precision)]
@@ -41,6 +43,39 @@ pub fn ln(x: f64) -> f64 {
     let t2 = z * (LG1 + w * (LG3 + w * (LG5 + w * LG7)));
     let r = t2 + t1;
     s * (hfsq + r) + dk * LN2_LO - hfsq + f + dk * LN2_HI
+}
+
+/// `e^x` for `x` in [-700, 700] (clamped there: the roll lag only asks for `x <= 0`).
+#[inline(always)]
+pub fn exp(x: f64) -> f64 {
+    const SHIFTER: f64 = 6_755_399_441_055_744.0;
+    let x = x.clamp(-700.0, 700.0);
+    let shifted = x * std::f64::consts::LOG2_E + SHIFTER;
+    let k = shifted - SHIFTER;
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    // Taylor series of e^r to degree 13: the remainder is below 2^-60 for |r| <= ln 2 / 2.
+    let mut p = 1.0 / 6_227_020_800.0;
+    for d in [
+        479_001_600.0,
+        39_916_800.0,
+        3_628_800.0,
+        362_880.0,
+        40_320.0,
+        5_040.0,
+        720.0,
+        120.0,
+        24.0,
+        6.0,
+        2.0,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + 1.0 / d;
+    }
+    // 2^k: the shifted value and the shifter share an exponent, so their bit patterns differ
+    // by exactly k (|k| <= 1010).
+    let kb = shifted.to_bits() as i64 - SHIFTER.to_bits() as i64;
+    p * f64::from_bits(((kb + 1023) as u64) << 52)
 }
 
 const S1: f64 = -1.666_666_666_666_663_243_48e-01;
@@ -107,6 +142,19 @@ mod tests {
         }
         assert!(worst <= 2.0, "worst error {worst} ulp");
         assert_eq!(ln(1.0), 0.0);
+    }
+
+    #[test]
+    fn exp_matches_libm() {
+        let mut worst: f64 = 0.0;
+        let mut x = -700.0;
+        while x < 700.0 {
+            worst = worst.max(ulps(exp(x), x.exp()));
+            x += 0.001_37;
+        }
+        assert!(worst <= 4.0, "worst error {worst} ulp");
+        assert_eq!(exp(0.0), 1.0);
+        assert_eq!(exp(-1e6), exp(-700.0));
     }
 
     #[test]

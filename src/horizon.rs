@@ -71,10 +71,14 @@ pub fn prepare(
         .iter()
         .map(|&i| {
             let v = &views[i];
+            // The lagged model starts from the reported roll (else the roll being flown).
             let t = v
                 .telemetry
                 .as_ref()
-                .map(|t| (t.state, t.time_s))
+                .map(|t| {
+                    let roll = t.roll_rad.unwrap_or(v.flying.roll_rad);
+                    (t.state.with_roll(roll), t.time_s)
+                })
                 .unwrap_or_default();
             let dt = (apply_at_s - t.1).clamp(0.0, MAX_PREDICTION_S);
             Arc::new(aircraft, &t.0, &v.flying).at(dt)

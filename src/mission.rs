@@ -5,8 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::{
-    parse_toml, read_config, ConfigError, ControllerConfig, Invalid, RhcSection, SolverSection,
-    ToleranceSection,
+    parse_toml, read_config, ConfigError, ControllerConfig, Invalid, LeaderSection, RhcSection,
+    SolverSection, ToleranceSection,
 };
 use crate::link::{LinkConfig, ModeSpec, Profile, VehicleLink};
 use crate::model::AircraftParams;
@@ -107,6 +107,8 @@ pub struct MissionConfig {
     #[serde(default)]
     pub tolerance: ToleranceSection,
     #[serde(default)]
+    pub leader: LeaderSection,
+    #[serde(default)]
     pub mission: MissionSection,
     #[serde(default)]
     pub link: LinkConfig,
@@ -122,6 +124,7 @@ impl MissionConfig {
             controller: self.controller.clone(),
             solver: self.solver.clone(),
             tolerance: self.tolerance.clone(),
+            leader: self.leader.clone(),
         }
     }
 

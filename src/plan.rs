@@ -8,7 +8,7 @@ use crate::config::{ConfigError, PlanConfig};
 use crate::de::DeError;
 use crate::model::{Arc, State};
 use crate::record::{HorizonRecord, RunRecord, Sample};
-use crate::rhc::{slot_errors, Planner};
+use crate::rhc::{slot_errors_in, Planner};
 
 /// Run the whole reconfiguration; `progress` sees each horizon as it is done.
 /// Why a plan could not run.
@@ -51,6 +51,7 @@ pub fn run(
     let mut horizons = Vec::new();
     let mut reached_at = None;
     for k in 0..cc.tolerance.max_horizons {
+        planner.set_leader_reference(cc.leader.reference_at(t));
         let start = Instant::now();
         let plan = planner.solve(&ids, &states, &slots, leader, &mut || false)?;
         let solve_ms = start.elapsed().as_secs_f64() * 1e3;
@@ -78,7 +79,7 @@ pub fn run(
             states = arcs.iter().map(|a| a.at(h)).collect();
             t += h;
         }
-        let errors = slot_errors(&states, &slots, leader);
+        let errors = slot_errors_in(cc.controller.slot_frame, &states, &slots, leader);
         let record = HorizonRecord {
             k,
             t_start_s: t_start,

@@ -9,7 +9,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::cost::{CostParams, FormationCost};
+use crate::cost::{CostParams, FormationCost, SlotFrame};
 use crate::de::{self, DeError, DeParams, StopReason};
 use crate::model::{wrap_pi, AircraftParams, Control, State};
 
@@ -124,6 +124,11 @@ impl Planner {
         })
     }
 
+    /// Set (or clear) what the leader is commanded to fly from the next solve on.
+    pub fn set_leader_reference(&mut self, r: Option<crate::cost::LeaderReference>) {
+        self.params.cost.leader_reference = r;
+    }
+
     /// Forget a UAV's previous solution (e.g. it was lost).
     pub fn forget(&mut self, id: usize) {
         if let Some(s) = self.previous.get_mut(id) {
@@ -140,14 +145,29 @@ pub struct SlotError {
     pub heading_rad: f64,
 }
 
-/// Slot errors of every UAV relative to the leader at position `leader`.
+/// Slot errors of every UAV relative to the leader at position `leader`, earth-frame slots.
 pub fn slot_errors(states: &[State], slots: &[[f64; 4]], leader: usize) -> Vec<SlotError> {
+    slot_errors_in(SlotFrame::Earth, states, slots, leader)
+}
+
+/// Slot errors with the slots' positions in `frame`.
+pub fn slot_errors_in(
+    frame: SlotFrame,
+    states: &[State],
+    slots: &[[f64; 4]],
+    leader: usize,
+) -> Vec<SlotError> {
     let l = states[leader];
+    let (sn, cs) = l.psi_rad.sin_cos();
     states
         .iter()
         .zip(slots)
-        .map(|(s, slot)| SlotError {
-            position_m: (slot[2] - (s.x_m - l.x_m)).hypot(slot[3] - (s.y_m - l.y_m)),
+        .map(|(s, slot)| {
+            let (dx, dy) = frame.offset(slot, sn, cs);
+            (s, slot, dx, dy)
+        })
+        .map(|(s, slot, dx, dy)| SlotError {
+            position_m: (dx - (s.x_m - l.x_m)).hypot(dy - (s.y_m - l.y_m)),
             speed_mps: (slot[0] - (s.v_mps - l.v_mps)).abs(),
             heading_rad: wrap_pi(slot[1] - (s.psi_rad - l.psi_rad)).abs(),
         })

@@ -2,13 +2,13 @@
 //! loop evaluates that many DE candidates together. Every stage is a loop over the lanes with
 //! straight-line arithmetic (branches become selects), so the compiler packs it into vectors,
 //! and the speed floor's two segments are chosen per sample by selecting their constants. The
-//! rare near-singular case (`|2a + ic|` tiny, see [`Arc`]) is reported per lane for the caller
-//! to redo with the scalar [`Arc`].
+//! rare near-singular case (`|2a + ic|` tiny, see [`ClosedArc`]) is reported per lane for the caller
+//! to redo with the scalar [`ClosedArc`].
 
 // Index loops over lanes are the point: they are what the vectorizer packs.
 #![allow(clippy::needless_range_loop)]
 
-use super::{AircraftParams, Arc, Control, State, TurnLaw, SERIES_EPS};
+use super::{AircraftParams, ClosedArc, Control, State, TurnLaw, SERIES_EPS};
 use crate::fastmath::{ln, sin_cos};
 
 /// Candidates evaluated together.
@@ -112,7 +112,7 @@ fn pick(m: &[bool; LANES], a: &SegLanes, b: &SegLanes) -> SegLanes {
 /// Fly `LANES` aircraft from `start` under `u` (per lane) and sample each at `t = q dt`,
 /// `q = 1..=count`, into `xs[q - 1]`, `ys[q - 1]`. Returns the end states (at `count * dt`) and,
 /// per lane, whether the closed form was unusable there (then the lane's samples are invalid and
-/// the caller must use the scalar [`Arc`]; [`resample_lane`] does that).
+/// the caller must use the scalar [`ClosedArc`]; [`resample_lane`] does that).
 #[inline(always)]
 pub fn sample_lanes(
     p: &AircraftParams,
@@ -214,7 +214,7 @@ pub fn sample_lanes(
     (end, series)
 }
 
-/// Redo lane `l` of a [`sample_lanes`] call with the scalar [`Arc`] (for lanes it flagged).
+/// Redo lane `l` of a [`sample_lanes`] call with the scalar [`ClosedArc`] (for lanes it flagged).
 pub fn resample_lane(
     p: &AircraftParams,
     start: &State,
@@ -224,7 +224,7 @@ pub fn resample_lane(
     xs: &mut [Lanes],
     ys: &mut [Lanes],
 ) -> State {
-    let arc = Arc::new(p, start, u);
+    let arc = ClosedArc::new(p, start, u);
     let mut s = *start;
     for q in 1..=xs.len().min(ys.len()) {
         s = arc.at(q as f64 * dt);
@@ -273,7 +273,7 @@ mod tests {
                     if series[l] {
                         end[l] = resample_lane(&p, &start[l], &u[l], 0.1, l, &mut xs, &mut ys);
                     }
-                    let arc = Arc::new(&p, &start[l], &u[l]);
+                    let arc = ClosedArc::new(&p, &start[l], &u[l]);
                     for q in 1..=10 {
                         let want = arc.at(q as f64 * 0.1);
                         assert!(

@@ -26,9 +26,15 @@
 //!
 //! The last line follows from `dz/dv = v e^{i psi} / a` with `dpsi/dv = c / (a v)`. When
 //! `|2a + ic|` is tiny the division loses precision, and a second-order series is used instead.
+//!
+//! Beyond the paper (opt-in, [`lagged`]): drag rising with the square of the speed, and roll
+//! following the command with a first-order lag and a rate limit, as a real autopilot's roll
+//! loop does. That model has no closed form for position; it is integrated numerically, and
+//! [`Arc`] picks the closed form only when the parameters are the paper's.
 
 use serde::{Deserialize, Serialize};
 
+pub mod lagged;
 pub mod lanes;
 
 /// Which law turns roll into turn rate.
@@ -42,6 +48,22 @@ pub enum TurnLaw {
     Tan,
 }
 
+/// How drag depends on speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum DragLaw {
+    /// `D = drag_n` whatever the speed, as the paper writes it.
+    #[default]
+    Constant,
+    /// `D = drag_n (v / drag_ref_speed_mps)^2`: the airspeed settles where thrust meets drag,
+    /// so each throttle has its trim speed.
+    Quadratic,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 /// One aircraft's state.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct State {
@@ -53,6 +75,10 @@ pub struct State {
     pub x_m: f64,
     /// East position, m.
     pub y_m: f64,
+    /// Current roll, rad: used only by the lagged model (with the paper's model roll is the
+    /// command itself). Default 0; left out of serialized records when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub roll_rad: f64,
 }
 
 impl State {
@@ -62,7 +88,14 @@ impl State {
             psi_rad,
             x_m,
             y_m,
+            roll_rad: 0.0,
         }
+    }
+
+    /// The same state with the given current roll.
+    pub const fn with_roll(mut self, roll_rad: f64) -> Self {
+        self.roll_rad = roll_rad;
+        self
     }
 
     /// `[v, psi, x, y]`, the paper's ordering.
@@ -101,8 +134,19 @@ impl Control {
 pub struct AircraftParams {
     /// Gravity, m/s^2.
     pub g_mps2: f64,
-    /// Aerodynamic drag, N (constant).
+    /// Aerodynamic drag, N: constant (paper), or at `drag_ref_speed_mps` with quadratic drag.
+    /// Default 2000.
     pub drag_n: f64,
+    /// Drag law: `"constant"` (default, the paper) or `"quadratic"`.
+    pub drag: DragLaw,
+    /// Speed at which quadratic drag equals `drag_n`, m/s (default 1; unused with constant
+    /// drag). With quadratic drag, thrust `T` trims at `drag_ref_speed_mps * sqrt(T / drag_n)`.
+    pub drag_ref_speed_mps: f64,
+    /// Time constant of the roll response to a roll command, s (default 0: roll follows the
+    /// command at once, as in the paper).
+    pub roll_tau_s: f64,
+    /// Largest roll rate, rad/s (default 0: unlimited).
+    pub roll_rate_max_rad_s: f64,
     /// Weight, N.
     pub weight_n: f64,
     /// Thrust lower bound, N.
@@ -122,6 +166,10 @@ impl Default for AircraftParams {
         Self {
             g_mps2: 9.8,
             drag_n: 2000.0,
+            drag: DragLaw::Constant,
+            drag_ref_speed_mps: 1.0,
+            roll_tau_s: 0.0,
+            roll_rate_max_rad_s: 0.0,
             weight_n: 10000.0,
             thrust_min_n: 0.0,
             thrust_max_n: 6000.0,
@@ -133,7 +181,30 @@ impl Default for AircraftParams {
 }
 
 impl AircraftParams {
-    /// Longitudinal acceleration for thrust `t`, m/s^2.
+    /// True for the paper's model (constant drag, roll applied at once), which has the exact
+    /// closed form; otherwise the [`lagged`] model is integrated numerically.
+    pub fn is_paper_model(&self) -> bool {
+        self.drag == DragLaw::Constant && self.roll_tau_s == 0.0 && self.roll_rate_max_rad_s == 0.0
+    }
+
+    /// Drag at speed `v`, N.
+    #[inline(always)]
+    pub fn drag_at(&self, v_mps: f64) -> f64 {
+        match self.drag {
+            DragLaw::Constant => self.drag_n,
+            DragLaw::Quadratic => {
+                let r = v_mps / self.drag_ref_speed_mps;
+                self.drag_n * r * r
+            }
+        }
+    }
+
+    /// Thrust that trims at speed `v` (T = D(v)), N.
+    pub fn thrust_for_speed_n(&self, v_mps: f64) -> f64 {
+        self.drag_at(v_mps)
+    }
+
+    /// Longitudinal acceleration for thrust `t`, m/s^2 (constant drag).
     #[inline]
     pub fn accel(&self, thrust_n: f64) -> f64 {
         self.g_mps2 * (thrust_n - self.drag_n) / self.weight_n
@@ -149,7 +220,8 @@ impl AircraftParams {
         }
     }
 
-    /// Thrust that holds speed (T = D), N.
+    /// Thrust that holds speed (T = D), N; with quadratic drag, the one that holds
+    /// `drag_ref_speed_mps`.
     pub fn trim_thrust_n(&self) -> f64 {
         self.drag_n
     }
@@ -197,10 +269,38 @@ pub fn wrap_pi(a: f64) -> f64 {
     r
 }
 
+/// The trajectory of one aircraft under one constant control: the paper's closed form
+/// ([`ClosedArc`]) when the parameters are the paper's, else the lagged model integrated
+/// numerically ([`lagged::Flight`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Arc {
+    Closed(ClosedArc),
+    Lagged(lagged::Flight),
+}
+
+impl Arc {
+    pub fn new(p: &AircraftParams, s: &State, u: &Control) -> Self {
+        if p.is_paper_model() {
+            Self::Closed(ClosedArc::new(p, s, u))
+        } else {
+            Self::Lagged(lagged::Flight::new(p, s, u))
+        }
+    }
+
+    /// State at time `t` (s) after the start of the arc.
+    #[inline]
+    pub fn at(&self, t: f64) -> State {
+        match self {
+            Self::Closed(a) => a.at(t),
+            Self::Lagged(f) => f.at(t),
+        }
+    }
+}
+
 /// The closed-form trajectory of one aircraft under one constant control: everything that does
 /// not depend on the time is computed once here, so sampling it many times is cheap.
 #[derive(Debug, Clone, Copy)]
-pub struct Arc {
+pub struct ClosedArc {
     /// The motion until the speed meets the floor (or for ever).
     first: Segment,
     /// Time at which the speed meets the floor (infinite if never).
@@ -297,7 +397,7 @@ impl Segment {
     }
 }
 
-impl Arc {
+impl ClosedArc {
     pub fn new(p: &AircraftParams, s: &State, u: &Control) -> Self {
         let v0 = s.v_mps.max(p.speed_min_mps);
         let mut a = p.accel(u.thrust_n);
