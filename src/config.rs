@@ -131,6 +131,12 @@ pub struct LeaderSection {
     pub speed_weight: f64,
     /// Weight of the leader's squared course error, per rad^2 (default 100).
     pub course_weight: f64,
+    /// The leader's roll bound, rad (default pi/2: the aircraft's `roll_max_rad`): a gentler
+    /// turn lets the wingmen on the outside of it keep their slots.
+    pub roll_max_rad: f64,
+    /// The commanded course turns from one leg's course to the next at this rate, deg/s
+    /// (default 3): the leader leads the formation into a turn it can fly together.
+    pub turn_rate_max_deg_s: f64,
     /// Course legs flown in turn from the start of the run (at least one with `commanded`).
     pub legs: Vec<Leg>,
 }
@@ -142,6 +148,8 @@ impl Default for LeaderSection {
             airspeed_mps: 0.0,
             speed_weight: 1.0,
             course_weight: 100.0,
+            roll_max_rad: std::f64::consts::FRAC_PI_2,
+            turn_rate_max_deg_s: 3.0,
             legs: Vec::new(),
         }
     }
@@ -153,20 +161,29 @@ impl LeaderSection {
         if self.mode != LeaderMode::Commanded {
             return None;
         }
-        let mut end = 0.0;
-        let mut leg = self.legs.last()?;
-        for l in &self.legs {
-            end += l.duration_s;
-            if t_s < end {
-                leg = l;
+        // The leg flown at t_s, when it began, and the course it turns from.
+        let first = self.legs.first()?;
+        let (mut start, mut from, mut leg) = (0.0, first.course_deg, first);
+        for (i, l) in self.legs.iter().enumerate() {
+            leg = l;
+            if i > 0 {
+                from = self.legs[i - 1].course_deg;
+            }
+            if t_s < start + l.duration_s || i + 1 == self.legs.len() {
                 break;
             }
+            start += l.duration_s;
         }
+        // Turn from the last leg's course by the shorter way, at most turn_rate_max_deg_s.
+        let turn = (leg.course_deg - from + 540.0).rem_euclid(360.0) - 180.0;
+        let most = self.turn_rate_max_deg_s * (t_s - start).max(0.0);
+        let course_deg = from + turn.clamp(-most, most);
         Some(LeaderReference {
             speed_mps: self.airspeed_mps,
-            course_rad: leg.course_deg.to_radians(),
+            course_rad: course_deg.to_radians(),
             speed_weight: self.speed_weight,
             course_weight: self.course_weight,
+            roll_max_rad: self.roll_max_rad,
         })
     }
 
@@ -175,6 +192,8 @@ impl LeaderSection {
             return Ok(());
         }
         positive("leader.airspeed_mps", self.airspeed_mps)?;
+        positive("leader.roll_max_rad", self.roll_max_rad)?;
+        positive("leader.turn_rate_max_deg_s", self.turn_rate_max_deg_s)?;
         for (key, w) in [
             ("leader.speed_weight", self.speed_weight),
             ("leader.course_weight", self.course_weight),

@@ -67,6 +67,9 @@ pub struct LeaderReference {
     pub course_rad: f64,
     pub speed_weight: f64,
     pub course_weight: f64,
+    /// The leader's own roll bound, rad (at most the aircraft's): a gentler turn that the
+    /// wingmen on the outside of it can follow.
+    pub roll_max_rad: f64,
 }
 
 /// Speeds every aircraft must keep within (a floor above stall, a ceiling).
@@ -175,6 +178,13 @@ impl FormationCost {
             hi[2 * k] = aircraft.thrust_max_n;
             lo[2 * k + 1] = -aircraft.roll_max_rad;
             hi[2 * k + 1] = aircraft.roll_max_rad;
+        }
+        if let Some(r) = params.leader_reference {
+            let roll = r.roll_max_rad.min(aircraft.roll_max_rad);
+            for j in 0..params.prediction_steps {
+                lo[2 * (j * n + leader) + 1] = -roll;
+                hi[2 * (j * n + leader) + 1] = roll;
+            }
         }
         let stride = params.samples_per_step + 1;
         Self {
