@@ -192,7 +192,7 @@ pub async fn run(
             .chain(cfg.formation.successors.iter().copied())
             .filter_map(|s| cfg.index_of(s))
             .collect();
-        let all_slots: Vec<[f64; 4]> = cfg.vehicles.iter().map(|v| v.slot).collect();
+        let all_slots = cfg.slots().map_err(|e| RunError::Config(e.message))?;
         let m = params.apply_steps;
         let deadline_s = cfg.mission.solve_deadline_fraction * h;
         let tol = cfg.tolerance.tolerances();
@@ -371,7 +371,7 @@ pub async fn run(
     let record = RunRecord {
         names: sys.iter().map(|s| format!("sys {s}")).collect(),
         leader: cfg.index_of(cfg.formation.leader).unwrap_or(0),
-        slots: cfg.vehicles.iter().map(|v| v.slot).collect(),
+        slots: cfg.slots().unwrap_or_default(),
         d_safe_m: cfg.controller.d_safe_m,
         d_com_m: cfg.controller.d_com_m,
         horizon_s: h * params.apply_steps as f64,

@@ -72,7 +72,12 @@ pub async fn run(
     let slots: Vec<(u8, [f64; 4])> = mission
         .vehicles
         .iter()
-        .map(|v| (v.sys_id, v.slot))
+        .map(|v| v.sys_id)
+        .zip(
+            mission
+                .slots()
+                .map_err(|e| format!("`{}`: {}", e.key, e.message))?,
+        )
         .collect();
     let leader = mission.formation.leader;
     // Watch the ground truth while flying (both futures run on this task, so a Cell will do).

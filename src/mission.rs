@@ -8,6 +8,7 @@ use crate::config::{
     parse_toml, read_config, ConfigError, ControllerConfig, Invalid, LeaderSection, RhcSection,
     SolverSection, ToleranceSection,
 };
+use crate::formation::{self, Shape};
 use crate::link::{LinkConfig, ModeSpec, Profile, VehicleLink};
 use crate::model::AircraftParams;
 use crate::vehicle::SysId;
@@ -27,8 +28,11 @@ pub struct MissionVehicle {
     /// Autopilot profile: `generic`, `px4` or `ardupilot-plane`.
     #[serde(default)]
     pub profile: Profile,
-    /// Target slot `[v, psi, x, y]` relative to the leader, earth frame (m/s, rad, m North, m East).
-    pub slot: [f64; 4],
+    /// Target slot relative to the leader: `[dv, dpsi, north, east]` with
+    /// `controller.slot_frame = "earth"` (m/s, rad, m, m), `[dv, dpsi, forward, right]` with
+    /// `"leader"`. Required unless `formation.shape` places the vehicles; then not allowed.
+    #[serde(default)]
+    pub slot: Option<[f64; 4]>,
 }
 
 fn one() -> u8 {
@@ -44,6 +48,28 @@ pub struct FormationSection {
     /// Who takes over, in order, if the leader is lost.
     #[serde(default)]
     pub successors: Vec<SysId>,
+    /// A named shape (`v`, `line_abreast`, `column`, `echelon_left`, `echelon_right`,
+    /// `diamond`) that places the leader and then the other vehicles in config order; default
+    /// `custom`: each vehicle's `slot`.
+    #[serde(default = "custom")]
+    pub shape: Shape,
+    /// Distance between neighbours along the shape's arms, m (default 30).
+    #[serde(default = "thirty")]
+    pub spacing_m: f64,
+    /// Angle of the arms from the leader's backward axis, degrees (default 45; `v` and the
+    /// echelons).
+    #[serde(default = "forty_five")]
+    pub angle_deg: f64,
+}
+
+fn custom() -> Shape {
+    Shape::Custom
+}
+fn thirty() -> f64 {
+    30.0
+}
+fn forty_five() -> f64 {
+    45.0
 }
 
 /// What to do when the formation is reached.
@@ -143,6 +169,33 @@ impl MissionConfig {
             .collect()
     }
 
+    /// Each vehicle's slot (by fleet index), from `formation.shape` or the vehicles' own.
+    pub fn slots(&self) -> Result<Vec<[f64; 4]>, Invalid> {
+        let f = &self.formation;
+        if f.shape == Shape::Custom {
+            return Ok(self
+                .vehicles
+                .iter()
+                .map(|v| v.slot.unwrap_or_default())
+                .collect());
+        }
+        let placed = formation::slots(f.shape, self.vehicles.len(), f.spacing_m, f.angle_deg)
+            .map_err(|e| Invalid::new("formation.shape", f.shape, &e))?;
+        // The leader takes position 0, the others the next ones in config order.
+        let leader = self.index_of(f.leader).unwrap_or(0);
+        let mut next = 1;
+        Ok((0..self.vehicles.len())
+            .map(|i| {
+                if i == leader {
+                    placed[0]
+                } else {
+                    next += 1;
+                    placed[next - 1]
+                }
+            })
+            .collect())
+    }
+
     /// Fleet index of a system id.
     pub fn index_of(&self, sys_id: SysId) -> Option<usize> {
         self.vehicles.iter().position(|v| v.sys_id == sys_id)
@@ -165,12 +218,29 @@ impl MissionConfig {
                     "appears twice",
                 ));
             }
-            if v.slot.iter().any(|x| !x.is_finite()) {
-                return Err(Invalid::new(
-                    &format!("vehicle[{i}].slot"),
-                    v.slot,
-                    "must be finite",
-                ));
+            match (self.formation.shape, v.slot) {
+                (Shape::Custom, None) => {
+                    return Err(Invalid::new(
+                        &format!("vehicle[{i}].slot"),
+                        "missing",
+                        "each vehicle needs a slot unless formation.shape places it",
+                    ))
+                }
+                (Shape::Custom, Some(slot)) if slot.iter().any(|x| !x.is_finite()) => {
+                    return Err(Invalid::new(
+                        &format!("vehicle[{i}].slot"),
+                        slot,
+                        "must be finite",
+                    ))
+                }
+                (shape, Some(slot)) if shape != Shape::Custom => {
+                    return Err(Invalid::new(
+                        &format!("vehicle[{i}].slot"),
+                        slot,
+                        "formation.shape places the vehicles: leave out their slots",
+                    ))
+                }
+                _ => {}
             }
         }
         let f = &self.formation;
@@ -190,6 +260,30 @@ impl MissionConfig {
                 ));
             }
         }
+        if !(f.spacing_m.is_finite() && f.spacing_m > 0.0) {
+            return Err(Invalid::new(
+                "formation.spacing_m",
+                f.spacing_m,
+                "must be a finite number > 0",
+            ));
+        }
+        if !(f.angle_deg.is_finite() && f.angle_deg >= 0.0 && f.angle_deg <= 90.0) {
+            return Err(Invalid::new(
+                "formation.angle_deg",
+                f.angle_deg,
+                "must be in [0, 90]",
+            ));
+        }
+        let slots = self.slots()?;
+        formation::check_distances(&slots, self.controller.d_safe_m, self.controller.d_com_m)
+            .map_err(|e| {
+                let key = if f.shape == Shape::Custom {
+                    "vehicle.slot"
+                } else {
+                    "formation.spacing_m"
+                };
+                Invalid::new(key, f.spacing_m, &e)
+            })?;
         let m = &self.mission;
         if !(m.time_scale.is_finite() && m.time_scale > 0.0 && m.time_scale <= 10_000.0) {
             return Err(Invalid::new(

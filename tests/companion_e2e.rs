@@ -54,12 +54,12 @@ fn true_slot_error(fleet: &Fleet, m: &MissionConfig, leader: u8, skip: &[u8]) ->
         .filter(|v| !skip.contains(&v.sys_id))
         .map(|v| {
             let t = fleet.true_state(v.sys_id).expect("state");
-            let rel = v.slot;
+            let rel = v.slot.expect("custom slots");
             let base = m
                 .vehicles
                 .iter()
                 .find(|w| w.sys_id == leader)
-                .map(|w| w.slot)
+                .and_then(|w| w.slot)
                 .unwrap_or([0.0; 4]);
             (rel[2] - base[2] - (t.x_m - l.x_m)).hypot(rel[3] - base[3] - (t.y_m - l.y_m))
         })

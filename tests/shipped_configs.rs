@@ -4,7 +4,12 @@ use std::path::Path;
 
 #[test]
 fn plan_configs_load() {
-    for f in ["paper_exp1.toml", "paper_exp2.toml", "v_shape_fast.toml"] {
+    for f in [
+        "paper_exp1.toml",
+        "paper_exp2.toml",
+        "v_shape_fast.toml",
+        "plane_v_commanded.toml",
+    ] {
         wingman::config::PlanConfig::load(&Path::new("configs").join(f))
             .unwrap_or_else(|e| panic!("{f}: {e}"));
     }
@@ -12,7 +17,11 @@ fn plan_configs_load() {
 
 #[test]
 fn mission_configs_load() {
-    for f in ["mission_paper_exp1.toml", "mission_ardupilot_sitl.toml"] {
+    for f in [
+        "mission_paper_exp1.toml",
+        "mission_ardupilot_sitl.toml",
+        "mission_ardupilot_5.toml",
+    ] {
         let m = wingman::mission::MissionConfig::load(&Path::new("configs").join(f))
             .unwrap_or_else(|e| panic!("{f}: {e}"));
         assert!(!m.vehicles.is_empty());
@@ -58,4 +67,72 @@ fn mission_config_errors_name_the_key() {
             .to_string();
         assert!(e.contains(needle), "{to}: {e}");
     }
+}
+
+#[test]
+fn formation_and_leader_errors_name_the_key() {
+    let text = std::fs::read_to_string("configs/mission_ardupilot_5.toml").unwrap();
+    for (from, to, needle) in [
+        (
+            "spacing_m = 35.0",
+            "spacing_m = 10.0",
+            "formation.spacing_m",
+        ),
+        ("shape = \"v\"", "shape = \"w\"", "shape"),
+        (
+            "shape = \"v\"",
+            "shape = \"diamond\"",
+            "a diamond is four aircraft",
+        ),
+        (
+            "airspeed_mps = 22.0",
+            "airspeed_mps = -1.0",
+            "leader.airspeed_mps",
+        ),
+        (
+            "{ course_deg = 0.0, duration_s = 100.0 }",
+            "{ course_deg = 0.0, duration_s = 0.0 }",
+            "leader.legs[0].duration_s",
+        ),
+        (
+            "speed_floor_mps = 16.0",
+            "speed_floor_mps = 40.0",
+            "speed_floor_mps",
+        ),
+        (
+            "roll_tau_s = 0.4",
+            "roll_tau_s = -0.4",
+            "aircraft.roll_tau_s",
+        ),
+        ("drag = \"quadratic\"", "drag = \"cubic\"", "cubic"),
+        ("slot_frame = \"leader\"", "slot_frame = \"body\"", "body"),
+        (
+            "profile = \"ardupilot-plane\"\n",
+            "profile = \"ardupilot-plane\"\nslot = [0.0, 0.0, 0.0, 0.0]\n",
+            "vehicle[0].slot",
+        ),
+    ] {
+        let bad = text.replacen(from, to, 1);
+        let e = wingman::mission::MissionConfig::from_toml(&bad, "m.toml")
+            .expect_err(needle)
+            .to_string();
+        assert!(e.contains(needle), "{to}: {e}");
+    }
+}
+
+#[test]
+fn the_shipped_v_places_the_leader_first_and_keeps_dsafe() {
+    let m = wingman::mission::MissionConfig::load(Path::new("configs/mission_ardupilot_5.toml"))
+        .unwrap();
+    let slots = m.slots().unwrap();
+    let leader = m.index_of(m.formation.leader).unwrap();
+    assert_eq!(slots[leader], [0.0; 4]);
+    // Every other vehicle behind the leader, half on each side.
+    let right = slots.iter().filter(|s| s[3] > 0.0).count();
+    let left = slots.iter().filter(|s| s[3] < 0.0).count();
+    assert_eq!((right, left), (2, 2));
+    assert!(slots
+        .iter()
+        .enumerate()
+        .all(|(i, s)| i == leader || s[2] < 0.0));
 }
