@@ -192,7 +192,12 @@ pub async fn run(
             .chain(cfg.formation.successors.iter().copied())
             .filter_map(|s| cfg.index_of(s))
             .collect();
-        let all_slots = cfg.slots().map_err(|e| RunError::Config(e.message))?;
+        let mut all_slots = cfg.slots().map_err(|e| RunError::Config(e.message))?;
+        let mut change_file = cfg
+            .formation
+            .change_file
+            .as_deref()
+            .map(crate::reform::ChangeFile::new);
         let m = params.apply_steps;
         let deadline_s = cfg.mission.solve_deadline_fraction * h;
         let tol = cfg.tolerance.tolerances();
@@ -202,6 +207,14 @@ pub async fn run(
         for k in 0..cfg.tolerance.max_horizons {
             let apply_at = t0 + (k * m) as f64 * h;
             clock.sleep_until(apply_at - deadline_s).await;
+            match change_file.as_mut().and_then(|w| w.poll(&cfg)) {
+                Some(Ok(next)) => {
+                    all_slots = next.slots().map_err(|e| RunError::Config(e.message))?;
+                    warn!(k, shape = ?next.formation.shape, "horizon {k}: new formation {:?}, spacing {} m", next.formation.shape, next.formation.spacing_m);
+                }
+                Some(Err(e)) => warn!(k, "formation change refused, flying on: {e}"),
+                None => {}
+            }
             let views: Vec<VehicleView> = (0..n)
                 .map(|i| VehicleView {
                     telemetry: lock(&view).latest[i],

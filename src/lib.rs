@@ -21,5 +21,6 @@ pub mod model;
 pub mod plan;
 pub mod plot;
 pub mod record;
+pub mod reform;
 pub mod rhc;
 pub mod vehicle;

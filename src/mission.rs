@@ -60,6 +60,9 @@ pub struct FormationSection {
     /// echelons).
     #[serde(default = "forty_five")]
     pub angle_deg: f64,
+    /// A file watched in flight for a new formation (see [`crate::reform`]); default none.
+    #[serde(default)]
+    pub change_file: Option<std::path::PathBuf>,
 }
 
 fn custom() -> Shape {
