@@ -15,6 +15,7 @@ mod figure;
 mod fitness;
 mod palette;
 mod panel;
+mod slot_error;
 mod svg;
 mod ticks;
 mod trajectories;
@@ -26,7 +27,7 @@ mod tests;
 ///
 /// Files: `trajectories.svg` (Fig. 8), `fitness_generations.svg` (Fig. 9),
 /// `fitness_horizons.svg` (Fig. 10), `thrust.svg` (Fig. 11), `roll.svg` (Fig. 12) and
-/// `distances.svg` (Fig. 13).
+/// `distances.svg` (Fig. 13), and `slot_error.svg` (the largest slot error per horizon).
 pub fn write_figures(record: &RunRecord, dir: &Path) -> std::io::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
     let figures = [
@@ -36,6 +37,7 @@ pub fn write_figures(record: &RunRecord, dir: &Path) -> std::io::Result<Vec<Path
         ("thrust.svg", controls::thrust(record)),
         ("roll.svg", controls::roll(record)),
         ("distances.svg", distances::figure(record)),
+        ("slot_error.svg", slot_error::figure(record)),
     ];
     let mut written = Vec::with_capacity(figures.len());
     for (name, fig) in figures {

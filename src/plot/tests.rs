@@ -152,7 +152,8 @@ fn writes_every_figure() {
             "fitness_horizons.svg",
             "thrust.svg",
             "roll.svg",
-            "distances.svg"
+            "distances.svg",
+            "slot_error.svg"
         ]
     );
     // (file, series, polylines, texts that must appear)
