@@ -193,6 +193,7 @@ pub async fn run(
             .filter_map(|s| cfg.index_of(s))
             .collect();
         let mut all_slots = cfg.slots().map_err(|e| RunError::Config(e.message))?;
+        let mut assigned = cfg.formation.assignment == crate::formation::Assignment::Fixed;
         let mut change_file = cfg
             .formation
             .change_file
@@ -210,6 +211,7 @@ pub async fn run(
             match change_file.as_mut().and_then(|w| w.poll(&cfg)) {
                 Some(Ok(next)) => {
                     all_slots = next.slots().map_err(|e| RunError::Config(e.message))?;
+                    assigned = false;
                     warn!(k, shape = ?next.formation.shape, "horizon {k}: new formation {:?}, spacing {} m", next.formation.shape, next.formation.spacing_m);
                 }
                 Some(Err(e)) => warn!(k, "formation change refused, flying on: {e}"),
@@ -222,11 +224,25 @@ pub async fn run(
                     flying: flying[i],
                 })
                 .collect();
-            let Some(snap) = prepare(&cfg.aircraft, &views, &all_slots, &leader_order, apply_at)
+            let Some(mut snap) =
+                prepare(&cfg.aircraft, &views, &all_slots, &leader_order, apply_at)
             else {
                 warn!(k, "horizon {k}: no live vehicle to fly");
                 continue;
             };
+            if !assigned && snap.excluded.is_empty() {
+                let leader = snap.leader_id();
+                all_slots = crate::formation::assign_states(
+                    cfg.controller.slot_frame,
+                    &snap.states,
+                    &crate::rhc::rebase_slots(&all_slots, leader),
+                    leader,
+                );
+                snap = prepare(&cfg.aircraft, &views, &all_slots, &leader_order, apply_at)
+                    .unwrap_or(snap);
+                assigned = true;
+                info!(k, "slots assigned: {all_slots:?}");
+            }
             for &i in &snap.excluded {
                 links.stop(sys[i]);
                 flying[i] = trim;

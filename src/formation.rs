@@ -5,6 +5,10 @@
 //!
 //! Position 0 is the leader; the others fill positions 1, 2, ... in order. In a `v` and a
 //! `line_abreast` odd positions go right and even ones left, one rank further out every two.
+//!
+//! [`Assignment::Optimal`] instead gives the wingmen the slots that minimise the sum of squared
+//! distances from where they are to where they go (the leader keeps its own), solved exactly
+//! by the Hungarian algorithm ([`assign`], O(n^3)).
 
 use serde::{Deserialize, Serialize};
 
@@ -26,6 +30,127 @@ pub enum Shape {
     Diamond,
     /// Each vehicle's own `slot`.
     Custom,
+}
+
+/// Which vehicle takes which slot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Assignment {
+    /// The configured order (the paper).
+    #[default]
+    Fixed,
+    /// The cheapest matching of wingmen to the wingmen's slots.
+    Optimal,
+}
+
+/// `slots` re-dealt to the vehicles at `offsets` (their (forward/north, right/east) offsets from
+/// the leader `leader`, in the slots' frame) so that the sum of squared distances to the slots
+/// is smallest; the leader keeps its slot.
+pub fn assign(offsets: &[(f64, f64)], slots: &[[f64; 4]], leader: usize) -> Vec<[f64; 4]> {
+    let wingmen: Vec<usize> = (0..slots.len()).filter(|&i| i != leader).collect();
+    let cost: Vec<Vec<f64>> = wingmen
+        .iter()
+        .map(|&v| {
+            wingmen
+                .iter()
+                .map(|&s| {
+                    let (dx, dy) = (offsets[v].0 - slots[s][2], offsets[v].1 - slots[s][3]);
+                    dx * dx + dy * dy
+                })
+                .collect()
+        })
+        .collect();
+    let pick = hungarian(&cost);
+    let mut out = slots.to_vec();
+    for (row, &v) in wingmen.iter().enumerate() {
+        out[v] = slots[wingmen[pick[row]]];
+    }
+    out
+}
+
+/// [`assign`] for aircraft at `states` (earth frame) with slots in `frame`.
+pub fn assign_states(
+    frame: crate::cost::SlotFrame,
+    states: &[crate::model::State],
+    slots: &[[f64; 4]],
+    leader: usize,
+) -> Vec<[f64; 4]> {
+    let l = states[leader];
+    let (sn, cs) = l.psi_rad.sin_cos();
+    let offsets: Vec<(f64, f64)> = states
+        .iter()
+        .map(|s| {
+            let (dx, dy) = (s.x_m - l.x_m, s.y_m - l.y_m);
+            match frame {
+                crate::cost::SlotFrame::Earth => (dx, dy),
+                crate::cost::SlotFrame::Leader => (dx * cs + dy * sn, -dx * sn + dy * cs),
+            }
+        })
+        .collect();
+    assign(&offsets, slots, leader)
+}
+
+/// The minimum-cost perfect matching of a square cost matrix: `result[row] = column`
+/// (Kuhn-Munkres with potentials, O(n^3)).
+pub fn hungarian(cost: &[Vec<f64>]) -> Vec<usize> {
+    let n = cost.len();
+    // 1-based arrays with a virtual column 0, as in the classic formulation.
+    let (mut u, mut v) = (vec![0.0; n + 1], vec![0.0; n + 1]);
+    let mut owner = vec![0usize; n + 1]; // owner[column] = row (1-based, 0 = free)
+    let mut way = vec![0usize; n + 1];
+    for row in 1..=n {
+        owner[0] = row;
+        let mut col0 = 0;
+        let mut minv = vec![f64::INFINITY; n + 1];
+        let mut used = vec![false; n + 1];
+        loop {
+            used[col0] = true;
+            let r = owner[col0];
+            let mut delta = f64::INFINITY;
+            let mut col1 = 0;
+            for c in 1..=n {
+                if used[c] {
+                    continue;
+                }
+                let cur = cost[r - 1][c - 1] - u[r] - v[c];
+                if cur < minv[c] {
+                    minv[c] = cur;
+                    way[c] = col0;
+                }
+                if minv[c] < delta {
+                    delta = minv[c];
+                    col1 = c;
+                }
+            }
+            for c in 0..=n {
+                if used[c] {
+                    u[owner[c]] += delta;
+                    v[c] -= delta;
+                } else {
+                    minv[c] -= delta;
+                }
+            }
+            col0 = col1;
+            if owner[col0] == 0 {
+                break;
+            }
+        }
+        loop {
+            let prev = way[col0];
+            owner[col0] = owner[prev];
+            col0 = prev;
+            if col0 == 0 {
+                break;
+            }
+        }
+    }
+    let mut result = vec![0; n];
+    for c in 1..=n {
+        if owner[c] > 0 {
+            result[owner[c] - 1] = c - 1;
+        }
+    }
+    result
 }
 
 /// Slots of `n` aircraft in `shape`, `spacing_m` apart along its arms, `angle_deg` from the
@@ -121,6 +246,51 @@ mod tests {
         }
         assert!(slots(Shape::Diamond, 5, 30.0, 0.0).is_err());
         assert!(slots(Shape::Custom, 5, 30.0, 0.0).is_err());
+    }
+
+    #[test]
+    fn hungarian_finds_the_cheapest_matching() {
+        // Brute force over every permutation of 5 agrees on random matrices.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        fn perms(n: usize) -> Vec<Vec<usize>> {
+            if n == 0 {
+                return vec![vec![]];
+            }
+            let mut out = vec![];
+            for p in perms(n - 1) {
+                for i in 0..=p.len() {
+                    let mut q = p.clone();
+                    q.insert(i, n - 1);
+                    out.push(q);
+                }
+            }
+            out
+        }
+        for _ in 0..50 {
+            let c: Vec<Vec<f64>> = (0..5)
+                .map(|_| (0..5).map(|_| rng.random_range(0.0..100.0)).collect())
+                .collect();
+            let total = |p: &[usize]| p.iter().enumerate().map(|(r, &k)| c[r][k]).sum::<f64>();
+            let best = perms(5)
+                .iter()
+                .map(|p| total(p))
+                .fold(f64::INFINITY, f64::min);
+            let got = hungarian(&c);
+            assert!((total(&got) - best).abs() < 1e-9, "{got:?}");
+        }
+    }
+
+    #[test]
+    fn optimal_assignment_swaps_crossed_wingmen() {
+        let slots = slots(Shape::LineAbreast, 3, 40.0, 0.0).expect("line");
+        // Vehicle 1 is on the left where slot 2 is, vehicle 2 on the right: swap them.
+        let offsets = [(0.0, 0.0), (0.0, -38.0), (0.0, 41.0)];
+        let a = assign(&offsets, &slots, 0);
+        assert_eq!(a, vec![slots[0], slots[2], slots[1]]);
+        // The leader keeps its slot even when another vehicle is nearer to it.
+        let offsets = [(0.0, 0.0), (0.0, 1.0), (0.0, 40.0)];
+        assert_eq!(assign(&offsets, &slots, 0)[0], slots[0]);
     }
 
     #[test]

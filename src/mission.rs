@@ -8,7 +8,7 @@ use crate::config::{
     parse_toml, read_config, ConfigError, ControllerConfig, Invalid, LeaderSection, RhcSection,
     SolverSection, ToleranceSection,
 };
-use crate::formation::{self, Shape};
+use crate::formation::{self, Assignment, Shape};
 use crate::link::{LinkConfig, ModeSpec, Profile, VehicleLink};
 use crate::model::AircraftParams;
 use crate::vehicle::SysId;
@@ -60,6 +60,11 @@ pub struct FormationSection {
     /// echelons).
     #[serde(default = "forty_five")]
     pub angle_deg: f64,
+    /// `"fixed"` (default: slots in config order) or `"optimal"`: at the first horizon with
+    /// every vehicle live, and after each formation change, the wingmen take the slots that
+    /// are nearest all together (an exact assignment).
+    #[serde(default)]
+    pub assignment: Assignment,
     /// A file watched in flight for a new formation (see [`crate::reform`]); default none.
     #[serde(default)]
     pub change_file: Option<std::path::PathBuf>,
