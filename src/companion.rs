@@ -152,6 +152,9 @@ pub async fn run(
     let mut flying = vec![trim; n];
     let mut horizons = Vec::new();
     let mut reached_at = None;
+    // An autonomous leader flies its own mission: it is never commanded.
+    let autonomous = cfg.leader.mode == crate::config::LeaderMode::Autonomous;
+    let commanded = |s: u8| !(autonomous && s == cfg.formation.leader);
     let body = async {
         // Wait for the fleet's first telemetry.
         let deadline = clock.now_s() + cfg.mission.startup_timeout_s;
@@ -173,12 +176,12 @@ pub async fn run(
         }
         // Stream wings-level trim first (PX4 needs the stream before OFFBOARD), then ask for
         // guided mode if configured.
-        for &s in &sys {
+        for &s in sys.iter().filter(|&&s| commanded(s)) {
             links.set_setpoint(s, trim)?;
         }
         clock.sleep(cfg.mission.pre_stream_s).await;
         if cfg.mission.set_guided {
-            for &s in &sys {
+            for &s in sys.iter().filter(|&&s| commanded(s)) {
                 if let Err(e) = links.set_mode(s, ModeRequest::Guided).await {
                     warn!(
                         sys_id = s,
@@ -216,6 +219,21 @@ pub async fn run(
                 }
                 Some(Err(e)) => warn!(k, "formation change refused, flying on: {e}"),
                 None => {}
+            }
+            // An autonomous leader is predicted holding its speed at its reported roll.
+            let fixed = autonomous
+                .then(|| cfg.index_of(cfg.formation.leader))
+                .flatten()
+                .and_then(|i| Some((i, lock(&view).latest[i]?)))
+                .map(|(i, t)| {
+                    let roll = t.roll_rad.unwrap_or(0.0);
+                    (
+                        i,
+                        Control::new(cfg.aircraft.thrust_for_speed_n(t.state.v_mps), roll),
+                    )
+                });
+            if let Some((i, u)) = fixed {
+                flying[i] = u;
             }
             let views: Vec<VehicleView> = (0..n)
                 .map(|i| VehicleView {
@@ -280,6 +298,11 @@ pub async fn run(
             );
             let started = Instant::now();
             p.set_leader_reference(cfg.leader.reference_at(apply_at - t0));
+            p.set_leader_fixed(
+                fixed
+                    .filter(|(i, _)| *i == snap.leader_id())
+                    .map(|(_, u)| u),
+            );
             let (p, plan) = tokio::task::spawn_blocking(move || {
                 let r = p.solve(&ids, &states, &slots, lp, &mut || {
                     Instant::now() >= wall_deadline
@@ -302,6 +325,9 @@ pub async fn run(
                 }
                 let mut row = vec![trim; n];
                 for (pos, &i) in snap.ids.iter().enumerate() {
+                    if !commanded(sys[i]) {
+                        continue;
+                    }
                     match links.set_setpoint(sys[i], step[pos]) {
                         Ok(sent) => {
                             flying[i] = sent;
@@ -366,7 +392,7 @@ pub async fn run(
         }
     };
     // Hand back: a last wings-level trim setpoint to every vehicle, then stop streaming.
-    for &s in &sys {
+    for &s in sys.iter().filter(|&&s| commanded(s)) {
         if let Err(e) = links.set_setpoint(s, trim) {
             warn!(sys_id = s, "vehicle {s}: last setpoint not sent: {e}");
         }
@@ -374,7 +400,7 @@ pub async fn run(
     clock.sleep(1.0 / cfg.link.setpoint_rate_hz).await;
     links.stop_all();
     if let Some(mode) = &cfg.mission.handback_mode {
-        for &s in &sys {
+        for &s in sys.iter().filter(|&&s| commanded(s)) {
             if let Err(e) = links.set_mode(s, ModeRequest::Mode(mode.clone())).await {
                 warn!(
                     sys_id = s,

@@ -107,6 +107,10 @@ pub enum LeaderMode {
     Free,
     /// The leader holds `airspeed_mps` and the course of the current leg, as cost terms.
     Commanded,
+    /// The leader flies its own autopilot mission or loiter and is never commanded; the others
+    /// take their slots around its track, predicted from its state, its reported roll and the
+    /// thrust that holds its speed.
+    Autonomous,
 }
 
 /// One leg of the leader's commanded flight.
@@ -123,7 +127,7 @@ pub struct Leg {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LeaderSection {
-    /// `"free"` (default, the paper) or `"commanded"`.
+    /// `"free"` (default, the paper), `"commanded"` or `"autonomous"`.
     pub mode: LeaderMode,
     /// Commanded speed, m/s (default 0; required with `commanded`).
     pub airspeed_mps: f64,
@@ -188,7 +192,7 @@ impl LeaderSection {
     }
 
     fn validate(&self) -> Result<(), Invalid> {
-        if self.mode == LeaderMode::Free {
+        if self.mode != LeaderMode::Commanded {
             return Ok(());
         }
         positive("leader.airspeed_mps", self.airspeed_mps)?;
@@ -364,6 +368,7 @@ impl ControllerConfig {
         }
         positive("aircraft.speed_min_mps", a.speed_min_mps)?;
         positive("aircraft.drag_ref_speed_mps", a.drag_ref_speed_mps)?;
+        positive("aircraft.turn_gain", a.turn_gain)?;
         for (key, v) in [
             ("aircraft.roll_tau_s", a.roll_tau_s),
             ("aircraft.roll_rate_max_rad_s", a.roll_rate_max_rad_s),
@@ -477,6 +482,7 @@ impl ControllerConfig {
             cost: CostParams {
                 slot_frame: c.slot_frame,
                 leader_reference: None,
+                leader_fixed: None,
                 speed_bounds: c.speed_bounds(),
                 ..CostParams::paper(
                     c.horizon_s,

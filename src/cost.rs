@@ -100,6 +100,9 @@ pub struct CostParams {
     pub leader_reference: Option<LeaderReference>,
     /// Speed bounds for every aircraft (paper: none).
     pub speed_bounds: Option<SpeedBounds>,
+    /// The leader flies on its own (its autopilot's mission or loiter): its control over the
+    /// whole prediction is this estimate, not a decision (paper: none).
+    pub leader_fixed: Option<Control>,
 }
 
 impl CostParams {
@@ -125,6 +128,7 @@ impl CostParams {
             slot_frame: SlotFrame::Earth,
             leader_reference: None,
             speed_bounds: None,
+            leader_fixed: None,
         }
     }
 }
@@ -184,6 +188,14 @@ impl FormationCost {
             for j in 0..params.prediction_steps {
                 lo[2 * (j * n + leader) + 1] = -roll;
                 hi[2 * (j * n + leader) + 1] = roll;
+            }
+        }
+        if let Some(u) = params.leader_fixed {
+            let u = aircraft.clamp(u);
+            for j in 0..params.prediction_steps {
+                let k = 2 * (j * n + leader);
+                (lo[k], hi[k]) = (u.thrust_n, u.thrust_n);
+                (lo[k + 1], hi[k + 1]) = (u.roll_rad, u.roll_rad);
             }
         }
         let stride = params.samples_per_step + 1;
@@ -589,6 +601,34 @@ mod tests {
         );
         assert_eq!(b.penalty_integral, 0.0);
         assert_eq!(cost.cost(&x), b.total);
+    }
+
+    #[test]
+    fn a_fixed_leader_has_no_freedom_and_frames_rotate_slots() {
+        let start = vec![
+            State::new(20.0, 0.0, 0.0, 0.0),
+            State::new(20.0, 0.0, -30.0, 30.0),
+        ];
+        let slots = vec![[0.0; 4], [0.0, 0.0, -30.0, 30.0]];
+        let p = CostParams {
+            leader_fixed: Some(Control::new(1500.0, 0.2)),
+            ..params()
+        };
+        let cost = FormationCost::new(AircraftParams::default(), p, start, slots, 0);
+        let (lo, hi) = cost.bounds();
+        assert_eq!((lo[0], hi[0], lo[1], hi[1]), (1500.0, 1500.0, 0.2, 0.2));
+        assert!(lo[2] < hi[2] && lo[3] < hi[3], "the wingman stays free");
+        // Behind a leader heading East is West and its right is South: the slot 30 m behind
+        // and 30 m right is (-30 North, -30 East) of it.
+        let (dx, dy) = SlotFrame::Leader.offset(&[0.0, 0.0, -30.0, 30.0], 1.0, 0.0);
+        assert!(
+            (dx + 30.0).abs() < 1e-12 && (dy + 30.0).abs() < 1e-12,
+            "{dx} {dy}"
+        );
+        assert_eq!(
+            SlotFrame::Earth.offset(&[0.0, 0.0, -30.0, 30.0], 1.0, 0.0),
+            (-30.0, 30.0)
+        );
     }
 
     #[test]

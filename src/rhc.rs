@@ -129,6 +129,12 @@ impl Planner {
         self.params.cost.leader_reference = r;
     }
 
+    /// Fix (or free) the leader's control over the whole prediction: a leader that flies on
+    /// its own, predicted from its current state and this estimate.
+    pub fn set_leader_fixed(&mut self, u: Option<Control>) {
+        self.params.cost.leader_fixed = u;
+    }
+
     /// Forget a UAV's previous solution (e.g. it was lost).
     pub fn forget(&mut self, id: usize) {
         if let Some(s) = self.previous.get_mut(id) {

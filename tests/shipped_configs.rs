@@ -85,7 +85,7 @@ fn formation_and_leader_errors_name_the_key() {
             "a diamond is four aircraft",
         ),
         (
-            "airspeed_mps = 22.0",
+            "airspeed_mps = 25.0",
             "airspeed_mps = -1.0",
             "leader.airspeed_mps",
         ),
@@ -95,7 +95,7 @@ fn formation_and_leader_errors_name_the_key() {
             "leader.legs[0].duration_s",
         ),
         (
-            "speed_floor_mps = 16.0",
+            "speed_floor_mps = 19.0",
             "speed_floor_mps = 40.0",
             "speed_floor_mps",
         ),

@@ -7,7 +7,7 @@
 //! ```text
 //! phi'  = clamp((phi_c - phi) / tau, -r, r)      (exact: a ramp at rate r, then the lag)
 //! v'    = g (T - D(v)) / W,  v >= speed_min
-//! psi'  = g tan(phi) / v     (or sin, see TurnLaw)
+//! psi'  = k g tan(phi) / v   (or sin, see TurnLaw; k = turn_gain, default 1)
 //! x', y' = v cos(psi), v sin(psi)
 //! ```
 //!
@@ -101,7 +101,8 @@ fn derivative<const L: usize>(
     let k = p.g_mps2 / p.weight_n;
     for l in 0..L {
         let (sp, cp) = sin_cos(phi[l]);
-        let turn = p.g_mps2
+        let turn = p.turn_gain
+            * p.g_mps2
             * if p.turn_law == TurnLaw::Tan {
                 sp / cp
             } else {
@@ -245,6 +246,7 @@ mod tests {
             drag_ref_speed_mps: 22.0,
             roll_tau_s: 0.4,
             roll_rate_max_rad_s: 1.2,
+            turn_gain: 1.0,
             weight_n: 20.0,
             thrust_min_n: 0.0,
             thrust_max_n: 12.0,
@@ -275,7 +277,7 @@ mod tests {
             };
             [
                 a,
-                p.g_mps2 * y[4].tan() / v,
+                p.turn_gain * p.g_mps2 * y[4].tan() / v,
                 v * y[1].cos(),
                 v * y[1].sin(),
                 dphi,
@@ -304,10 +306,11 @@ mod tests {
         for case in 0..200 {
             let mut p = plane();
             // Also the lag alone, the rate limit alone, and neither (roll applied at once).
-            match case % 4 {
+            match case % 5 {
                 1 => p.roll_rate_max_rad_s = 0.0,
                 2 => p.roll_tau_s = 0.0,
                 3 => p.drag = DragLaw::Constant,
+                4 => p.turn_gain = 0.745,
                 _ => {}
             }
             let s = State::new(

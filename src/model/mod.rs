@@ -147,6 +147,10 @@ pub struct AircraftParams {
     pub roll_tau_s: f64,
     /// Largest roll rate, rad/s (default 0: unlimited).
     pub roll_rate_max_rad_s: f64,
+    /// Turn rate relative to the turn law's, `psi' = turn_gain g f(phi) / v` (default 1). A
+    /// real airframe may turn slower than the coordinated-turn law at a given bank (ArduPlane
+    /// SITL's default plane: 0.745).
+    pub turn_gain: f64,
     /// Weight, N.
     pub weight_n: f64,
     /// Thrust lower bound, N.
@@ -170,6 +174,7 @@ impl Default for AircraftParams {
             drag_ref_speed_mps: 1.0,
             roll_tau_s: 0.0,
             roll_rate_max_rad_s: 0.0,
+            turn_gain: 1.0,
             weight_n: 10000.0,
             thrust_min_n: 0.0,
             thrust_max_n: 6000.0,
@@ -184,7 +189,10 @@ impl AircraftParams {
     /// True for the paper's model (constant drag, roll applied at once), which has the exact
     /// closed form; otherwise the [`lagged`] model is integrated numerically.
     pub fn is_paper_model(&self) -> bool {
-        self.drag == DragLaw::Constant && self.roll_tau_s == 0.0 && self.roll_rate_max_rad_s == 0.0
+        self.drag == DragLaw::Constant
+            && self.roll_tau_s == 0.0
+            && self.roll_rate_max_rad_s == 0.0
+            && self.turn_gain == 1.0
     }
 
     /// Drag at speed `v`, N.
