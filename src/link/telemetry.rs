@@ -153,6 +153,9 @@ pub fn check_position(gp: &GLOBAL_POSITION_INT_DATA) -> Result<(f64, f64), Rejec
     Ok((lat, lon))
 }
 
+/// Consistent fixes in a row, all jumps from the last accepted one, that make it the outlier.
+pub const RECOVER_AFTER: u32 = 3;
+
 /// One vehicle's telemetry state.
 #[derive(Debug, Clone, Default)]
 pub struct Track {
@@ -163,6 +166,10 @@ pub struct Track {
     /// time. (Otherwise a single frame with an old `time_boot_ms` would reset the jump check and
     /// let a teleport through.)
     before_reboot: Option<Fix>,
+    /// Fixes rejected as jumps from `last_fix` that agree with each other: when
+    /// [`RECOVER_AFTER`] in a row do, `last_fix` was the bad one (a stale or corrupt fix that
+    /// got in) and the track starts again from them.
+    rejected_run: Option<(Fix, u32)>,
     psi_rad: Option<f64>,
     roll_rad: Option<f64>,
     yaw_rad: Option<f64>,
@@ -251,7 +258,34 @@ impl Track {
                 ));
             }
             let dt = f64::from(gp.time_boot_ms - prev.boot_ms) / 1000.0;
-            check_jump(&prev, x, y, dt, lat_lon_deg, limits)?;
+            if let Err(jump) = check_jump(&prev, x, y, dt, lat_lon_deg, limits) {
+                let fix = Fix {
+                    boot_ms: gp.time_boot_ms,
+                    arrival_s,
+                    x_m: x,
+                    y_m: y,
+                };
+                let run = match self.rejected_run {
+                    Some((p, n)) if gp.time_boot_ms > p.boot_ms => {
+                        let dt = f64::from(gp.time_boot_ms - p.boot_ms) / 1000.0;
+                        let agrees = check_jump(&p, x, y, dt, lat_lon_deg, limits).is_ok();
+                        if agrees {
+                            n + 1
+                        } else {
+                            1
+                        }
+                    }
+                    _ => 1,
+                };
+                self.rejected_run = Some((fix, run));
+                if run < RECOVER_AFTER {
+                    return Err(jump);
+                }
+                tracing::warn!(
+                    sys_id,
+                    "vehicle {sys_id}: {RECOVER_AFTER} consistent fixes disagree with the last accepted one; that one was wrong, the track restarts from them"
+                );
+            }
         } else if let Some(prev) = self.before_reboot {
             // First fix after a reboot: the vehicle's clock restarted, ours did not.
             let dt = (arrival_s - prev.arrival_s).max(1e-3);
@@ -282,6 +316,7 @@ impl Track {
             y_m: y,
         });
         self.before_reboot = None;
+        self.rejected_run = None;
         Ok((
             Telemetry {
                 sys_id,
@@ -424,6 +459,31 @@ mod tests {
         // A plausible next fix is still accepted.
         let (lat, lon) = plane.to_geodetic(5.0, 0.0);
         feed(&mut t, &plane, &gp(1200, lat, lon, 0, 0, 0), 1.2).expect("plausible");
+    }
+
+    #[test]
+    fn a_bad_accepted_fix_is_outvoted_by_consistent_ones() {
+        let plane = TangentPlane::new(-35.36, 149.16);
+        let mut t = Track::default();
+        // A stale fix 3 km away gets in first (e.g. bytes buffered before the link was read).
+        let (lat, lon) = plane.to_geodetic(3000.0, 0.0);
+        feed(&mut t, &plane, &gp(1000, lat, lon, 0, 0, 0), 1.0).expect("stale first");
+        // The real track, 20 m/s North from the origin: rejected twice, then taken.
+        for (q, boot) in [1100u32, 1200, 1300].iter().enumerate() {
+            let (lat, lon) = plane.to_geodetic(2.0 * q as f64, 0.0);
+            let r = feed(&mut t, &plane, &gp(*boot, lat, lon, 2000, 0, 0), 1.1);
+            if q + 1 < RECOVER_AFTER as usize {
+                assert!(r.is_err(), "fix {q} rejected");
+            } else {
+                let tel = r.expect("recovered");
+                assert!(tel.state.x_m.abs() < 10.0, "{tel:?}");
+            }
+        }
+        // A single forged fix never does: the next real one is accepted again.
+        let (lat, lon) = plane.to_geodetic(900.0, 900.0);
+        feed(&mut t, &plane, &gp(1400, lat, lon, 0, 0, 0), 1.4).expect_err("forged");
+        let (lat, lon) = plane.to_geodetic(6.0, 0.0);
+        feed(&mut t, &plane, &gp(1500, lat, lon, 2000, 0, 0), 1.5).expect("real again");
     }
 
     #[test]
