@@ -37,6 +37,7 @@ pub mod frame;
 pub mod geo;
 mod link;
 pub mod observe;
+pub mod plane;
 pub mod plant;
 pub mod setpoint;
 pub mod sim;

@@ -1,0 +1,299 @@
+//! The plant of the `ardupilot-plane` personality: a small fixed-wing plane as ArduPlane flies it,
+//! seen from its attitude and throttle demands. Integrated with RK4 at the fleet's fixed step.
+//!
+//! State (v, psi, x, y, phi) with
+//!
+//! - roll: a first-order lag towards the demand with time constant `roll_tau_s` whose rate is
+//!   limited: `phi' = clamp((phi_d - phi) / tau, -p_max, p_max)`; `|phi_d| <= roll_max_rad`;
+//! - airspeed: `W/g v' = u T_max - k v^2` with throttle `u` in [0, 1] and quadratic drag
+//!   `D = k v^2`, so the trim airspeed at throttle `u` is `sqrt(u T_max / k)` and a small speed
+//!   step relaxes with the time constant `W / (2 g k v)`; `v >= speed_min_mps`;
+//! - coordinated turn: `psi' = g tan(phi) / v`;
+//! - `x' = v cos psi + wind_n`, `y' = v sin psi + wind_e` (altitude is held by the autopilot).
+//!
+//! `psi` is continuous (not wrapped). Throttle is applied at once (no slew).
+
+/// Parameters of the plane (see `[ardupilot_plane]` in the fleet config).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlaneParams {
+    pub g_mps2: f64,
+    pub weight_n: f64,
+    pub thrust_max_n: f64,
+    /// k in D = k v², N/(m/s)².
+    pub drag_coeff_n_per_mps2: f64,
+    pub roll_tau_s: f64,
+    pub roll_rate_max_rad_s: f64,
+    pub roll_max_rad: f64,
+    pub speed_min_mps: f64,
+}
+
+impl PlaneParams {
+    /// Airspeed at which throttle `u` balances the drag, m/s: `sqrt(u T_max / k)`.
+    pub fn trim_airspeed_mps(&self, throttle_frac: f64) -> f64 {
+        (throttle_frac.clamp(0.0, 1.0) * self.thrust_max_n / self.drag_coeff_n_per_mps2).sqrt()
+    }
+
+    /// Throttle that holds airspeed `v`: `k v² / T_max`, clamped to [0, 1].
+    pub fn trim_throttle_frac(&self, v_mps: f64) -> f64 {
+        (self.drag_coeff_n_per_mps2 * v_mps * v_mps / self.thrust_max_n).clamp(0.0, 1.0)
+    }
+
+    /// Time constant of a small airspeed change around `v`, s: `W / (2 g k v)`.
+    pub fn speed_tau_s(&self, v_mps: f64) -> f64 {
+        self.weight_n / (2.0 * self.g_mps2 * self.drag_coeff_n_per_mps2 * v_mps)
+    }
+}
+
+/// Physical state of the plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlaneState {
+    pub v_mps: f64,
+    pub psi_rad: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub roll_rad: f64,
+}
+
+/// Time derivatives of [`PlaneState`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PlaneDerivative {
+    pub v: f64,
+    pub psi: f64,
+    pub x: f64,
+    pub y: f64,
+    pub roll: f64,
+}
+
+/// The plane: parameters, wind, state and the current demands.
+#[derive(Debug, Clone)]
+pub struct PlanePlant {
+    params: PlaneParams,
+    wind_north_mps: f64,
+    wind_east_mps: f64,
+    pub state: PlaneState,
+    roll_cmd_rad: f64,
+    throttle_frac: f64,
+}
+
+impl PlanePlant {
+    /// A plane at `(v, psi, x, y)`, wings level, at the throttle that trims `v`.
+    pub fn new(params: PlaneParams, wind_mps: (f64, f64), initial: [f64; 4]) -> Self {
+        let v = initial[0].max(params.speed_min_mps);
+        Self {
+            params,
+            wind_north_mps: wind_mps.0,
+            wind_east_mps: wind_mps.1,
+            state: PlaneState {
+                v_mps: v,
+                psi_rad: initial[1],
+                x_m: initial[2],
+                y_m: initial[3],
+                roll_rad: 0.0,
+            },
+            roll_cmd_rad: 0.0,
+            throttle_frac: params.trim_throttle_frac(v),
+        }
+    }
+
+    pub fn params(&self) -> &PlaneParams {
+        &self.params
+    }
+
+    /// Sets the demands: roll clamped to ±roll_max_rad, throttle to [0, 1].
+    pub fn command(&mut self, roll_rad: f64, throttle_frac: f64) {
+        let r = self.params.roll_max_rad;
+        self.roll_cmd_rad = roll_rad.clamp(-r, r);
+        self.throttle_frac = throttle_frac.clamp(0.0, 1.0);
+    }
+
+    pub fn roll_cmd_rad(&self) -> f64 {
+        self.roll_cmd_rad
+    }
+
+    pub fn throttle_frac(&self) -> f64 {
+        self.throttle_frac
+    }
+
+    /// Thrust now, N.
+    pub fn thrust_n(&self) -> f64 {
+        self.throttle_frac * self.params.thrust_max_n
+    }
+
+    /// Ground velocity (North, East), m/s.
+    pub fn ground_velocity(&self) -> (f64, f64) {
+        let s = &self.state;
+        (
+            s.v_mps * s.psi_rad.cos() + self.wind_north_mps,
+            s.v_mps * s.psi_rad.sin() + self.wind_east_mps,
+        )
+    }
+
+    /// Derivative at the current state.
+    pub fn derivative_now(&self) -> PlaneDerivative {
+        self.derivative(&self.state)
+    }
+
+    fn derivative(&self, s: &PlaneState) -> PlaneDerivative {
+        let p = &self.params;
+        let v = s.v_mps.max(p.speed_min_mps);
+        let mut dv = p.g_mps2 * (self.thrust_n() - p.drag_coeff_n_per_mps2 * v * v) / p.weight_n;
+        if s.v_mps <= p.speed_min_mps && dv < 0.0 {
+            dv = 0.0;
+        }
+        let droll = ((self.roll_cmd_rad - s.roll_rad) / p.roll_tau_s)
+            .clamp(-p.roll_rate_max_rad_s, p.roll_rate_max_rad_s);
+        PlaneDerivative {
+            v: dv,
+            psi: p.g_mps2 * s.roll_rad.tan() / v,
+            x: v * s.psi_rad.cos() + self.wind_north_mps,
+            y: v * s.psi_rad.sin() + self.wind_east_mps,
+            roll: droll,
+        }
+    }
+
+    /// One RK4 step of `dt` seconds with the demands held constant.
+    pub fn step(&mut self, dt: f64) {
+        let s0 = self.state;
+        let add = |s: &PlaneState, d: &PlaneDerivative, h: f64| PlaneState {
+            v_mps: s.v_mps + h * d.v,
+            psi_rad: s.psi_rad + h * d.psi,
+            x_m: s.x_m + h * d.x,
+            y_m: s.y_m + h * d.y,
+            roll_rad: s.roll_rad + h * d.roll,
+        };
+        let k1 = self.derivative(&s0);
+        let k2 = self.derivative(&add(&s0, &k1, dt / 2.0));
+        let k3 = self.derivative(&add(&s0, &k2, dt / 2.0));
+        let k4 = self.derivative(&add(&s0, &k3, dt));
+        let comb = |a: f64, b: f64, c: f64, d: f64| (a + 2.0 * b + 2.0 * c + d) / 6.0;
+        let d = PlaneDerivative {
+            v: comb(k1.v, k2.v, k3.v, k4.v),
+            psi: comb(k1.psi, k2.psi, k3.psi, k4.psi),
+            x: comb(k1.x, k2.x, k3.x, k4.x),
+            y: comb(k1.y, k2.y, k3.y, k4.y),
+            roll: comb(k1.roll, k2.roll, k3.roll, k4.roll),
+        };
+        let mut s = add(&s0, &d, dt);
+        s.v_mps = s.v_mps.max(self.params.speed_min_mps);
+        let r = self.params.roll_max_rad;
+        s.roll_rad = s.roll_rad.clamp(-r, r);
+        self.state = s;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> PlaneParams {
+        PlaneParams {
+            g_mps2: 9.80665,
+            weight_n: 20.0,
+            thrust_max_n: 12.0,
+            drag_coeff_n_per_mps2: 6.0 / 484.0,
+            roll_tau_s: 0.5,
+            roll_rate_max_rad_s: 1.0,
+            roll_max_rad: std::f64::consts::FRAC_PI_4,
+            speed_min_mps: 9.0,
+        }
+    }
+
+    fn run(p: &mut PlanePlant, seconds: f64) {
+        let n = (seconds / 0.005).round() as usize;
+        for _ in 0..n {
+            p.step(0.005);
+        }
+    }
+
+    #[test]
+    fn small_roll_step_is_a_first_order_lag() {
+        // 0.2 rad: the initial rate 0.2 / 0.5 = 0.4 rad/s stays below the 1 rad/s limit.
+        let mut p = PlanePlant::new(params(), (0.0, 0.0), [22.0, 0.0, 0.0, 0.0]);
+        p.command(0.2, p.throttle_frac());
+        run(&mut p, 0.5);
+        let expect = 0.2 * (1.0 - (-1.0f64).exp());
+        assert!(
+            (p.state.roll_rad - expect).abs() < 1e-6,
+            "{}",
+            p.state.roll_rad
+        );
+        run(&mut p, 2.5);
+        assert!((p.state.roll_rad - 0.2).abs() < 1e-3);
+    }
+
+    #[test]
+    fn large_roll_step_is_rate_limited_then_lags() {
+        // 0.7 rad: (0.7 - phi) / 0.5 > 1 rad/s until phi = 0.2, reached after 0.2 s at 1 rad/s;
+        // from there on the lag: phi = 0.7 - 0.5 exp(-(t - 0.2) / 0.5).
+        let mut p = PlanePlant::new(params(), (0.0, 0.0), [22.0, 0.0, 0.0, 0.0]);
+        p.command(0.7, p.throttle_frac());
+        run(&mut p, 0.1);
+        assert!(
+            (p.state.roll_rad - 0.1).abs() < 1e-9,
+            "{}",
+            p.state.roll_rad
+        );
+        assert!((p.derivative_now().roll - 1.0).abs() < 1e-12);
+        run(&mut p, 0.1);
+        assert!(
+            (p.state.roll_rad - 0.2).abs() < 1e-3,
+            "{}",
+            p.state.roll_rad
+        );
+        run(&mut p, 0.5);
+        let expect = 0.7 - 0.5 * (-1.0f64).exp();
+        assert!(
+            (p.state.roll_rad - expect).abs() < 2e-3,
+            "{}",
+            p.state.roll_rad
+        );
+        // The demand is limited to ROLL_LIMIT (45°).
+        p.command(1.2, 0.5);
+        assert!((p.roll_cmd_rad() - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        run(&mut p, 5.0);
+        assert!((p.state.roll_rad - std::f64::consts::FRAC_PI_4).abs() < 1e-4);
+    }
+
+    #[test]
+    fn airspeed_trims_with_throttle() {
+        let a = params();
+        assert!((a.trim_airspeed_mps(0.5) - 22.0).abs() < 1e-12);
+        for u in [0.3, 0.5, 0.8, 1.0] {
+            let mut p = PlanePlant::new(a, (0.0, 0.0), [22.0, 0.0, 0.0, 0.0]);
+            p.command(0.0, u);
+            run(&mut p, 60.0);
+            let want = (u * 12.0 / (6.0 / 484.0)).sqrt();
+            assert!(
+                (p.state.v_mps - want).abs() < 1e-3 * want,
+                "u {u}: v {} want {want}",
+                p.state.v_mps
+            );
+            assert!((a.trim_throttle_frac(want) - u).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn small_speed_step_relaxes_with_the_speed_time_constant() {
+        let a = params();
+        let tau = a.speed_tau_s(22.0);
+        let v1 = 22.5;
+        let mut p = PlanePlant::new(a, (0.0, 0.0), [22.0, 0.0, 0.0, 0.0]);
+        p.command(0.0, a.trim_throttle_frac(v1));
+        run(&mut p, tau);
+        // Linearised: 63 % of the way after one time constant.
+        let frac = (p.state.v_mps - 22.0) / (v1 - 22.0);
+        assert!((frac - 0.632).abs() < 0.02, "{frac} after {tau} s");
+    }
+
+    #[test]
+    fn coordinated_turn_and_speed_floor() {
+        let mut p = PlanePlant::new(params(), (0.0, 0.0), [22.0, 0.0, 0.0, 0.0]);
+        p.state.roll_rad = 0.5;
+        p.command(0.5, 0.5);
+        let rate = p.derivative_now().psi;
+        assert!((rate - 9.80665 * 0.5f64.tan() / 22.0).abs() < 1e-12);
+        p.command(0.0, 0.0);
+        run(&mut p, 120.0);
+        assert!((p.state.v_mps - 9.0).abs() < 1e-12);
+    }
+}
