@@ -1,7 +1,9 @@
 //! COMMAND_LONG handling: the commands a real autopilot answers and this one emulates.
 //!
 //! - MAV_CMD_DO_SET_MODE: param1 = base mode with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 =
-//!   custom mode (1 CRUISE, 2 GUIDED). GUIDED is DENIED while disarmed if `require_arming`.
+//!   custom mode (1 CRUISE, 2 GUIDED; `ardupilot-plane`: ArduPlane's numbers, FBWA 5, CRUISE 7,
+//!   RTL 11, LOITER 12, GUIDED 15, others DENIED). GUIDED is DENIED while disarmed if
+//!   `require_arming`.
 //! - MAV_CMD_COMPONENT_ARM_DISARM: param1 1 = arm, 0 = disarm (disarming leaves GUIDED).
 //! - MAV_CMD_SET_MESSAGE_INTERVAL: param1 message id, param2 interval µs (-1 off, 0 default).
 //! - MAV_CMD_REQUEST_MESSAGE: param1 message id of a telemetry stream; sent once.
@@ -10,6 +12,7 @@
 
 use mavlink::dialects::common::{MavCmd, MavMessage, MavModeFlag, MavResult, COMMAND_ACK_DATA};
 
+use crate::config::Personality;
 use crate::observe::Mode;
 use crate::sim::VehicleSim;
 use crate::telemetry::Stream;
@@ -78,7 +81,14 @@ impl VehicleSim {
         if !base_ok || !custom_mode.is_finite() {
             return MavResult::MAV_RESULT_DENIED;
         }
-        let mode = if custom_mode == CUSTOM_MODE_CRUISE as f32 {
+        let mode = if self.personality == Personality::ArdupilotPlane {
+            let number = (custom_mode >= 0.0 && custom_mode.fract() == 0.0 && custom_mode < 256.0)
+                .then_some(custom_mode as u32);
+            match number.and_then(crate::ardupilot::mode_of) {
+                Some(m) => m,
+                None => return MavResult::MAV_RESULT_DENIED,
+            }
+        } else if custom_mode == CUSTOM_MODE_CRUISE as f32 {
             Mode::Cruise
         } else if custom_mode == CUSTOM_MODE_GUIDED as f32 {
             Mode::Guided

@@ -11,12 +11,37 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::error::ConfigError;
+use crate::plane::PlaneParams;
 use crate::plant::{Aircraft, PlantOptions, TurnLaw};
+
+/// Which autopilot the fleet emulates (`personality = "generic" | "ardupilot-plane"`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Personality {
+    /// The paper's point-mass plant with a PX4-offboard-like GUIDED (custom modes 1 / 2). Default.
+    #[default]
+    Generic,
+    /// ArduPlane 4.7: its mode numbers, its SET_ATTITUDE_TARGET semantics and a plane-like plant
+    /// (see [`crate::ardupilot`] and [`crate::plane`]); parameters in `[ardupilot_plane]`.
+    ArdupilotPlane,
+}
+
+impl std::fmt::Display for Personality {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Personality::Generic => "generic",
+            Personality::ArdupilotPlane => "ardupilot-plane",
+        })
+    }
+}
 
 /// A whole fleet: shared clock, origin, default rates and the vehicles.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FleetConfig {
+    /// Which autopilot the vehicles emulate; default `"generic"`.
+    #[serde(default)]
+    pub personality: Personality,
     /// Simulated time runs this many times faster than the wall clock.
     #[serde(default = "one")]
     pub speedup: f64,
@@ -41,8 +66,97 @@ pub struct FleetConfig {
     /// Fleet-wide plant difficulty (all off by default).
     #[serde(default)]
     pub plant: PlantConfig,
+    /// Parameters of the `ardupilot-plane` personality (only allowed with it; defaults if absent).
+    pub ardupilot_plane: Option<ArdupilotPlaneConfig>,
     #[serde(rename = "vehicle")]
     pub vehicles: Vec<VehicleConfig>,
+}
+
+/// The `ardupilot-plane` personality: autopilot behaviour and plant, fleet-wide.
+///
+/// Plant: roll is a first-order lag (`roll_tau_s`) whose rate is limited to
+/// `roll_rate_max_rad_s`, roll within ±`roll_max_rad`; `W/g v' = u T_max - k v^2` (throttle
+/// `u` 0..1, `k` = `drag_coeff_n_per_mps2`), so the trim airspeed at throttle `u` is
+/// `sqrt(u T_max / k)`; `psi' = g tan(phi) / v`; `v >= speed_min_mps`. Which measurement of real
+/// ArduPlane SITL each default comes from is in `sitl/README.md`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArdupilotPlaneConfig {
+    /// Each GUIDED axis (roll, throttle) falls back this long after its last SET_ATTITUDE_TARGET,
+    /// simulated s (ArduPlane GUID_TIMEOUT). Default 3.0.
+    #[serde(default = "default_guided_timeout")]
+    pub guided_timeout_s: f64,
+    /// Roll time constant, s. Default 0.5 (provisional).
+    #[serde(default = "default_plane_roll_tau")]
+    pub roll_tau_s: f64,
+    /// Roll-rate limit, rad/s. Default 1.0 (provisional).
+    #[serde(default = "default_plane_roll_rate_max")]
+    pub roll_rate_max_rad_s: f64,
+    /// Roll limit, rad (ArduPlane ROLL_LIMIT_DEG). Default 45° = 0.7853981633974483.
+    #[serde(default = "default_plane_roll_max")]
+    pub roll_max_rad: f64,
+    /// Gravity, m/s². Default 9.80665.
+    #[serde(default = "default_plane_g")]
+    pub g_mps2: f64,
+    /// Weight, N. Default 20 (a 2 kg SITL plane).
+    #[serde(default = "default_plane_weight")]
+    pub weight_n: f64,
+    /// Thrust at full throttle, N. Default 12.
+    #[serde(default = "default_plane_thrust_max")]
+    pub thrust_max_n: f64,
+    /// Quadratic drag coefficient k in D = k v², N/(m/s)². Default 6/484 (trim 22 m/s at 0.5).
+    #[serde(default = "default_plane_drag_coeff")]
+    pub drag_coeff_n_per_mps2: f64,
+    /// Throttle TECS falls back to (CRUISE, LOITER, RTL, GUIDED without a throttle target),
+    /// fraction 0..1. Default 0.5.
+    #[serde(default = "default_plane_trim_throttle")]
+    pub trim_throttle_frac: f64,
+    /// Airspeed floor, m/s (no stall model). Default 9 (ArduPlane AIRSPEED_MIN).
+    #[serde(default = "default_plane_speed_min")]
+    pub speed_min_mps: f64,
+    /// Radius of LOITER, RTL and the GUIDED loiter, m (ArduPlane WP_LOITER_RAD, clockwise).
+    /// Default 60.
+    #[serde(default = "default_plane_loiter_radius")]
+    pub loiter_radius_m: f64,
+    /// Mode at spawn: `"LOITER"` (default; around the spawn point), `"CRUISE"`, `"FBWA"`,
+    /// `"RTL"` or `"GUIDED"`.
+    #[serde(default = "default_plane_initial_mode")]
+    pub initial_mode: String,
+}
+
+impl Default for ArdupilotPlaneConfig {
+    fn default() -> Self {
+        Self {
+            guided_timeout_s: default_guided_timeout(),
+            roll_tau_s: default_plane_roll_tau(),
+            roll_rate_max_rad_s: default_plane_roll_rate_max(),
+            roll_max_rad: default_plane_roll_max(),
+            g_mps2: default_plane_g(),
+            weight_n: default_plane_weight(),
+            thrust_max_n: default_plane_thrust_max(),
+            drag_coeff_n_per_mps2: default_plane_drag_coeff(),
+            trim_throttle_frac: default_plane_trim_throttle(),
+            speed_min_mps: default_plane_speed_min(),
+            loiter_radius_m: default_plane_loiter_radius(),
+            initial_mode: default_plane_initial_mode(),
+        }
+    }
+}
+
+impl ArdupilotPlaneConfig {
+    /// The plant parameters.
+    pub fn plane_params(&self) -> PlaneParams {
+        PlaneParams {
+            g_mps2: self.g_mps2,
+            weight_n: self.weight_n,
+            thrust_max_n: self.thrust_max_n,
+            drag_coeff_n_per_mps2: self.drag_coeff_n_per_mps2,
+            roll_tau_s: self.roll_tau_s,
+            roll_rate_max_rad_s: self.roll_rate_max_rad_s,
+            roll_max_rad: self.roll_max_rad,
+            speed_min_mps: self.speed_min_mps,
+        }
+    }
 }
 
 /// Geodetic origin of the shared local North-East frame.
@@ -121,7 +235,7 @@ impl Default for AircraftConfig {
 }
 
 /// Per-vehicle override of single aircraft fields.
-#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AircraftOverride {
     pub g_mps2: Option<f64>,
@@ -252,6 +366,43 @@ fn default_roll_max() -> f64 {
 fn default_speed_min() -> f64 {
     0.5
 }
+fn default_guided_timeout() -> f64 {
+    3.0
+}
+fn default_plane_roll_tau() -> f64 {
+    0.5
+}
+fn default_plane_roll_rate_max() -> f64 {
+    1.0
+}
+fn default_plane_roll_max() -> f64 {
+    std::f64::consts::FRAC_PI_4
+}
+fn default_plane_g() -> f64 {
+    9.80665
+}
+fn default_plane_weight() -> f64 {
+    20.0
+}
+fn default_plane_thrust_max() -> f64 {
+    12.0
+}
+/// Half throttle (6 N) balances the drag at 22 m/s: k = 6 / 22².
+fn default_plane_drag_coeff() -> f64 {
+    6.0 / (22.0 * 22.0)
+}
+fn default_plane_trim_throttle() -> f64 {
+    0.5
+}
+fn default_plane_speed_min() -> f64 {
+    9.0
+}
+fn default_plane_loiter_radius() -> f64 {
+    60.0
+}
+fn default_plane_initial_mode() -> String {
+    "LOITER".to_string()
+}
 fn default_altitude() -> f64 {
     100.0
 }
@@ -290,6 +441,11 @@ impl FleetConfig {
             speed_min_mps: o.speed_min_mps.unwrap_or(a.speed_min_mps),
             turn_law: o.turn_law.unwrap_or(a.turn_law),
         }
+    }
+
+    /// The `[ardupilot_plane]` parameters (defaults when the table is absent).
+    pub fn ardupilot_plane(&self) -> ArdupilotPlaneConfig {
+        self.ardupilot_plane.clone().unwrap_or_default()
     }
 
     /// The plant options (difficulty) shared by the fleet.

@@ -24,9 +24,16 @@
 //!   every connected TCP client ([`link`]).
 //! - **Fault injection** ([`faults`]): packet drop in/out, latency, lost vehicle, loss window.
 //!
+//! - **Personality** (`personality = "generic" | "ardupilot-plane"`): the above is `generic`
+//!   (the default). `ardupilot-plane` ([`ardupilot`], plant [`plane`]) speaks like ArduPlane
+//!   4.7: MAV_AUTOPILOT_ARDUPILOTMEGA, ArduPlane's mode numbers and base_mode, FBWA / CRUISE /
+//!   RTL / LOITER / GUIDED, SET_ATTITUDE_TARGET with ArduPlane's type_mask reading and a 3 s
+//!   per-axis GUIDED fallback that keeps the mode GUIDED.
+//!
 //! Use it in-process with [`FleetConfig::from_toml_str`] and [`spawn`], or run the
 //! `wingman-sitl <fleet.toml>` binary.
 
+pub mod ardupilot;
 pub mod clock;
 pub mod commands;
 pub mod config;
@@ -45,7 +52,7 @@ pub mod telemetry;
 mod validate;
 mod vehicle;
 
-pub use config::FleetConfig;
+pub use config::{ArdupilotPlaneConfig, FleetConfig, Personality};
 pub use error::{ConfigError, SitlError};
 pub use faults::Faults;
 pub use fleet::{spawn, Fleet, Transport};

@@ -1,21 +1,31 @@
 //! What a test can read about a vehicle from outside: its ground-truth [`TrueState`] and its
 //! [`VehicleStats`] counters. Both are snapshots published by the vehicle task at every wake-up.
 
-/// Flight mode as the autopilot reports it (HEARTBEAT custom_mode 1 / 2).
+/// Flight mode. The generic personality flies only CRUISE and GUIDED (HEARTBEAT custom_mode
+/// 1 / 2); `ardupilot-plane` flies all five, numbered as ArduPlane does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
-    /// Wings level at trim thrust (speed held): the start mode and the setpoint-timeout fallback.
+    /// Wings level at trim thrust (speed held): the generic start mode and setpoint-timeout
+    /// fallback; ArduPlane CRUISE (7).
     Cruise,
     /// Follows SET_ATTITUDE_TARGET.
     Guided,
+    /// ArduPlane LOITER (12): circles around where it was entered (`ardupilot-plane` only).
+    Loiter,
+    /// ArduPlane RTL (11): circles around home, the origin (`ardupilot-plane` only).
+    Rtl,
+    /// ArduPlane FBWA (5): wings level, throttle held (`ardupilot-plane` only).
+    Fbwa,
 }
 
 impl Mode {
-    /// HEARTBEAT custom_mode value.
+    /// HEARTBEAT custom_mode value of the generic personality (1 CRUISE, 2 GUIDED); it never
+    /// enters the ArduPlane-only modes, reported as CRUISE here. For `ardupilot-plane` see
+    /// [`crate::ardupilot::custom_mode`].
     pub fn custom_mode(self) -> u32 {
         match self {
-            Mode::Cruise => crate::CUSTOM_MODE_CRUISE,
             Mode::Guided => crate::CUSTOM_MODE_GUIDED,
+            Mode::Cruise | Mode::Loiter | Mode::Rtl | Mode::Fbwa => crate::CUSTOM_MODE_CRUISE,
         }
     }
 }
@@ -64,8 +74,13 @@ pub struct VehicleStats {
     pub dropped_in: u64,
     /// Outgoing frames discarded by `drop_out_fraction`.
     pub dropped_out: u64,
-    /// Times the vehicle fell back from GUIDED to CRUISE because setpoints stopped.
+    /// Times the vehicle fell back from GUIDED to CRUISE because setpoints stopped (generic).
+    /// `ardupilot-plane`: times an axis (roll or throttle) fell back, the mode staying GUIDED.
     pub setpoint_timeouts: u64,
+    /// `ardupilot-plane`: times the roll fell back to the GUIDED loiter.
+    pub roll_fallbacks: u64,
+    /// `ardupilot-plane`: times the throttle fell back to the trim throttle (TECS).
+    pub throttle_fallbacks: u64,
     /// Commands (COMMAND_LONG / COMMAND_INT / SET_MODE) handled.
     pub commands: u64,
 }

@@ -6,6 +6,9 @@
 //! keeps the last roll, THROTTLE_IGNORE (64) keeps the last thrust; body-rate bits are irrelevant
 //! to this model. A non-finite value, a quaternion whose norm is off by more than 1e-3, or a
 //! thrust outside [0, 1] rejects the whole message (the last valid setpoint stays).
+//!
+//! This is the generic personality's reading; `ardupilot-plane` reads type_mask ArduPlane's way
+//! (see [`crate::ardupilot::decode`]) with the same validity checks.
 
 use mavlink::dialects::common::{AttitudeTargetTypemask, SET_ATTITUDE_TARGET_DATA};
 
@@ -51,6 +54,29 @@ pub fn quaternion_from_euler(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
     ]
 }
 
+/// Refuses a quaternion with a non-finite component or a norm off 1 by more than the tolerance.
+pub fn check_quaternion(q: [f32; 4]) -> Result<(), SetpointError> {
+    if q.iter().any(|c| !c.is_finite()) {
+        return Err(SetpointError::NonFiniteQuaternion);
+    }
+    let norm = q.iter().map(|&c| f64::from(c).powi(2)).sum::<f64>().sqrt();
+    if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+        return Err(SetpointError::NonUnitQuaternion { norm });
+    }
+    Ok(())
+}
+
+/// The thrust fraction, refused when not finite or outside [0, 1].
+pub fn check_thrust(thrust: f32) -> Result<f64, SetpointError> {
+    if !thrust.is_finite() {
+        return Err(SetpointError::NonFiniteThrust);
+    }
+    if !(0.0..=1.0).contains(&thrust) {
+        return Err(SetpointError::ThrustOutOfRange { thrust });
+    }
+    Ok(f64::from(thrust))
+}
+
 /// The new (roll rad, thrust fraction) from a message and the last valid setpoint.
 pub fn decode(
     d: &SET_ATTITUDE_TARGET_DATA,
@@ -63,30 +89,14 @@ pub fn decode(
         .type_mask
         .contains(AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
     {
-        if d.q.iter().any(|c| !c.is_finite()) {
-            return Err(SetpointError::NonFiniteQuaternion);
-        }
-        let norm =
-            d.q.iter()
-                .map(|&c| f64::from(c).powi(2))
-                .sum::<f64>()
-                .sqrt();
-        if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-            return Err(SetpointError::NonUnitQuaternion { norm });
-        }
+        check_quaternion(d.q)?;
         roll = roll_from_quaternion(d.q);
     }
     if !d
         .type_mask
         .contains(AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
     {
-        if !d.thrust.is_finite() {
-            return Err(SetpointError::NonFiniteThrust);
-        }
-        if !(0.0..=1.0).contains(&d.thrust) {
-            return Err(SetpointError::ThrustOutOfRange { thrust: d.thrust });
-        }
-        thrust = f64::from(d.thrust);
+        thrust = check_thrust(d.thrust)?;
     }
     Ok((roll, thrust))
 }

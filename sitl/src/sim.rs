@@ -12,7 +12,8 @@ use rand_distr::{Distribution, Normal};
 use mavlink::dialects::common::MavMessage;
 use mavlink::MavHeader;
 
-use crate::config::{FleetConfig, PlantConfig, VehicleConfig};
+use crate::ardupilot::{self, ArduPlane};
+use crate::config::{FleetConfig, Personality, PlantConfig, VehicleConfig};
 use crate::geo::TangentPlane;
 use crate::observe::{Mode, TrueState, VehicleStats};
 use crate::plant::Plant;
@@ -23,7 +24,11 @@ use crate::telemetry::{self, Snapshot, Stream, Streams};
 #[derive(Debug)]
 pub struct VehicleSim {
     pub(crate) sys_id: u8,
+    pub(crate) personality: Personality,
+    /// The generic personality's plant (unused by `ardupilot-plane`, which flies `ardu.plant`).
     pub(crate) plant: Plant,
+    /// The `ardupilot-plane` autopilot and plant; None for the generic personality.
+    ardu: Option<Box<ArduPlane>>,
     pub(crate) streams: Streams,
     pub(crate) mode: Mode,
     pub(crate) armed: bool,
@@ -60,12 +65,27 @@ impl VehicleSim {
             heading_noise_std_rad,
             ..
         } = fleet.plant;
+        let personality = fleet.personality;
+        let ap_cfg = fleet.ardupilot_plane();
+        let ardu = (personality == Personality::ArdupilotPlane).then(|| {
+            let wind = (fleet.plant.wind_north_mps, fleet.plant.wind_east_mps);
+            Box::new(ArduPlane::new(&ap_cfg, wind, v.state))
+        });
+        // Validated on load; LOITER if somehow not a flown mode.
+        let initial_mode = match personality {
+            Personality::Generic => Mode::Cruise,
+            Personality::ArdupilotPlane => {
+                ardupilot::mode_by_name(&ap_cfg.initial_mode).unwrap_or(Mode::Loiter)
+            }
+        };
         let mut sim = Self {
             sys_id: v.sys_id,
+            personality,
+            ardu,
             thrust_sp_frac: plant.trim_thrust_n() / plant.aircraft().thrust_max_n,
             plant,
             streams: Streams::new(&fleet.rates_hz),
-            mode: Mode::Cruise,
+            mode: initial_mode,
             armed: !fleet.require_arming,
             require_arming: fleet.require_arming,
             setpoint_timeout_s: fleet.setpoint_timeout_s,
@@ -82,6 +102,9 @@ impl VehicleSim {
             stats: VehicleStats::default(),
         };
         sim.apply_mode_command();
+        if let Some(a) = sim.ardu.as_mut() {
+            a.enter(initial_mode);
+        }
         sim
     }
 
@@ -92,6 +115,9 @@ impl VehicleSim {
 
     /// Steps the plant until the next step would pass `t`.
     pub fn advance_to(&mut self, t: f64) {
+        if self.ardu.is_some() {
+            return self.advance_ardupilot_to(t);
+        }
         while (self.steps + 1) as f64 * self.dt_s <= t + 1e-9 {
             if self.mode == Mode::Guided
                 && self.time_s() - self.last_setpoint_s >= self.setpoint_timeout_s - 1e-9
@@ -109,8 +135,47 @@ impl VehicleSim {
         }
     }
 
+    /// `advance_to` of the `ardupilot-plane` personality: per-axis GUIDED fallbacks, mode kept.
+    fn advance_ardupilot_to(&mut self, t: f64) {
+        let Some(a) = self.ardu.as_mut() else {
+            return;
+        };
+        while (self.steps + 1) as f64 * self.dt_s <= t + 1e-9 {
+            let now = self.steps as f64 * self.dt_s;
+            let fell = a.step(self.mode, now, self.dt_s);
+            if fell.roll {
+                tracing::info!(
+                    sys_id = self.sys_id,
+                    t = now,
+                    "roll target timeout: GUIDED loiter"
+                );
+                self.stats.roll_fallbacks += 1;
+                self.stats.setpoint_timeouts += 1;
+            }
+            if fell.throttle {
+                tracing::info!(
+                    sys_id = self.sys_id,
+                    t = now,
+                    "throttle target timeout: TECS"
+                );
+                self.stats.throttle_fallbacks += 1;
+                self.stats.setpoint_timeouts += 1;
+            }
+            self.steps += 1;
+        }
+    }
+
     /// The next simulated time something happens on its own (telemetry, setpoint timeout).
     pub fn next_event_s(&self) -> Option<f64> {
+        if let Some(a) = &self.ardu {
+            return [
+                self.streams.next_due_s(),
+                a.next_fallback_s(self.mode, self.dt_s),
+            ]
+            .into_iter()
+            .flatten()
+            .reduce(f64::min);
+        }
         let timeout = (self.mode == Mode::Guided)
             .then_some(self.last_setpoint_s + self.setpoint_timeout_s + self.dt_s);
         [self.streams.next_due_s(), timeout]
@@ -138,18 +203,46 @@ impl VehicleSim {
 
     fn snapshot(&mut self) -> Snapshot {
         let st = self.plant.state;
-        let (mut x, mut y) = (st.x_m, st.y_m);
+        let (mut x, mut y, mut heading, airspeed, roll, roll_rate, yaw_rate, throttle, (vn, ve)) =
+            match &self.ardu {
+                None => {
+                    let d = self.plant.derivative_now();
+                    (
+                        st.x_m,
+                        st.y_m,
+                        st.psi_rad,
+                        st.v_mps,
+                        st.roll_rad,
+                        d.roll,
+                        d.psi,
+                        st.thrust_n / self.plant.aircraft().thrust_max_n,
+                        self.plant.ground_velocity(),
+                    )
+                }
+                Some(a) => {
+                    let s = a.plant.state;
+                    let d = a.plant.derivative_now();
+                    (
+                        s.x_m,
+                        s.y_m,
+                        s.psi_rad,
+                        s.v_mps,
+                        s.roll_rad,
+                        d.roll,
+                        d.psi,
+                        a.plant.throttle_frac(),
+                        a.plant.ground_velocity(),
+                    )
+                }
+            };
         if let Some(n) = self.position_noise {
             x += n.sample(&mut self.rng);
             y += n.sample(&mut self.rng);
         }
-        let mut heading = st.psi_rad;
         if let Some(n) = self.heading_noise {
             heading += n.sample(&mut self.rng);
         }
         let (lat_deg, lon_deg) = self.plane.to_geodetic(x, y);
-        let (vn, ve) = self.plant.ground_velocity();
-        let d = self.plant.derivative_now();
         Snapshot {
             time_s: self.time_s(),
             lat_deg,
@@ -160,19 +253,33 @@ impl VehicleSim {
             origin_alt_m: self.origin_alt_m,
             vn_mps: vn,
             ve_mps: ve,
-            airspeed_mps: st.v_mps,
+            airspeed_mps: airspeed,
             heading_rad: heading,
-            roll_rad: st.roll_rad,
-            roll_rate_rps: d.roll,
-            yaw_rate_rps: d.psi,
-            throttle_frac: st.thrust_n / self.plant.aircraft().thrust_max_n,
+            roll_rad: roll,
+            roll_rate_rps: roll_rate,
+            yaw_rate_rps: yaw_rate,
+            throttle_frac: throttle,
             mode: self.mode,
             armed: self.armed,
+            personality: self.personality,
         }
     }
 
     /// Ground truth now.
     pub fn true_state(&self) -> TrueState {
+        if let Some(a) = &self.ardu {
+            let s = a.plant.state;
+            return TrueState {
+                v_mps: s.v_mps,
+                psi_rad: s.psi_rad,
+                x_m: s.x_m,
+                y_m: s.y_m,
+                roll_rad: s.roll_rad,
+                thrust_n: a.plant.thrust_n(),
+                mode: self.mode,
+                sim_time_s: self.time_s(),
+            };
+        }
         let s = self.plant.state;
         TrueState {
             v_mps: s.v_mps,
@@ -197,6 +304,14 @@ impl VehicleSim {
 
     /// Changes mode; entering GUIDED starts from the current command and restarts the timeout.
     pub(crate) fn set_mode(&mut self, mode: Mode) {
+        if let Some(a) = self.ardu.as_mut() {
+            // ArduPlane: switching to the mode it is in changes nothing.
+            if mode != self.mode {
+                self.mode = mode;
+                a.enter(mode);
+            }
+            return;
+        }
         if mode == Mode::Guided && self.mode != Mode::Guided {
             self.last_setpoint_s = self.time_s();
             self.roll_sp_rad = self.plant.roll_cmd_rad();
@@ -208,7 +323,8 @@ impl VehicleSim {
 
     fn apply_mode_command(&mut self) {
         match self.mode {
-            Mode::Cruise => {
+            // The generic personality flies only CRUISE and GUIDED.
+            Mode::Cruise | Mode::Loiter | Mode::Rtl | Mode::Fbwa => {
                 let trim = self.plant.trim_thrust_n();
                 self.plant.command(0.0, trim);
             }
@@ -269,6 +385,21 @@ impl VehicleSim {
             self.stats.setpoints_rejected += 1;
             self.stats.setpoints_rejected_not_guided += 1;
             tracing::debug!(sys_id = self.sys_id, "setpoint ignored: not in GUIDED");
+            return;
+        }
+        if let Some(a) = self.ardu.as_mut() {
+            match ardupilot::decode(d) {
+                Ok(t) => {
+                    self.stats.setpoints_accepted += 1;
+                    let now = self.steps as f64 * self.dt_s;
+                    a.on_target(t, now, self.mode);
+                    self.last_setpoint_s = now;
+                }
+                Err(e) => {
+                    self.stats.setpoints_rejected += 1;
+                    tracing::warn!(sys_id = self.sys_id, error = %e, "SET_ATTITUDE_TARGET rejected, keeping last targets");
+                }
+            }
             return;
         }
         match setpoint::decode(d, self.roll_sp_rad, self.thrust_sp_frac) {
@@ -374,6 +505,102 @@ mod tests {
         sim.advance_to(0.51);
         assert_eq!(sim.mode, Mode::Cruise);
         assert_eq!(sim.stats.setpoint_timeouts, 1);
+    }
+
+    fn plane_setpoint(roll: f64, thrust: f32, mask: u8) -> MavMessage {
+        MavMessage::SET_ATTITUDE_TARGET(mavlink::dialects::common::SET_ATTITUDE_TARGET_DATA {
+            q: setpoint::quaternion_from_euler(roll, 0.0, 0.0),
+            thrust,
+            type_mask: mavlink::dialects::common::AttitudeTargetTypemask::from_bits_retain(mask),
+            target_system: 4,
+            ..Default::default()
+        })
+    }
+
+    fn targets(sim: &VehicleSim) -> (Option<f64>, Option<f64>) {
+        sim.ardu
+            .as_ref()
+            .map_or((None, None), |a| a.guided_targets())
+    }
+
+    #[test]
+    fn arduplane_axes_fall_back_separately_after_guided_timeout() {
+        let cfg = fleet("personality = \"ardupilot-plane\"");
+        let mut cfg = cfg;
+        cfg.vehicles[0].state = [22.0, 0.0, 0.0, 0.0];
+        let mut sim = VehicleSim::new(&cfg, &cfg.vehicles[0]);
+        assert_eq!(sim.mode, Mode::Loiter);
+        assert_eq!(
+            cmd(&mut sim, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        let mut out = Vec::new();
+        // t = 0: roll + thrust (0x86); t = 1: roll only (0xC6).
+        sim.handle(&header(), &plane_setpoint(0.3, 0.8, 0x86), &mut out);
+        sim.advance_to(1.0);
+        sim.handle(&header(), &plane_setpoint(0.2, 0.1, 0xC6), &mut out);
+        let (r, u) = targets(&sim);
+        assert!(r.is_some_and(|r| (r - 0.2).abs() < 1e-6) && u == Some(0.800000011920929));
+        sim.advance_to(2.995);
+        assert!(targets(&sim).1.is_some());
+        sim.advance_to(3.01);
+        let (r, u) = targets(&sim);
+        assert!(
+            r.is_some() && u.is_none(),
+            "throttle falls back 3 s after its target"
+        );
+        assert_eq!(sim.stats.throttle_fallbacks, 1);
+        assert_eq!(sim.true_state().thrust_n, 0.5 * 12.0, "trim throttle");
+        sim.advance_to(3.995);
+        assert!(targets(&sim).0.is_some());
+        sim.advance_to(4.01);
+        assert_eq!(targets(&sim), (None, None));
+        assert_eq!(sim.stats.roll_fallbacks, 1);
+        assert_eq!(sim.stats.setpoint_timeouts, 2);
+        assert_eq!(sim.mode, Mode::Guided, "the mode stays GUIDED");
+        // Then it loiters around the point where the roll fell back: right turn, 60 m circle.
+        sim.advance_to(120.0);
+        let t = sim.true_state();
+        assert!(t.roll_rad > 0.3 && t.mode == Mode::Guided, "{t:?}");
+    }
+
+    #[test]
+    fn arduplane_ignores_setpoints_outside_guided_and_masked_axes() {
+        let mut cfg = fleet("personality = \"ardupilot-plane\"");
+        cfg.vehicles[0].state = [22.0, 0.0, 0.0, 0.0];
+        let mut sim = VehicleSim::new(&cfg, &cfg.vehicles[0]);
+        let mut out = Vec::new();
+        for mode in [7.0, 12.0, 11.0, 5.0] {
+            assert_eq!(
+                cmd(&mut sim, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, mode),
+                MavResult::MAV_RESULT_ACCEPTED
+            );
+            sim.handle(&header(), &plane_setpoint(0.3, 0.8, 0x86), &mut out);
+        }
+        assert_eq!(sim.stats.setpoints_rejected_not_guided, 4);
+        assert_eq!(targets(&sim), (None, None));
+        for denied in [0.0, 1.0, 2.0, 10.0, 13.0, 14.0, 15.5, -1.0] {
+            assert_eq!(
+                cmd(&mut sim, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, denied),
+                MavResult::MAV_RESULT_DENIED,
+                "mode {denied}"
+            );
+        }
+        assert_eq!(sim.mode, Mode::Fbwa);
+        assert_eq!(
+            cmd(&mut sim, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        // 0x87: no attitude, thrust only; 0xC6: roll only; 0x40: bit 7 clear = roll (no thrust).
+        sim.handle(&header(), &plane_setpoint(0.3, 0.8, 0x87), &mut out);
+        assert_eq!(targets(&sim), (None, Some(0.800000011920929)));
+        sim.handle(&header(), &plane_setpoint(-0.2, 0.1, 0xC6), &mut out);
+        let (r, u) = targets(&sim);
+        assert!(r.is_some_and(|r| (r + 0.2).abs() < 1e-6) && u == Some(0.800000011920929));
+        sim.handle(&header(), &plane_setpoint(0.1, 0.3, 0x40), &mut out);
+        let (r, u) = targets(&sim);
+        assert!(r.is_some_and(|r| (r - 0.1).abs() < 1e-6) && u == Some(0.800000011920929));
+        assert_eq!(sim.stats.setpoints_accepted, 3);
     }
 
     #[test]

@@ -13,7 +13,7 @@ use mavlink::dialects::common::{
     VFR_HUD_DATA,
 };
 
-use crate::config::RatesConfig;
+use crate::config::{Personality, RatesConfig};
 use crate::observe::Mode;
 
 /// One periodic message.
@@ -161,6 +161,7 @@ pub struct Snapshot {
     pub throttle_frac: f64,
     pub mode: Mode,
     pub armed: bool,
+    pub personality: Personality,
 }
 
 /// Heading wrapped to [0, 2π).
@@ -208,13 +209,23 @@ pub fn build(stream: Stream, s: &Snapshot) -> MavMessage {
     let t = time_ms(s.time_s);
     let hdg = wrap_2pi(s.heading_rad);
     match stream {
-        Stream::Heartbeat => MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: s.mode.custom_mode(),
-            mavtype: MavType::MAV_TYPE_FIXED_WING,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
-            base_mode: base_mode(s.mode, s.armed),
-            system_status: MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
+        Stream::Heartbeat => MavMessage::HEARTBEAT(match s.personality {
+            Personality::Generic => HEARTBEAT_DATA {
+                custom_mode: s.mode.custom_mode(),
+                mavtype: MavType::MAV_TYPE_FIXED_WING,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+                base_mode: base_mode(s.mode, s.armed),
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            },
+            Personality::ArdupilotPlane => HEARTBEAT_DATA {
+                custom_mode: crate::ardupilot::custom_mode(s.mode),
+                mavtype: MavType::MAV_TYPE_FIXED_WING,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+                base_mode: crate::ardupilot::base_mode(s.mode, s.armed),
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            },
         }),
         Stream::GlobalPositionInt => MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
             time_boot_ms: t,

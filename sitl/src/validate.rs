@@ -2,7 +2,8 @@
 //! are unique, endpoints parse and fault windows are ordered. Each error names the field (with
 //! the vehicle index, e.g. `vehicle[2].faults.latency_s`) and the offending value.
 
-use crate::config::{Endpoint, FleetConfig};
+use crate::config::AircraftOverride;
+use crate::config::{AircraftConfig, Endpoint, FleetConfig, Personality};
 use crate::error::ConfigError;
 use crate::plant::Aircraft;
 
@@ -99,6 +100,7 @@ impl FleetConfig {
                 "must be in (-0.9, 10)",
             )?;
         }
+        self.check_personality()?;
         if self.vehicles.is_empty() {
             return Err(invalid(
                 "vehicle",
@@ -129,6 +131,21 @@ impl FleetConfig {
                 |s| s >= a.speed_min_mps && s < 1000.0,
                 "must be in [speed_min_mps, 1000)",
             )?;
+            if self.personality == Personality::ArdupilotPlane {
+                check(
+                    &f("state[0] (v)"),
+                    speed,
+                    |s| s >= self.ardupilot_plane().speed_min_mps,
+                    "must be >= ardupilot_plane.speed_min_mps",
+                )?;
+                if v.aircraft != AircraftOverride::default() {
+                    return Err(invalid(
+                        &f("aircraft"),
+                        &format!("{:?}", v.aircraft),
+                        "not used by personality ardupilot-plane (set [ardupilot_plane] instead)",
+                    ));
+                }
+            }
             check(
                 &f("state[1] (psi)"),
                 psi,
@@ -202,6 +219,178 @@ impl FleetConfig {
                     _ => {}
                 }
             }
+        }
+        Ok(())
+    }
+}
+
+impl FleetConfig {
+    /// The personality's own keys, and generic keys that it would silently ignore.
+    fn check_personality(&self) -> Result<(), ConfigError> {
+        let Some(ap) = (match self.personality {
+            Personality::ArdupilotPlane => Some(self.ardupilot_plane()),
+            Personality::Generic => None,
+        }) else {
+            if self.ardupilot_plane.is_some() {
+                return Err(invalid(
+                    "ardupilot_plane",
+                    "[ardupilot_plane]",
+                    "only allowed with personality = \"ardupilot-plane\"",
+                ));
+            }
+            return Ok(());
+        };
+        let unused = "not used by personality ardupilot-plane";
+        if self.setpoint_timeout_s != 1.0 {
+            return Err(invalid(
+                "setpoint_timeout_s",
+                &self.setpoint_timeout_s.to_string(),
+                &format!("{unused} (use ardupilot_plane.guided_timeout_s)"),
+            ));
+        }
+        let p = &self.plant;
+        for (name, value, instead) in [
+            (
+                "plant.roll_tau_s",
+                p.roll_tau_s,
+                "ardupilot_plane.roll_tau_s",
+            ),
+            (
+                "plant.thrust_tau_s",
+                p.thrust_tau_s,
+                "nothing: throttle acts at once",
+            ),
+            (
+                "plant.drag_error_fraction",
+                p.drag_error_fraction,
+                "ardupilot_plane.drag_coeff_n_per_mps2",
+            ),
+            (
+                "plant.weight_error_fraction",
+                p.weight_error_fraction,
+                "ardupilot_plane.weight_n",
+            ),
+        ] {
+            if value != 0.0 {
+                return Err(invalid(
+                    name,
+                    &value.to_string(),
+                    &format!("{unused} (use {instead})"),
+                ));
+            }
+        }
+        let (a, d) = (self.aircraft, AircraftConfig::default());
+        for (name, value, default) in [
+            ("aircraft.g_mps2", a.g_mps2, d.g_mps2),
+            ("aircraft.drag_n", a.drag_n, d.drag_n),
+            ("aircraft.weight_n", a.weight_n, d.weight_n),
+            ("aircraft.thrust_max_n", a.thrust_max_n, d.thrust_max_n),
+            ("aircraft.roll_max_rad", a.roll_max_rad, d.roll_max_rad),
+            ("aircraft.speed_min_mps", a.speed_min_mps, d.speed_min_mps),
+        ] {
+            if value.to_bits() != default.to_bits() {
+                return Err(invalid(
+                    name,
+                    &value.to_string(),
+                    &format!("{unused} (set [ardupilot_plane] instead)"),
+                ));
+            }
+        }
+        if a.turn_law != d.turn_law {
+            return Err(invalid(
+                "aircraft.turn_law",
+                &format!("{:?}", a.turn_law),
+                &format!("{unused} (it always turns with tan)"),
+            ));
+        }
+        let f = |name: &str| format!("ardupilot_plane.{name}");
+        check(
+            &f("guided_timeout_s"),
+            ap.guided_timeout_s,
+            |x| x > 0.0 && x <= 3600.0,
+            "must be in (0, 3600]",
+        )?;
+        check(
+            &f("roll_tau_s"),
+            ap.roll_tau_s,
+            |x| x > 0.0 && x <= 10.0,
+            "must be in (0, 10]",
+        )?;
+        check(
+            &f("roll_rate_max_rad_s"),
+            ap.roll_rate_max_rad_s,
+            |x| x > 0.0 && x <= 100.0,
+            "must be in (0, 100]",
+        )?;
+        check(
+            &f("roll_max_rad"),
+            ap.roll_max_rad,
+            |x| x > 0.0 && x < 1.5,
+            "must be in (0, 1.5)",
+        )?;
+        check(
+            &f("g_mps2"),
+            ap.g_mps2,
+            |x| x > 0.0 && x < 100.0,
+            "must be in (0, 100)",
+        )?;
+        for (name, value) in [
+            ("weight_n", ap.weight_n),
+            ("thrust_max_n", ap.thrust_max_n),
+            ("drag_coeff_n_per_mps2", ap.drag_coeff_n_per_mps2),
+        ] {
+            check(
+                &f(name),
+                value,
+                |x| x > 0.0 && x < 1.0e8,
+                "must be in (0, 1e8)",
+            )?;
+        }
+        check(
+            &f("trim_throttle_frac"),
+            ap.trim_throttle_frac,
+            |x| x > 0.0 && x <= 1.0,
+            "must be in (0, 1]",
+        )?;
+        check(
+            &f("speed_min_mps"),
+            ap.speed_min_mps,
+            |x| x > 0.0 && x < 1000.0,
+            "must be in (0, 1000)",
+        )?;
+        let params = ap.plane_params();
+        let v_trim = params.trim_airspeed_mps(ap.trim_throttle_frac);
+        if v_trim < ap.speed_min_mps {
+            return Err(invalid(
+                &f("trim_throttle_frac"),
+                &ap.trim_throttle_frac.to_string(),
+                &format!("trims to {v_trim:.2} m/s, below ardupilot_plane.speed_min_mps"),
+            ));
+        }
+        check(
+            &f("loiter_radius_m"),
+            ap.loiter_radius_m,
+            |x| x > 0.0 && x <= 1.0e5,
+            "must be in (0, 1e5]",
+        )?;
+        // The loiter circle must be flyable at the trim airspeed within the roll limit.
+        let r_min = v_trim * v_trim / (ap.g_mps2 * ap.roll_max_rad.tan());
+        if ap.loiter_radius_m < 1.1 * r_min {
+            return Err(invalid(
+                &f("loiter_radius_m"),
+                &ap.loiter_radius_m.to_string(),
+                &format!(
+                    "too tight for {v_trim:.1} m/s within roll_max_rad: must be >= {:.1} m",
+                    1.1 * r_min
+                ),
+            ));
+        }
+        if crate::ardupilot::mode_by_name(&ap.initial_mode).is_none() {
+            return Err(invalid(
+                &f("initial_mode"),
+                &format!("{:?}", ap.initial_mode),
+                "must be one of LOITER, CRUISE, FBWA, RTL, GUIDED",
+            ));
         }
         Ok(())
     }
