@@ -159,3 +159,146 @@ async fn spawn_reports_a_busy_port_naming_the_vehicle() {
         Ok(_) => panic!("bound a port that is in use"),
     }
 }
+
+const PLANE: &str = "personality = \"ardupilot-plane\"\n";
+
+fn plane_vehicle(extra: &str) -> String {
+    format!("[[vehicle]]\nsys_id = 1\nstate = [22.0, 0.0, 0.0, 0.0]\n{extra}\n")
+}
+
+#[test]
+fn ardupilot_plane_fleet_loads() {
+    let path = manifest_dir().join("../configs/fleet_ardupilot_plane.toml");
+    let cfg = FleetConfig::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(cfg.personality, wingman_sitl::Personality::ArdupilotPlane);
+    let ap = cfg.ardupilot_plane();
+    assert_eq!(
+        ap,
+        wingman_sitl::ArdupilotPlaneConfig::default(),
+        "the file shows the defaults"
+    );
+    let trim = ap.plane_params().trim_airspeed_mps(ap.trim_throttle_frac);
+    assert!((trim - 22.0).abs() < 1e-9, "{trim}");
+    let got: Vec<(u8, [f64; 4])> = cfg.vehicles.iter().map(|v| (v.sys_id, v.state)).collect();
+    let want: Vec<(u8, [f64; 4])> = (1..=5u8)
+        .map(|i| (i, [trim, 0.0, 0.0, 40.0 * f64::from(i) - 120.0]))
+        .collect();
+    assert_eq!(
+        got, want,
+        "line abreast 40 m apart heading North at trim airspeed"
+    );
+    assert!(cfg.vehicles.iter().all(|v| v.altitude_m == 100.0));
+    // Without the key: generic, as before.
+    let generic = FleetConfig::from_toml_str(&format!("{BASE}{}", vehicle("")))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(generic.personality, wingman_sitl::Personality::Generic);
+}
+
+#[test]
+fn ardupilot_plane_errors_name_the_key() {
+    let ap = |table: &str| {
+        format!(
+            "{PLANE}{BASE}[ardupilot_plane]\n{table}\n{}",
+            plane_vehicle("")
+        )
+    };
+    let cases = [
+        (ap("roll_tau_s = 0.0"), "ardupilot_plane.roll_tau_s", "0"),
+        (
+            ap("roll_rate_max_rad_s = -1.0"),
+            "ardupilot_plane.roll_rate_max_rad_s",
+            "-1",
+        ),
+        (
+            ap("guided_timeout_s = 0.0"),
+            "ardupilot_plane.guided_timeout_s",
+            "0",
+        ),
+        (
+            ap("roll_max_rad = 1.6"),
+            "ardupilot_plane.roll_max_rad",
+            "1.6",
+        ),
+        (
+            ap("drag_coeff_n_per_mps2 = 0.0"),
+            "ardupilot_plane.drag_coeff_n_per_mps2",
+            "0",
+        ),
+        (
+            ap("trim_throttle_frac = 1.5"),
+            "ardupilot_plane.trim_throttle_frac",
+            "1.5",
+        ),
+        (
+            ap("trim_throttle_frac = 0.05"),
+            "ardupilot_plane.trim_throttle_frac",
+            "below",
+        ),
+        (
+            ap("loiter_radius_m = 20.0"),
+            "ardupilot_plane.loiter_radius_m",
+            "20",
+        ),
+        (
+            ap("initial_mode = \"AUTO\""),
+            "ardupilot_plane.initial_mode",
+            "AUTO",
+        ),
+        (
+            format!("{PLANE}{BASE}{}", plane_vehicle("").replace("22.0", "5.0")),
+            "vehicle[0].state[0]",
+            "5",
+        ),
+        (
+            format!(
+                "{PLANE}setpoint_timeout_s = 2.0\n{BASE}{}",
+                plane_vehicle("")
+            ),
+            "setpoint_timeout_s",
+            "guided_timeout_s",
+        ),
+        (
+            format!(
+                "{PLANE}{BASE}[plant]\nroll_tau_s = 0.3\n{}",
+                plane_vehicle("")
+            ),
+            "plant.roll_tau_s",
+            "ardupilot_plane.roll_tau_s",
+        ),
+        (
+            format!(
+                "{PLANE}{BASE}[aircraft]\nweight_n = 20.0\n{}",
+                plane_vehicle("")
+            ),
+            "aircraft.weight_n",
+            "ardupilot_plane",
+        ),
+        (
+            format!(
+                "{PLANE}{BASE}{}",
+                plane_vehicle("[vehicle.aircraft]\nroll_max_rad = 0.5")
+            ),
+            "vehicle[0].aircraft",
+            "ardupilot-plane",
+        ),
+        (
+            format!("{BASE}[ardupilot_plane]\nroll_tau_s = 0.4\n{}", vehicle("")),
+            "ardupilot_plane",
+            "personality",
+        ),
+    ];
+    for (toml, field, value) in cases {
+        let e = err(&toml);
+        assert!(
+            e.contains(field) && e.contains(value),
+            "error {e:?} should name {field} ({value})"
+        );
+    }
+    let e = err(&ap("roll_tau = 0.5"));
+    assert!(e.contains("roll_tau"), "{e}");
+    let e = err(&format!(
+        "personality = \"ardupilot\"\n{BASE}{}",
+        vehicle("")
+    ));
+    assert!(e.contains("personality") || e.contains("ardupilot"), "{e}");
+}

@@ -1,7 +1,8 @@
 //! Interoperability with pymavlink, the reference MAVLink implementation: start the real
 //! `wingman-sitl` binary on a paper config (ephemeral ports), then let `tests/py/check_fleet.py`
 //! read HEARTBEAT and GLOBAL_POSITION_INT of every vehicle and check them against the configured
-//! initial state. If pymavlink is missing this test FAILS (it never passes by skipping).
+//! initial state; and let `tests/py/check_modes.py` name and switch the modes of the
+//! `ardupilot-plane` fleet. If pymavlink is missing these tests FAIL (never pass by skipping).
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -34,7 +35,8 @@ fn require_pymavlink() {
     );
 }
 
-fn check_config(file: &str) {
+/// Starts the binary on `configs/<file>` at speedup 5; returns it and each vehicle's UDP port.
+fn launch(file: &str) -> (FleetConfig, KillOnDrop, Vec<u16>) {
     let path = root().join("../configs").join(file);
     let cfg = FleetConfig::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
     let child = Command::new(env!("CARGO_BIN_EXE_wingman-sitl"))
@@ -47,7 +49,7 @@ fn check_config(file: &str) {
     let mut child = KillOnDrop(child);
     let stdout = child.0.stdout.take().unwrap_or_else(|| panic!("no stdout"));
     let mut lines = BufReader::new(stdout).lines();
-    let mut specs = Vec::new();
+    let mut ports = Vec::new();
     for v in &cfg.vehicles {
         let line = match lines.next() {
             Some(Ok(l)) => l,
@@ -63,12 +65,17 @@ fn check_config(file: &str) {
         assert_eq!(parts[2], "udp", "{line}");
         let addr: std::net::SocketAddr = parts[3].parse().unwrap_or_else(|e| panic!("{line}: {e}"));
         assert!(addr.ip().is_loopback() && addr.port() != 0, "{line}");
+        ports.push(addr.port());
+    }
+    (cfg, child, ports)
+}
+
+fn check_config(file: &str) {
+    let (cfg, _child, ports) = launch(file);
+    let mut specs = Vec::new();
+    for (v, port) in cfg.vehicles.iter().zip(ports) {
         let [speed, psi, x, y] = v.state;
-        specs.push(format!(
-            "{}:{}:{speed}:{psi}:{x}:{y}",
-            v.sys_id,
-            addr.port()
-        ));
+        specs.push(format!("{}:{port}:{speed}:{psi}:{x}:{y}", v.sys_id));
     }
     let out = Command::new("python3")
         .arg(root().join("tests/py/check_fleet.py"))
@@ -91,4 +98,30 @@ fn pymavlink_reads_the_paper_fleets() {
     require_pymavlink();
     check_config("fleet_paper_exp1.toml");
     check_config("fleet_paper_exp2.toml");
+}
+
+/// pymavlink (what MAVProxy uses) names the `ardupilot-plane` fleet's modes as ArduPlane's and
+/// switches them with its own `set_mode("GUIDED")` etc.
+#[test]
+fn pymavlink_names_the_arduplane_modes() {
+    require_pymavlink();
+    let (cfg, _child, ports) = launch("fleet_ardupilot_plane.toml");
+    let specs: Vec<String> = cfg
+        .vehicles
+        .iter()
+        .zip(ports)
+        .map(|(v, port)| format!("{}:{port}", v.sys_id))
+        .collect();
+    let out = Command::new("python3")
+        .arg(root().join("tests/py/check_modes.py"))
+        .args(&specs)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run python3: {e}"));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "check_modes.py failed:\n{stdout}\n{stderr}"
+    );
+    assert!(stdout.contains("all vehicles ok"), "{stdout}");
 }
