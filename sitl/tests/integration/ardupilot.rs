@@ -241,7 +241,7 @@ async fn each_axis_falls_back_after_guided_timeout_and_mode_stays_guided() {
 async fn loiter_circles_where_it_was_entered_and_rtl_around_home() {
     let fleet = start(config(
         1,
-        40.0,
+        60.0,
         [V, 0.0, 500.0, 300.0],
         &format!("{PLANE}[ardupilot_plane]\ninitial_mode = \"CRUISE\"\n"),
     ))

@@ -35,13 +35,13 @@ fn require_pymavlink() {
     );
 }
 
-/// Starts the binary on `configs/<file>` at speedup 5; returns it and each vehicle's UDP port.
-fn launch(file: &str) -> (FleetConfig, KillOnDrop, Vec<u16>) {
+/// Starts the binary on `configs/<file>` at `speedup`; returns it and each vehicle's UDP port.
+fn launch(file: &str, speedup: &str) -> (FleetConfig, KillOnDrop, Vec<u16>) {
     let path = root().join("../configs").join(file);
     let cfg = FleetConfig::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
     let child = Command::new(env!("CARGO_BIN_EXE_wingman-sitl"))
         .arg(&path)
-        .args(["--speedup", "5"])
+        .args(["--speedup", speedup])
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -71,7 +71,7 @@ fn launch(file: &str) -> (FleetConfig, KillOnDrop, Vec<u16>) {
 }
 
 fn check_config(file: &str) {
-    let (cfg, _child, ports) = launch(file);
+    let (cfg, _child, ports) = launch(file, "5");
     let mut specs = Vec::new();
     for (v, port) in cfg.vehicles.iter().zip(ports) {
         let [speed, psi, x, y] = v.state;
@@ -105,7 +105,8 @@ fn pymavlink_reads_the_paper_fleets() {
 #[test]
 fn pymavlink_names_the_arduplane_modes() {
     require_pymavlink();
-    let (cfg, _child, ports) = launch("fleet_ardupilot_plane.toml");
+    // Fast: only heartbeats (1 Hz simulated) and mode changes are looked at.
+    let (cfg, _child, ports) = launch("fleet_ardupilot_plane.toml", "20");
     let specs: Vec<String> = cfg
         .vehicles
         .iter()
