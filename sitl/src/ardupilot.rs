@@ -20,7 +20,7 @@ use mavlink::dialects::common::{MavModeFlag, SET_ATTITUDE_TARGET_DATA};
 
 use crate::config::ArdupilotPlaneConfig;
 use crate::observe::Mode;
-use crate::plane::{PlanePlant, PlaneState};
+use crate::plane::{PlaneParams, PlanePlant, PlaneState};
 use crate::setpoint::{check_quaternion, check_thrust, roll_from_quaternion, SetpointError};
 
 pub const MODE_MANUAL: u32 = 0;
@@ -148,24 +148,43 @@ pub fn decode(d: &SET_ATTITUDE_TARGET_DATA) -> Result<AttitudeTarget, SetpointEr
 }
 
 /// Lookahead of the loiter's radial correction, m.
-const LOITER_LOOKAHEAD_M: f64 = 30.0;
+const LOITER_LOOKAHEAD_M: f64 = 60.0;
 /// Gain from course error to lateral acceleration, 1/s (times airspeed).
-const LOITER_COURSE_GAIN_PER_S: f64 = 0.8;
+const LOITER_COURSE_GAIN_PER_S: f64 = 1.0;
 
 /// Roll that flies a clockwise circle of `radius_m` around `centre` (x North, y East): the
 /// circle's centripetal acceleration `v² / R` plus a course correction towards the circle
 /// (tangent course, bent inwards / outwards by atan((d - R) / lookahead)). A stand-in for
-/// ArduPlane's L1 loiter: from any start it settles on the circle.
-pub fn loiter_roll_rad(s: &PlaneState, centre: (f64, f64), radius_m: f64, g_mps2: f64) -> f64 {
+/// ArduPlane's L1 loiter: from any start it settles on the circle. Like ArduPlane, a radius
+/// too tight for the speed within the roll limit is widened: the circle's bank stays within
+/// [`LOITER_BANK_FRACTION`] of `roll_max_rad`, leaving the rest for corrections.
+pub fn loiter_roll_rad(
+    s: &PlaneState,
+    centre: (f64, f64),
+    radius_m: f64,
+    params: &PlaneParams,
+) -> f64 {
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
+    let v = s.v_mps;
+    let turn = params.turn_rate_factor * params.g_mps2;
+    let radius_m = radius_m.max(loiter_min_radius_m(v, params));
     let (rx, ry) = (s.x_m - centre.0, s.y_m - centre.1);
     let d = rx.hypot(ry);
     let bearing = ry.atan2(rx);
     let course = bearing + FRAC_PI_2 + ((d - radius_m) / LOITER_LOOKAHEAD_M).atan();
     let err = (course - s.psi_rad + PI).rem_euclid(TAU) - PI;
-    let v = s.v_mps;
     let accel = v * v / radius_m + LOITER_COURSE_GAIN_PER_S * v * err;
-    (accel / g_mps2).atan()
+    // The autopilot knows how its plane turns: psi' = factor · g tan(phi) / v.
+    (accel / turn).atan()
+}
+
+/// Fraction of the roll limit the bank of a loiter circle may use.
+pub const LOITER_BANK_FRACTION: f64 = 0.8;
+
+/// The tightest loiter circle at speed `v`: bank `LOITER_BANK_FRACTION · roll_max_rad`.
+pub fn loiter_min_radius_m(v_mps: f64, params: &PlaneParams) -> f64 {
+    let bank = LOITER_BANK_FRACTION * params.roll_max_rad;
+    v_mps * v_mps / (params.turn_rate_factor * params.g_mps2 * bank.tan())
 }
 
 /// The ArduPlane autopilot of one vehicle (sans-IO): its plant, the targets of each mode and the
@@ -176,6 +195,8 @@ pub struct ArduPlane {
     guided_timeout_s: f64,
     loiter_radius_m: f64,
     trim_throttle_frac: f64,
+    /// VFR_HUD.airspeed / v.
+    pub hud_airspeed_ratio: f64,
     /// Centre of the LOITER / RTL circle, or of the GUIDED loiter.
     loiter_centre: (f64, f64),
     /// Throttle held in FBWA (the throttle when FBWA was entered).
@@ -203,6 +224,7 @@ impl ArduPlane {
             guided_timeout_s: cfg.guided_timeout_s,
             loiter_radius_m: cfg.loiter_radius_m,
             trim_throttle_frac: cfg.trim_throttle_frac,
+            hud_airspeed_ratio: cfg.hud_airspeed_ratio,
             roll_target: None,
             throttle_target: None,
         }
@@ -285,9 +307,14 @@ impl ArduPlane {
 
     /// Sets the plant's demands for `mode`.
     fn apply(&mut self, mode: Mode) {
-        let g = self.plant.params().g_mps2;
-        let loiter =
-            |s: &Self| loiter_roll_rad(&s.plant.state, s.loiter_centre, s.loiter_radius_m, g);
+        let loiter = |s: &Self| {
+            loiter_roll_rad(
+                &s.plant.state,
+                s.loiter_centre,
+                s.loiter_radius_m,
+                s.plant.params(),
+            )
+        };
         let trim = self.trim_throttle_frac;
         let (roll, throttle) = match mode {
             Mode::Fbwa => (0.0, self.fbwa_throttle_frac),
@@ -305,7 +332,6 @@ impl ArduPlane {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plane::PlaneParams;
     use crate::setpoint::quaternion_from_euler;
     use mavlink::dialects::common::AttitudeTargetTypemask;
 
@@ -370,22 +396,34 @@ mod tests {
             drag_coeff_n_per_mps2: 6.0 / 484.0,
             roll_tau_s: 0.5,
             roll_rate_max_rad_s: 1.0,
-            roll_max_rad: std::f64::consts::FRAC_PI_4,
+            roll_max_rad: 65f64.to_radians(),
             speed_min_mps: 9.0,
+            roll_delay_s: 0.25,
+            turn_rate_factor: 0.75,
         };
-        for start in [[22.0, 0.0, 0.0, 0.0], [22.0, 2.0, 300.0, -200.0]] {
-            let mut p = PlanePlant::new(params, (0.0, 0.0), start);
-            let mut worst: f64 = 0.0;
-            for i in 0..(120.0 / 0.005) as usize {
-                let roll = loiter_roll_rad(&p.state, (0.0, 0.0), 60.0, 9.80665);
-                p.command(roll, 0.5);
-                p.step(0.005);
-                if i as f64 * 0.005 > 90.0 {
-                    worst = worst.max((p.state.x_m.hypot(p.state.y_m) - 60.0).abs());
+        // With a dead time and a plane that turns slower than a coordinated turn (the
+        // autopilot knows it): 60 m within 65° of bank; 45° widens the circle to 91 m.
+        for roll_max_deg in [65.0f64, 45.0] {
+            let params = PlaneParams {
+                roll_max_rad: roll_max_deg.to_radians(),
+                ..params
+            };
+            let radius = loiter_min_radius_m(22.0, &params).max(60.0);
+            assert_eq!(radius > 80.0, roll_max_deg == 45.0, "{radius}");
+            for start in [[22.0, 0.0, 0.0, 0.0], [22.0, 2.0, 300.0, -200.0]] {
+                let mut p = PlanePlant::new(params, (0.0, 0.0), start);
+                let mut worst: f64 = 0.0;
+                for i in 0..(120.0 / 0.005) as usize {
+                    let roll = loiter_roll_rad(&p.state, (0.0, 0.0), 60.0, &params);
+                    p.command(roll, 0.5);
+                    p.step(0.005);
+                    if i as f64 * 0.005 > 90.0 {
+                        worst = worst.max((p.state.x_m.hypot(p.state.y_m) - radius).abs());
+                    }
                 }
+                assert!(worst < 3.0, "from {start:?}: off the circle by {worst} m");
+                assert!(p.derivative_now().psi > 0.0, "clockwise");
             }
-            assert!(worst < 3.0, "from {start:?}: off the circle by {worst} m");
-            assert!(p.derivative_now().psi > 0.0, "clockwise");
         }
     }
 }

@@ -92,6 +92,13 @@ pub struct ArdupilotPlaneConfig {
     /// Roll-rate limit, rad/s. Default 1.0 (provisional).
     #[serde(default = "default_plane_roll_rate_max")]
     pub roll_rate_max_rad_s: f64,
+    /// Dead time from a roll target to the start of the roll response, s. Default 0 (provisional).
+    #[serde(default)]
+    pub roll_delay_s: f64,
+    /// Turn rate relative to a coordinated turn: psi' = turn_rate_factor · g tan(phi) / v.
+    /// Default 1.0 (provisional).
+    #[serde(default = "default_plane_turn_rate_factor")]
+    pub turn_rate_factor: f64,
     /// Roll limit, rad (ArduPlane ROLL_LIMIT_DEG). Default 45° = 0.7853981633974483.
     #[serde(default = "default_plane_roll_max")]
     pub roll_max_rad: f64,
@@ -111,6 +118,10 @@ pub struct ArdupilotPlaneConfig {
     /// fraction 0..1. Default 0.5.
     #[serde(default = "default_plane_trim_throttle")]
     pub trim_throttle_frac: f64,
+    /// VFR_HUD.airspeed = hud_airspeed_ratio · v (v is the speed through the air mass the plant
+    /// flies; ArduPlane SITL reports an equivalent airspeed below it). Default 1.0 (provisional).
+    #[serde(default = "one")]
+    pub hud_airspeed_ratio: f64,
     /// Airspeed floor, m/s (no stall model). Default 9 (ArduPlane AIRSPEED_MIN).
     #[serde(default = "default_plane_speed_min")]
     pub speed_min_mps: f64,
@@ -130,12 +141,15 @@ impl Default for ArdupilotPlaneConfig {
             guided_timeout_s: default_guided_timeout(),
             roll_tau_s: default_plane_roll_tau(),
             roll_rate_max_rad_s: default_plane_roll_rate_max(),
+            roll_delay_s: 0.0,
+            turn_rate_factor: default_plane_turn_rate_factor(),
             roll_max_rad: default_plane_roll_max(),
             g_mps2: default_plane_g(),
             weight_n: default_plane_weight(),
             thrust_max_n: default_plane_thrust_max(),
             drag_coeff_n_per_mps2: default_plane_drag_coeff(),
             trim_throttle_frac: default_plane_trim_throttle(),
+            hud_airspeed_ratio: 1.0,
             speed_min_mps: default_plane_speed_min(),
             loiter_radius_m: default_plane_loiter_radius(),
             initial_mode: default_plane_initial_mode(),
@@ -155,6 +169,8 @@ impl ArdupilotPlaneConfig {
             roll_rate_max_rad_s: self.roll_rate_max_rad_s,
             roll_max_rad: self.roll_max_rad,
             speed_min_mps: self.speed_min_mps,
+            roll_delay_s: self.roll_delay_s,
+            turn_rate_factor: self.turn_rate_factor,
         }
     }
 }
@@ -373,6 +389,9 @@ fn default_plane_roll_tau() -> f64 {
     0.5
 }
 fn default_plane_roll_rate_max() -> f64 {
+    1.0
+}
+fn default_plane_turn_rate_factor() -> f64 {
     1.0
 }
 fn default_plane_roll_max() -> f64 {

@@ -3,15 +3,18 @@
 //!
 //! State (v, psi, x, y, phi) with
 //!
-//! - roll: a first-order lag towards the demand with time constant `roll_tau_s` whose rate is
-//!   limited: `phi' = clamp((phi_d - phi) / tau, -p_max, p_max)`; `|phi_d| <= roll_max_rad`;
+//! - roll: a first-order lag towards the demand, delayed by `roll_delay_s`, with time constant
+//!   `roll_tau_s` and a rate limit: `phi' = clamp((phi_d(t - delay) - phi) / tau, -p_max,
+//!   p_max)`; `|phi_d| <= roll_max_rad`;
 //! - airspeed: `W/g v' = u T_max - k v^2` with throttle `u` in [0, 1] and quadratic drag
 //!   `D = k v^2`, so the trim airspeed at throttle `u` is `sqrt(u T_max / k)` and a small speed
 //!   step relaxes with the time constant `W / (2 g k v)`; `v >= speed_min_mps`;
-//! - coordinated turn: `psi' = g tan(phi) / v`;
+//! - turn: `psi' = turn_rate_factor · g tan(phi) / v` (1 = a coordinated turn);
 //! - `x' = v cos psi + wind_n`, `y' = v sin psi + wind_e` (altitude is held by the autopilot).
 //!
 //! `psi` is continuous (not wrapped). Throttle is applied at once (no slew).
+
+use std::collections::VecDeque;
 
 /// Parameters of the plane (see `[ardupilot_plane]` in the fleet config).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,6 +28,10 @@ pub struct PlaneParams {
     pub roll_rate_max_rad_s: f64,
     pub roll_max_rad: f64,
     pub speed_min_mps: f64,
+    /// Dead time from a roll demand to the start of the roll response, s (0 = none).
+    pub roll_delay_s: f64,
+    /// psi' = turn_rate_factor · g tan(phi) / v.
+    pub turn_rate_factor: f64,
 }
 
 impl PlaneParams {
@@ -71,7 +78,14 @@ pub struct PlanePlant {
     wind_north_mps: f64,
     wind_east_mps: f64,
     pub state: PlaneState,
+    /// The latest roll demand.
     roll_cmd_rad: f64,
+    /// The demand the roll follows now (the latest one, `roll_delay_s` ago).
+    roll_active_rad: f64,
+    /// Demands not yet active: (simulated time they become active, roll).
+    roll_pending: VecDeque<(f64, f64)>,
+    /// The plant's own time, s (sum of the steps).
+    time_s: f64,
     throttle_frac: f64,
 }
 
@@ -91,6 +105,9 @@ impl PlanePlant {
                 roll_rad: 0.0,
             },
             roll_cmd_rad: 0.0,
+            roll_active_rad: 0.0,
+            roll_pending: VecDeque::new(),
+            time_s: 0.0,
             throttle_frac: params.trim_throttle_frac(v),
         }
     }
@@ -99,11 +116,22 @@ impl PlanePlant {
         &self.params
     }
 
-    /// Sets the demands: roll clamped to ±roll_max_rad, throttle to [0, 1].
+    /// Sets the demands: roll clamped to ±roll_max_rad (acting `roll_delay_s` later), throttle
+    /// to [0, 1] (at once).
     pub fn command(&mut self, roll_rad: f64, throttle_frac: f64) {
         let r = self.params.roll_max_rad;
-        self.roll_cmd_rad = roll_rad.clamp(-r, r);
+        let roll = roll_rad.clamp(-r, r);
         self.throttle_frac = throttle_frac.clamp(0.0, 1.0);
+        if roll == self.roll_cmd_rad {
+            return;
+        }
+        self.roll_cmd_rad = roll;
+        if self.params.roll_delay_s > 0.0 {
+            let at = self.time_s + self.params.roll_delay_s;
+            self.roll_pending.push_back((at, roll));
+        } else {
+            self.roll_active_rad = roll;
+        }
     }
 
     pub fn roll_cmd_rad(&self) -> f64 {
@@ -140,11 +168,11 @@ impl PlanePlant {
         if s.v_mps <= p.speed_min_mps && dv < 0.0 {
             dv = 0.0;
         }
-        let droll = ((self.roll_cmd_rad - s.roll_rad) / p.roll_tau_s)
+        let droll = ((self.roll_active_rad - s.roll_rad) / p.roll_tau_s)
             .clamp(-p.roll_rate_max_rad_s, p.roll_rate_max_rad_s);
         PlaneDerivative {
             v: dv,
-            psi: p.g_mps2 * s.roll_rad.tan() / v,
+            psi: p.turn_rate_factor * p.g_mps2 * s.roll_rad.tan() / v,
             x: v * s.psi_rad.cos() + self.wind_north_mps,
             y: v * s.psi_rad.sin() + self.wind_east_mps,
             roll: droll,
@@ -153,6 +181,13 @@ impl PlanePlant {
 
     /// One RK4 step of `dt` seconds with the demands held constant.
     pub fn step(&mut self, dt: f64) {
+        while let Some(&(at, roll)) = self.roll_pending.front() {
+            if at > self.time_s + 1e-9 {
+                break;
+            }
+            self.roll_active_rad = roll;
+            self.roll_pending.pop_front();
+        }
         let s0 = self.state;
         let add = |s: &PlaneState, d: &PlaneDerivative, h: f64| PlaneState {
             v_mps: s.v_mps + h * d.v,
@@ -178,6 +213,7 @@ impl PlanePlant {
         let r = self.params.roll_max_rad;
         s.roll_rad = s.roll_rad.clamp(-r, r);
         self.state = s;
+        self.time_s += dt;
     }
 }
 
@@ -195,6 +231,8 @@ mod tests {
             roll_rate_max_rad_s: 1.0,
             roll_max_rad: std::f64::consts::FRAC_PI_4,
             speed_min_mps: 9.0,
+            roll_delay_s: 0.0,
+            turn_rate_factor: 1.0,
         }
     }
 
@@ -255,6 +293,31 @@ mod tests {
     }
 
     #[test]
+    fn roll_demand_acts_after_the_delay() {
+        let a = PlaneParams {
+            roll_delay_s: 0.25,
+            ..params()
+        };
+        let mut p = PlanePlant::new(a, (0.0, 0.0), [22.0, 0.0, 0.0, 0.0]);
+        p.command(0.2, 0.5);
+        run(&mut p, 0.25);
+        assert_eq!(p.state.roll_rad, 0.0, "nothing during the dead time");
+        run(&mut p, 0.5);
+        let expect = 0.2 * (1.0 - (-1.0f64).exp());
+        assert!(
+            (p.state.roll_rad - expect).abs() < 1e-6,
+            "{}",
+            p.state.roll_rad
+        );
+        // A demand repeated every step does not restart the delay.
+        for _ in 0..200 {
+            p.command(-0.1, 0.5);
+            p.step(0.005);
+        }
+        assert!(p.state.roll_rad < 0.0, "{}", p.state.roll_rad);
+    }
+
+    #[test]
     fn airspeed_trims_with_throttle() {
         let a = params();
         assert!((a.trim_airspeed_mps(0.5) - 22.0).abs() < 1e-12);
@@ -292,6 +355,9 @@ mod tests {
         p.command(0.5, 0.5);
         let rate = p.derivative_now().psi;
         assert!((rate - 9.80665 * 0.5f64.tan() / 22.0).abs() < 1e-12);
+        p.params.turn_rate_factor = 0.75;
+        let slower = p.derivative_now().psi;
+        assert!((slower - 0.75 * rate).abs() < 1e-12);
         p.command(0.0, 0.0);
         run(&mut p, 120.0);
         assert!((p.state.v_mps - 9.0).abs() < 1e-12);

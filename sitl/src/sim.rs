@@ -226,7 +226,7 @@ impl VehicleSim {
                         s.x_m,
                         s.y_m,
                         s.psi_rad,
-                        s.v_mps,
+                        s.v_mps * a.hud_airspeed_ratio,
                         s.roll_rad,
                         d.roll,
                         d.psi,

@@ -323,6 +323,24 @@ impl FleetConfig {
             "must be in (0, 100]",
         )?;
         check(
+            &f("hud_airspeed_ratio"),
+            ap.hud_airspeed_ratio,
+            |x| (0.5..=1.5).contains(&x),
+            "must be in [0.5, 1.5]",
+        )?;
+        check(
+            &f("roll_delay_s"),
+            ap.roll_delay_s,
+            |x| (0.0..=2.0).contains(&x),
+            "must be in [0, 2]",
+        )?;
+        check(
+            &f("turn_rate_factor"),
+            ap.turn_rate_factor,
+            |x| x > 0.1 && x <= 2.0,
+            "must be in (0.1, 2]",
+        )?;
+        check(
             &f("roll_max_rad"),
             ap.roll_max_rad,
             |x| x > 0.0 && x < 1.5,
@@ -367,24 +385,13 @@ impl FleetConfig {
                 &format!("trims to {v_trim:.2} m/s, below ardupilot_plane.speed_min_mps"),
             ));
         }
+        // A radius too tight for the roll limit is widened in flight, as ArduPlane does.
         check(
             &f("loiter_radius_m"),
             ap.loiter_radius_m,
-            |x| x > 0.0 && x <= 1.0e5,
-            "must be in (0, 1e5]",
+            |x| (1.0..=1.0e5).contains(&x),
+            "must be in [1, 1e5]",
         )?;
-        // The loiter circle must be flyable at the trim airspeed within the roll limit.
-        let r_min = v_trim * v_trim / (ap.g_mps2 * ap.roll_max_rad.tan());
-        if ap.loiter_radius_m < 1.1 * r_min {
-            return Err(invalid(
-                &f("loiter_radius_m"),
-                &ap.loiter_radius_m.to_string(),
-                &format!(
-                    "too tight for {v_trim:.1} m/s within roll_max_rad: must be >= {:.1} m",
-                    1.1 * r_min
-                ),
-            ));
-        }
         if crate::ardupilot::mode_by_name(&ap.initial_mode).is_none() {
             return Err(invalid(
                 &f("initial_mode"),

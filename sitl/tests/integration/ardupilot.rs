@@ -239,13 +239,16 @@ async fn each_axis_falls_back_after_guided_timeout_and_mode_stays_guided() {
 
 #[tokio::test]
 async fn loiter_circles_where_it_was_entered_and_rtl_around_home() {
-    let fleet = start(config(
+    let cfg = config(
         1,
         60.0,
         [V, 0.0, 500.0, 300.0],
         &format!("{PLANE}[ardupilot_plane]\ninitial_mode = \"CRUISE\"\n"),
-    ))
-    .await;
+    );
+    // WP_LOITER_RAD 60 m, widened (as ArduPlane does) if the roll limit cannot hold it at 22 m/s.
+    let params = cfg.ardupilot_plane().plane_params();
+    let radius = wingman_sitl::ardupilot::loiter_min_radius_m(V, &params).max(60.0);
+    let fleet = start(cfg).await;
     let mut c = Client::connect(addr_of(&fleet, 1)).await;
     assert_eq!(heartbeat(&mut c).await.0, 7);
     assert_eq!(set_mode(&mut c, 12).await, MavResult::MAV_RESULT_ACCEPTED);
@@ -258,14 +261,14 @@ async fn loiter_circles_where_it_was_entered_and_rtl_around_home() {
         let _ = stream(&mut c, None, 1.0).await;
         let t = fleet.true_state(1).unwrap_or_else(|| panic!("no state"));
         let d = (t.x_m - entry.x_m).hypot(t.y_m - entry.y_m);
-        far = far.max((d - 60.0).abs());
+        far = far.max((d - radius).abs());
     }
-    assert!(far < 5.0, "LOITER off its 60 m circle by {far} m");
+    assert!(far < 5.0, "LOITER off its {radius} m circle by {far} m");
     assert_eq!(set_mode(&mut c, 11).await, MavResult::MAV_RESULT_ACCEPTED);
     let _ = stream(&mut c, None, 90.0).await;
     let t = fleet.true_state(1).unwrap_or_else(|| panic!("no state"));
     let d = t.x_m.hypot(t.y_m);
-    assert!((d - 60.0).abs() < 10.0, "RTL circles home: {d} m from it");
+    assert!((d - radius).abs() < 10.0, "RTL circles home: {d} m from it");
     assert_eq!(heartbeat(&mut c).await.0, 11);
     fleet.shutdown().await;
 }

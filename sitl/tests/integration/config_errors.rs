@@ -235,9 +235,24 @@ fn ardupilot_plane_errors_name_the_key() {
             "below",
         ),
         (
-            ap("loiter_radius_m = 20.0"),
+            ap("loiter_radius_m = 0.5"),
             "ardupilot_plane.loiter_radius_m",
-            "20",
+            "0.5",
+        ),
+        (
+            ap("turn_rate_factor = 0.0"),
+            "ardupilot_plane.turn_rate_factor",
+            "0",
+        ),
+        (
+            ap("roll_delay_s = -0.1"),
+            "ardupilot_plane.roll_delay_s",
+            "-0.1",
+        ),
+        (
+            ap("hud_airspeed_ratio = 3.0"),
+            "ardupilot_plane.hud_airspeed_ratio",
+            "3",
         ),
         (
             ap("initial_mode = \"AUTO\""),
