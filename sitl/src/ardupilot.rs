@@ -179,7 +179,7 @@ pub fn loiter_roll_rad(
 }
 
 /// Fraction of the roll limit the bank of a loiter circle may use.
-pub const LOITER_BANK_FRACTION: f64 = 0.8;
+pub const LOITER_BANK_FRACTION: f64 = 0.9;
 
 /// The tightest loiter circle at speed `v`: bank `LOITER_BANK_FRACTION · roll_max_rad`.
 pub fn loiter_min_radius_m(v_mps: f64, params: &PlaneParams) -> f64 {
@@ -241,7 +241,7 @@ impl ArduPlane {
         match mode {
             Mode::Loiter => self.loiter_centre = self.here(),
             Mode::Rtl => self.loiter_centre = (0.0, 0.0),
-            Mode::Fbwa => self.fbwa_throttle_frac = self.plant.throttle_frac(),
+            Mode::Fbwa => self.fbwa_throttle_frac = self.plant.throttle_cmd_frac(),
             Mode::Guided => {
                 self.loiter_centre = self.here();
                 self.roll_target = None;
@@ -400,16 +400,17 @@ mod tests {
             speed_min_mps: 9.0,
             roll_delay_s: 0.25,
             turn_rate_factor: 0.75,
+            throttle_slew_per_s: 1.0,
         };
         // With a dead time and a plane that turns slower than a coordinated turn (the
-        // autopilot knows it): 60 m within 65° of bank; 45° widens the circle to 91 m.
+        // autopilot knows it): 60 m within 65° of bank; 45° widens the circle to 77 m.
         for roll_max_deg in [65.0f64, 45.0] {
             let params = PlaneParams {
                 roll_max_rad: roll_max_deg.to_radians(),
                 ..params
             };
             let radius = loiter_min_radius_m(22.0, &params).max(60.0);
-            assert_eq!(radius > 80.0, roll_max_deg == 45.0, "{radius}");
+            assert_eq!(radius > 60.0, roll_max_deg == 45.0, "{radius}");
             for start in [[22.0, 0.0, 0.0, 0.0], [22.0, 2.0, 300.0, -200.0]] {
                 let mut p = PlanePlant::new(params, (0.0, 0.0), start);
                 let mut worst: f64 = 0.0;

@@ -83,50 +83,54 @@ pub struct FleetConfig {
 #[serde(deny_unknown_fields)]
 pub struct ArdupilotPlaneConfig {
     /// Each GUIDED axis (roll, throttle) falls back this long after its last SET_ATTITUDE_TARGET,
-    /// simulated s (ArduPlane GUID_TIMEOUT). Default 3.0.
+    /// simulated s. Default 3.0 (measured, `/work/shared/ardupilot/README.md`).
     #[serde(default = "default_guided_timeout")]
     pub guided_timeout_s: f64,
-    /// Roll time constant, s. Default 0.5 (provisional).
+    /// Dead time from a roll target to the start of the roll response, s. Default 0.21 (fitted).
+    #[serde(default = "default_plane_roll_delay")]
+    pub roll_delay_s: f64,
+    /// Roll time constant after the dead time, s. Default 0.08 (fitted).
     #[serde(default = "default_plane_roll_tau")]
     pub roll_tau_s: f64,
-    /// Roll-rate limit, rad/s. Default 1.0 (provisional).
+    /// Roll-rate limit, rad/s. Default 1.55 = 89 °/s (fitted; RLL2SRV_RMAX 90 °/s).
     #[serde(default = "default_plane_roll_rate_max")]
     pub roll_rate_max_rad_s: f64,
-    /// Dead time from a roll target to the start of the roll response, s. Default 0 (provisional).
-    #[serde(default)]
-    pub roll_delay_s: f64,
-    /// Turn rate relative to a coordinated turn: psi' = turn_rate_factor · g tan(phi) / v.
-    /// Default 1.0 (provisional).
-    #[serde(default = "default_plane_turn_rate_factor")]
-    pub turn_rate_factor: f64,
     /// Roll limit, rad (ArduPlane ROLL_LIMIT_DEG). Default 45° = 0.7853981633974483.
     #[serde(default = "default_plane_roll_max")]
     pub roll_max_rad: f64,
+    /// Turn rate relative to a coordinated turn: psi' = turn_rate_factor · g tan(phi) / v.
+    /// Default 0.75 (measured: ArduPlane SITL's plane sideslips).
+    #[serde(default = "default_plane_turn_rate_factor")]
+    pub turn_rate_factor: f64,
     /// Gravity, m/s². Default 9.80665.
     #[serde(default = "default_plane_g")]
     pub g_mps2: f64,
-    /// Weight, N. Default 20 (a 2 kg SITL plane).
+    /// Weight, N. Default 20 (2 kg; a scale: only thrust_max_n / k and weight_n / k matter).
     #[serde(default = "default_plane_weight")]
     pub weight_n: f64,
-    /// Thrust at full throttle, N. Default 12.
+    /// Thrust at full throttle, N. Default 16.9 (fitted: trim speed per throttle).
     #[serde(default = "default_plane_thrust_max")]
     pub thrust_max_n: f64,
-    /// Quadratic drag coefficient k in D = k v², N/(m/s)². Default 6/484 (trim 22 m/s at 0.5).
+    /// Quadratic drag coefficient k in D = k v², N/(m/s)². Default 0.0146 (fitted: speed time
+    /// constant).
     #[serde(default = "default_plane_drag_coeff")]
     pub drag_coeff_n_per_mps2: f64,
+    /// Largest throttle change, fraction/s (ArduPlane THR_SLEWRATE). Default 1.0 (100 %/s).
+    #[serde(default = "one")]
+    pub throttle_slew_per_s: f64,
     /// Throttle TECS falls back to (CRUISE, LOITER, RTL, GUIDED without a throttle target),
-    /// fraction 0..1. Default 0.5.
+    /// fraction 0..1. Default 0.476: trims AIRSPEED_CRUISE = 22 m/s (VFR_HUD), 23.47 m/s.
     #[serde(default = "default_plane_trim_throttle")]
     pub trim_throttle_frac: f64,
-    /// VFR_HUD.airspeed = hud_airspeed_ratio · v (v is the speed through the air mass the plant
-    /// flies; ArduPlane SITL reports an equivalent airspeed below it). Default 1.0 (provisional).
-    #[serde(default = "one")]
+    /// VFR_HUD.airspeed = hud_airspeed_ratio · v (v is the speed through the air, = the ground
+    /// speed without wind; ArduPlane SITL reports an airspeed 1.067 times lower). Default 0.937.
+    #[serde(default = "default_plane_hud_airspeed_ratio")]
     pub hud_airspeed_ratio: f64,
-    /// Airspeed floor, m/s (no stall model). Default 9 (ArduPlane AIRSPEED_MIN).
+    /// Speed floor, m/s (no stall model). Default 10.67: AIRSPEED_MIN 10 (VFR_HUD) / 0.937.
     #[serde(default = "default_plane_speed_min")]
     pub speed_min_mps: f64,
-    /// Radius of LOITER, RTL and the GUIDED loiter, m (ArduPlane WP_LOITER_RAD, clockwise).
-    /// Default 60.
+    /// Radius of LOITER, RTL and the GUIDED loiter, m, clockwise; widened if the roll limit
+    /// cannot hold it. Default 97 (measured radius of ArduPlane SITL's own loiter).
     #[serde(default = "default_plane_loiter_radius")]
     pub loiter_radius_m: f64,
     /// Mode at spawn: `"LOITER"` (default; around the spawn point), `"CRUISE"`, `"FBWA"`,
@@ -139,17 +143,18 @@ impl Default for ArdupilotPlaneConfig {
     fn default() -> Self {
         Self {
             guided_timeout_s: default_guided_timeout(),
+            roll_delay_s: default_plane_roll_delay(),
             roll_tau_s: default_plane_roll_tau(),
             roll_rate_max_rad_s: default_plane_roll_rate_max(),
-            roll_delay_s: 0.0,
-            turn_rate_factor: default_plane_turn_rate_factor(),
             roll_max_rad: default_plane_roll_max(),
+            turn_rate_factor: default_plane_turn_rate_factor(),
             g_mps2: default_plane_g(),
             weight_n: default_plane_weight(),
             thrust_max_n: default_plane_thrust_max(),
             drag_coeff_n_per_mps2: default_plane_drag_coeff(),
+            throttle_slew_per_s: one(),
             trim_throttle_frac: default_plane_trim_throttle(),
-            hud_airspeed_ratio: 1.0,
+            hud_airspeed_ratio: default_plane_hud_airspeed_ratio(),
             speed_min_mps: default_plane_speed_min(),
             loiter_radius_m: default_plane_loiter_radius(),
             initial_mode: default_plane_initial_mode(),
@@ -171,6 +176,7 @@ impl ArdupilotPlaneConfig {
             speed_min_mps: self.speed_min_mps,
             roll_delay_s: self.roll_delay_s,
             turn_rate_factor: self.turn_rate_factor,
+            throttle_slew_per_s: self.throttle_slew_per_s,
         }
     }
 }
@@ -382,20 +388,26 @@ fn default_roll_max() -> f64 {
 fn default_speed_min() -> f64 {
     0.5
 }
+// Defaults of the `ardupilot-plane` personality, fitted to ArduPlane 4.7.0-dev SITL step
+// responses (/work/notes/arduplane_steps.md, fit: sitl/bench/fit_arduplane_steps.py); see
+// sitl/README.md for which measurement each comes from.
 fn default_guided_timeout() -> f64 {
     3.0
 }
+fn default_plane_roll_delay() -> f64 {
+    0.21
+}
 fn default_plane_roll_tau() -> f64 {
-    0.5
+    0.08
 }
 fn default_plane_roll_rate_max() -> f64 {
-    1.0
-}
-fn default_plane_turn_rate_factor() -> f64 {
-    1.0
+    1.55
 }
 fn default_plane_roll_max() -> f64 {
     std::f64::consts::FRAC_PI_4
+}
+fn default_plane_turn_rate_factor() -> f64 {
+    0.75
 }
 fn default_plane_g() -> f64 {
     9.80665
@@ -404,20 +416,22 @@ fn default_plane_weight() -> f64 {
     20.0
 }
 fn default_plane_thrust_max() -> f64 {
-    12.0
+    16.9
 }
-/// Half throttle (6 N) balances the drag at 22 m/s: k = 6 / 22².
 fn default_plane_drag_coeff() -> f64 {
-    6.0 / (22.0 * 22.0)
+    0.0146
 }
 fn default_plane_trim_throttle() -> f64 {
-    0.5
+    0.476
+}
+fn default_plane_hud_airspeed_ratio() -> f64 {
+    0.937
 }
 fn default_plane_speed_min() -> f64 {
-    9.0
+    10.67
 }
 fn default_plane_loiter_radius() -> f64 {
-    60.0
+    97.0
 }
 fn default_plane_initial_mode() -> String {
     "LOITER".to_string()

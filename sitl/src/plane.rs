@@ -12,7 +12,8 @@
 //! - turn: `psi' = turn_rate_factor · g tan(phi) / v` (1 = a coordinated turn);
 //! - `x' = v cos psi + wind_n`, `y' = v sin psi + wind_e` (altitude is held by the autopilot).
 //!
-//! `psi` is continuous (not wrapped). Throttle is applied at once (no slew).
+//! `psi` is continuous (not wrapped). The throttle follows its demand at most
+//! `throttle_slew_per_s` per second (ArduPlane THR_SLEWRATE; 0 = at once).
 
 use std::collections::VecDeque;
 
@@ -32,6 +33,8 @@ pub struct PlaneParams {
     pub roll_delay_s: f64,
     /// psi' = turn_rate_factor · g tan(phi) / v.
     pub turn_rate_factor: f64,
+    /// Largest throttle change per second, fraction/s (0 = at once).
+    pub throttle_slew_per_s: f64,
 }
 
 impl PlaneParams {
@@ -86,6 +89,8 @@ pub struct PlanePlant {
     roll_pending: VecDeque<(f64, f64)>,
     /// The plant's own time, s (sum of the steps).
     time_s: f64,
+    /// The throttle demand and the throttle now (slewing towards it).
+    throttle_cmd_frac: f64,
     throttle_frac: f64,
 }
 
@@ -108,6 +113,7 @@ impl PlanePlant {
             roll_active_rad: 0.0,
             roll_pending: VecDeque::new(),
             time_s: 0.0,
+            throttle_cmd_frac: params.trim_throttle_frac(v),
             throttle_frac: params.trim_throttle_frac(v),
         }
     }
@@ -117,11 +123,14 @@ impl PlanePlant {
     }
 
     /// Sets the demands: roll clamped to ±roll_max_rad (acting `roll_delay_s` later), throttle
-    /// to [0, 1] (at once).
+    /// to [0, 1] (slewing at `throttle_slew_per_s`).
     pub fn command(&mut self, roll_rad: f64, throttle_frac: f64) {
         let r = self.params.roll_max_rad;
         let roll = roll_rad.clamp(-r, r);
-        self.throttle_frac = throttle_frac.clamp(0.0, 1.0);
+        self.throttle_cmd_frac = throttle_frac.clamp(0.0, 1.0);
+        if self.params.throttle_slew_per_s <= 0.0 {
+            self.throttle_frac = self.throttle_cmd_frac;
+        }
         if roll == self.roll_cmd_rad {
             return;
         }
@@ -138,8 +147,14 @@ impl PlanePlant {
         self.roll_cmd_rad
     }
 
+    /// The throttle now (after the slew), 0..1.
     pub fn throttle_frac(&self) -> f64 {
         self.throttle_frac
+    }
+
+    /// The throttle demand, 0..1.
+    pub fn throttle_cmd_frac(&self) -> f64 {
+        self.throttle_cmd_frac
     }
 
     /// Thrust now, N.
@@ -188,6 +203,11 @@ impl PlanePlant {
             self.roll_active_rad = roll;
             self.roll_pending.pop_front();
         }
+        let slew = self.params.throttle_slew_per_s;
+        if slew > 0.0 {
+            let du = (self.throttle_cmd_frac - self.throttle_frac).clamp(-slew * dt, slew * dt);
+            self.throttle_frac += du;
+        }
         let s0 = self.state;
         let add = |s: &PlaneState, d: &PlaneDerivative, h: f64| PlaneState {
             v_mps: s.v_mps + h * d.v,
@@ -233,6 +253,7 @@ mod tests {
             speed_min_mps: 9.0,
             roll_delay_s: 0.0,
             turn_rate_factor: 1.0,
+            throttle_slew_per_s: 0.0,
         }
     }
 
@@ -315,6 +336,25 @@ mod tests {
             p.step(0.005);
         }
         assert!(p.state.roll_rad < 0.0, "{}", p.state.roll_rad);
+    }
+
+    #[test]
+    fn throttle_slews() {
+        let a = PlaneParams {
+            throttle_slew_per_s: 1.0,
+            ..params()
+        };
+        let mut p = PlanePlant::new(a, (0.0, 0.0), [22.0, 0.0, 0.0, 0.0]);
+        p.command(0.0, 0.9);
+        run(&mut p, 0.2);
+        assert!(
+            (p.throttle_frac() - 0.7).abs() < 1e-9,
+            "{}",
+            p.throttle_frac()
+        );
+        run(&mut p, 0.3);
+        assert_eq!(p.throttle_frac(), 0.9);
+        assert_eq!(p.throttle_cmd_frac(), 0.9);
     }
 
     #[test]

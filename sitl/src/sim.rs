@@ -550,9 +550,14 @@ mod tests {
             "throttle falls back 3 s after its target"
         );
         assert_eq!(sim.stats.throttle_fallbacks, 1);
-        assert_eq!(sim.true_state().thrust_n, 0.5 * 12.0, "trim throttle");
         sim.advance_to(3.995);
         assert!(targets(&sim).0.is_some());
+        let ap = cfg.ardupilot_plane();
+        let trim_n = ap.trim_throttle_frac * ap.thrust_max_n;
+        assert!(
+            (sim.true_state().thrust_n - trim_n).abs() < 1e-9,
+            "trim throttle (slewed)"
+        );
         sim.advance_to(4.01);
         assert_eq!(targets(&sim), (None, None));
         assert_eq!(sim.stats.roll_fallbacks, 1);

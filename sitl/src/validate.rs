@@ -323,6 +323,12 @@ impl FleetConfig {
             "must be in (0, 100]",
         )?;
         check(
+            &f("throttle_slew_per_s"),
+            ap.throttle_slew_per_s,
+            |x| (0.0..=100.0).contains(&x),
+            "must be in [0, 100] (0 = at once)",
+        )?;
+        check(
             &f("hud_airspeed_ratio"),
             ap.hud_airspeed_ratio,
             |x| (0.5..=1.5).contains(&x),

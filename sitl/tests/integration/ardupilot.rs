@@ -17,6 +17,8 @@ use crate::common::{addr_of, attitude_target, config, start, Client};
 const PLANE: &str = "personality = \"ardupilot-plane\"\n";
 const V: f64 = 22.0;
 const GUIDED: u32 = 15;
+/// VFR_HUD throttle % of the default trim throttle (0.476: TECS's AIRSPEED_CRUISE).
+const TRIM_PCT: u16 = 48;
 
 fn plane_fleet(extra: &str) -> wingman_sitl::FleetConfig {
     config(1, 10.0, [V, 0.0, 0.0, 0.0], &format!("{PLANE}{extra}"))
@@ -109,10 +111,13 @@ async fn roll_and_thrust_0x86_obeyed_only_in_guided() {
     let sp = attitude_target(1, quaternion_from_euler(phi, 0.2, 1.0), 0.8, 0x86);
     // In LOITER and CRUISE: ignored; the plane keeps loitering / flying level at trim throttle.
     let (_, throttle, _) = stream(&mut c, Some(&sp), 1.0).await;
-    assert_eq!(throttle, 50);
+    assert_eq!(throttle, TRIM_PCT);
     assert_eq!(set_mode(&mut c, 7).await, MavResult::MAV_RESULT_ACCEPTED);
     let (roll, throttle, _) = stream(&mut c, Some(&sp), 6.0).await;
-    assert!(roll.abs() < 1e-3 && throttle == 50, "{roll} {throttle}");
+    assert!(
+        roll.abs() < 1e-3 && throttle == TRIM_PCT,
+        "{roll} {throttle}"
+    );
     let st = fleet.stats(1).unwrap_or_default();
     assert!(st.setpoints_rejected_not_guided > 0, "{st:?}");
     assert_eq!(st.setpoints_accepted, 0, "{st:?}");
@@ -125,9 +130,10 @@ async fn roll_and_thrust_0x86_obeyed_only_in_guided() {
     assert!((roll - phi).abs() < 1e-3, "roll {roll}");
     assert_eq!(throttle, 80);
     let t = fleet.true_state(1).unwrap_or_else(|| panic!("no state"));
-    assert!((t.thrust_n - 0.8 * 12.0).abs() < 1e-5, "{t:?}");
-    // The turn is coordinated: psi' = g tan(phi) / v (v is still accelerating towards the
-    // 0.8-throttle trim, so read both from the telemetry of one instant).
+    let ap = wingman_sitl::ArdupilotPlaneConfig::default();
+    assert!((t.thrust_n - 0.8 * ap.thrust_max_n).abs() < 1e-5, "{t:?}");
+    // The turn: psi' = 0.75 g tan(phi) / v as measured on ArduPlane SITL (v is still
+    // accelerating towards the 0.8-throttle trim, so read both at one instant).
     let (rate, v) = loop {
         let Some((_, m)) = c.recv(Duration::from_secs(2)).await else {
             panic!("telemetry stopped")
@@ -140,7 +146,7 @@ async fn roll_and_thrust_0x86_obeyed_only_in_guided() {
             }
         }
     };
-    let want = 9.80665 * phi.tan() / v;
+    let want = ap.turn_rate_factor * 9.80665 * phi.tan() / v;
     assert!(
         (rate - want).abs() < 0.02 * want,
         "turn rate {rate}, want {want}"
@@ -193,7 +199,7 @@ async fn ignore_bits_select_the_axes() {
     let all_q = attitude_target(1, q(0.25), 1.0, 0x47);
     let (roll, throttle, _) = stream(&mut c, Some(&all_q), 4.0).await;
     assert!(
-        (roll - 0.25).abs() < 1e-3 && throttle == 50,
+        (roll - 0.25).abs() < 1e-3 && throttle == TRIM_PCT,
         "{roll} {throttle}"
     );
     let st = fleet.stats(1).unwrap_or_default();
@@ -217,11 +223,11 @@ async fn each_axis_falls_back_after_guided_timeout_and_mode_stays_guided() {
         "{roll} {throttle}"
     );
     // Only roll from now on: the throttle target ages out 3 s after the last 0x86 and TECS's
-    // trim throttle (50 %) takes over, while the roll stays on its target.
+    // trim throttle takes over, while the roll stays on its target.
     let roll_only = attitude_target(1, quaternion_from_euler(-0.3, 0.0, 0.0), 0.8, 0xC6);
     let (roll, throttle, _) = stream(&mut c, Some(&roll_only), 5.0).await;
     assert!((roll + 0.3).abs() < 1e-3, "roll {roll}");
-    assert_eq!(throttle, 50, "throttle fell back to trim");
+    assert_eq!(throttle, TRIM_PCT, "throttle fell back to trim");
     let st = fleet.stats(1).unwrap_or_default();
     assert_eq!((st.throttle_fallbacks, st.roll_fallbacks), (1, 0), "{st:?}");
     assert_eq!(heartbeat(&mut c).await.0, GUIDED);
@@ -229,7 +235,7 @@ async fn each_axis_falls_back_after_guided_timeout_and_mode_stays_guided() {
     // a right bank), and the mode is still GUIDED.
     let (roll, throttle, _) = stream(&mut c, None, 10.0).await;
     assert!(roll > 0.3, "loitering right: roll {roll}");
-    assert_eq!(throttle, 50);
+    assert_eq!(throttle, TRIM_PCT);
     let st = fleet.stats(1).unwrap_or_default();
     assert_eq!((st.throttle_fallbacks, st.roll_fallbacks), (1, 1), "{st:?}");
     assert_eq!(heartbeat(&mut c).await.0, GUIDED);
@@ -245,9 +251,13 @@ async fn loiter_circles_where_it_was_entered_and_rtl_around_home() {
         [V, 0.0, 500.0, 300.0],
         &format!("{PLANE}[ardupilot_plane]\ninitial_mode = \"CRUISE\"\n"),
     );
-    // WP_LOITER_RAD 60 m, widened (as ArduPlane does) if the roll limit cannot hold it at 22 m/s.
-    let params = cfg.ardupilot_plane().plane_params();
-    let radius = wingman_sitl::ardupilot::loiter_min_radius_m(V, &params).max(60.0);
+    // loiter_radius_m, widened (as ArduPlane does) if the roll limit cannot hold it at the trim
+    // speed.
+    let ap = cfg.ardupilot_plane();
+    let params = ap.plane_params();
+    let v_trim = params.trim_airspeed_mps(ap.trim_throttle_frac);
+    let radius =
+        wingman_sitl::ardupilot::loiter_min_radius_m(v_trim, &params).max(ap.loiter_radius_m);
     let fleet = start(cfg).await;
     let mut c = Client::connect(addr_of(&fleet, 1)).await;
     assert_eq!(heartbeat(&mut c).await.0, 7);

@@ -178,14 +178,22 @@ fn ardupilot_plane_fleet_loads() {
         "the file shows the defaults"
     );
     let trim = ap.plane_params().trim_airspeed_mps(ap.trim_throttle_frac);
-    assert!((trim - 22.0).abs() < 1e-9, "{trim}");
-    let got: Vec<(u8, [f64; 4])> = cfg.vehicles.iter().map(|v| (v.sys_id, v.state)).collect();
-    let want: Vec<(u8, [f64; 4])> = (1..=5u8)
-        .map(|i| (i, [trim, 0.0, 0.0, 40.0 * f64::from(i) - 120.0]))
+    // TECS's AIRSPEED_CRUISE 22 m/s on the HUD.
+    assert!((trim * ap.hud_airspeed_ratio - 22.0).abs() < 0.02, "{trim}");
+    let got: Vec<(u8, [f64; 3])> = cfg
+        .vehicles
+        .iter()
+        .map(|v| (v.sys_id, [v.state[1], v.state[2], v.state[3]]))
         .collect();
-    assert_eq!(
-        got, want,
-        "line abreast 40 m apart heading North at trim airspeed"
+    let want: Vec<(u8, [f64; 3])> = (1..=5u8)
+        .map(|i| (i, [0.0, 0.0, 40.0 * f64::from(i) - 120.0]))
+        .collect();
+    assert_eq!(got, want, "line abreast 40 m apart heading North");
+    assert!(
+        cfg.vehicles
+            .iter()
+            .all(|v| (v.state[0] - trim).abs() < 0.01),
+        "at the trim speed {trim}"
     );
     assert!(cfg.vehicles.iter().all(|v| v.altitude_m == 100.0));
     // Without the key: generic, as before.
