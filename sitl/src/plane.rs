@@ -388,6 +388,60 @@ mod tests {
         assert!((frac - 0.632).abs() < 0.02, "{frac} after {tau} s");
     }
 
+    /// The default `[ardupilot_plane]` plant against the ArduPlane SITL measurements it was
+    /// fitted to (/work/notes/arduplane_steps.md): roll t63 and peak rate, trim speed per
+    /// throttle (ground speed), speed time constant, turn rate.
+    #[test]
+    fn defaults_reproduce_the_arduplane_sitl_measurements() {
+        let a = crate::config::ArdupilotPlaneConfig::default().plane_params();
+        // (from deg, to deg, measured t63 s)
+        for (from, to, t63) in [
+            (0.0f64, 30.0f64, 0.42),
+            (0.0, 45.0, 0.54),
+            (30.0, -30.0, 0.63),
+        ] {
+            let mut p = PlanePlant::new(a, (0.0, 0.0), [23.5, 0.0, 0.0, 0.0]);
+            // Settled at `from` (the demand active, past the dead time), then the step.
+            p.command(from.to_radians(), 0.476);
+            run(&mut p, 0.5);
+            p.state.roll_rad = from.to_radians();
+            p.command(to.to_radians(), 0.476);
+            let target = from + 0.632 * (to - from);
+            let (mut t, mut peak) = (0.0f64, 0.0f64);
+            while (p.state.roll_rad.to_degrees() - target) * (to - from).signum() < 0.0 {
+                p.step(0.005);
+                t += 0.005;
+                peak = peak.max(p.derivative_now().roll.abs().to_degrees());
+            }
+            assert!(
+                (t - t63).abs() < 0.03,
+                "{from} -> {to}: t63 {t} s, measured {t63}"
+            );
+            assert!((84.0..=94.0).contains(&peak), "peak roll rate {peak} deg/s");
+        }
+        // Settled ground speed per throttle (throttle 0.45..0.9).
+        for (u, v) in [
+            (0.45, 22.61),
+            (0.5, 23.9),
+            (0.6, 26.48),
+            (0.75, 29.40),
+            (0.9, 32.25),
+        ] {
+            let m = a.trim_airspeed_mps(u);
+            assert!((m - v).abs() < 0.3, "throttle {u}: {m} m/s, measured {v}");
+        }
+        // Speed time constant: measured 2.0-2.7 s on throttle-up steps (22.6..32.2 m/s).
+        for v in [23.5, 29.4] {
+            let tau = a.speed_tau_s(v);
+            assert!((2.0..=3.0).contains(&tau), "{v} m/s: {tau} s");
+        }
+        // Turn: 0.75 g tan(phi) / V, e.g. 10.0 deg/s at 30 deg and 23.9 m/s.
+        let mut p = PlanePlant::new(a, (0.0, 0.0), [23.9, 0.0, 0.0, 0.0]);
+        p.state.roll_rad = 30f64.to_radians();
+        let rate = p.derivative_now().psi.to_degrees();
+        assert!((rate - 10.1).abs() < 0.2, "{rate} deg/s");
+    }
+
     #[test]
     fn coordinated_turn_and_speed_floor() {
         let mut p = PlanePlant::new(params(), (0.0, 0.0), [22.0, 0.0, 0.0, 0.0]);
