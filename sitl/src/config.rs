@@ -11,12 +11,37 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::error::ConfigError;
+use crate::plane::PlaneParams;
 use crate::plant::{Aircraft, PlantOptions, TurnLaw};
+
+/// Which autopilot the fleet emulates (`personality = "generic" | "ardupilot-plane"`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Personality {
+    /// The paper's point-mass plant with a PX4-offboard-like GUIDED (custom modes 1 / 2). Default.
+    #[default]
+    Generic,
+    /// ArduPlane 4.7: its mode numbers, its SET_ATTITUDE_TARGET semantics and a plane-like plant
+    /// (see [`crate::ardupilot`] and [`crate::plane`]); parameters in `[ardupilot_plane]`.
+    ArdupilotPlane,
+}
+
+impl std::fmt::Display for Personality {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Personality::Generic => "generic",
+            Personality::ArdupilotPlane => "ardupilot-plane",
+        })
+    }
+}
 
 /// A whole fleet: shared clock, origin, default rates and the vehicles.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FleetConfig {
+    /// Which autopilot the vehicles emulate; default `"generic"`.
+    #[serde(default)]
+    pub personality: Personality,
     /// Simulated time runs this many times faster than the wall clock.
     #[serde(default = "one")]
     pub speedup: f64,
@@ -41,8 +66,119 @@ pub struct FleetConfig {
     /// Fleet-wide plant difficulty (all off by default).
     #[serde(default)]
     pub plant: PlantConfig,
+    /// Parameters of the `ardupilot-plane` personality (only allowed with it; defaults if absent).
+    pub ardupilot_plane: Option<ArdupilotPlaneConfig>,
     #[serde(rename = "vehicle")]
     pub vehicles: Vec<VehicleConfig>,
+}
+
+/// The `ardupilot-plane` personality: autopilot behaviour and plant, fleet-wide.
+///
+/// Plant: roll is a first-order lag (`roll_tau_s`) whose rate is limited to
+/// `roll_rate_max_rad_s`, roll within ±`roll_max_rad`; `W/g v' = u T_max - k v^2` (throttle
+/// `u` 0..1, `k` = `drag_coeff_n_per_mps2`), so the trim airspeed at throttle `u` is
+/// `sqrt(u T_max / k)`; `psi' = g tan(phi) / v`; `v >= speed_min_mps`. Which measurement of real
+/// ArduPlane SITL each default comes from is in `sitl/README.md`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArdupilotPlaneConfig {
+    /// Each GUIDED axis (roll, throttle) falls back this long after its last SET_ATTITUDE_TARGET,
+    /// simulated s. Default 3.0 (measured, `/work/shared/ardupilot/README.md`).
+    #[serde(default = "default_guided_timeout")]
+    pub guided_timeout_s: f64,
+    /// Dead time from a roll target to the start of the roll response, s. Default 0.21 (fitted).
+    #[serde(default = "default_plane_roll_delay")]
+    pub roll_delay_s: f64,
+    /// Roll time constant after the dead time, s. Default 0.08 (fitted).
+    #[serde(default = "default_plane_roll_tau")]
+    pub roll_tau_s: f64,
+    /// Roll-rate limit, rad/s. Default 1.55 = 89 °/s (fitted; RLL2SRV_RMAX 90 °/s).
+    #[serde(default = "default_plane_roll_rate_max")]
+    pub roll_rate_max_rad_s: f64,
+    /// Roll limit, rad (ArduPlane ROLL_LIMIT_DEG). Default 45° = 0.7853981633974483.
+    #[serde(default = "default_plane_roll_max")]
+    pub roll_max_rad: f64,
+    /// Turn rate relative to a coordinated turn: psi' = turn_rate_factor · g tan(phi) / v.
+    /// Default 0.75 (measured: ArduPlane SITL's plane sideslips).
+    #[serde(default = "default_plane_turn_rate_factor")]
+    pub turn_rate_factor: f64,
+    /// Gravity, m/s². Default 9.80665.
+    #[serde(default = "default_plane_g")]
+    pub g_mps2: f64,
+    /// Weight, N. Default 20 (2 kg; a scale: only thrust_max_n / k and weight_n / k matter).
+    #[serde(default = "default_plane_weight")]
+    pub weight_n: f64,
+    /// Thrust at full throttle, N. Default 16.9 (fitted: trim speed per throttle).
+    #[serde(default = "default_plane_thrust_max")]
+    pub thrust_max_n: f64,
+    /// Quadratic drag coefficient k in D = k v², N/(m/s)². Default 0.0146 (fitted: speed time
+    /// constant).
+    #[serde(default = "default_plane_drag_coeff")]
+    pub drag_coeff_n_per_mps2: f64,
+    /// Largest throttle change, fraction/s (ArduPlane THR_SLEWRATE). Default 1.0 (100 %/s).
+    #[serde(default = "one")]
+    pub throttle_slew_per_s: f64,
+    /// Throttle TECS falls back to (CRUISE, LOITER, RTL, GUIDED without a throttle target),
+    /// fraction 0..1. Default 0.476: trims AIRSPEED_CRUISE = 22 m/s (VFR_HUD), 23.47 m/s.
+    #[serde(default = "default_plane_trim_throttle")]
+    pub trim_throttle_frac: f64,
+    /// VFR_HUD.airspeed = hud_airspeed_ratio · v (v is the speed through the air, = the ground
+    /// speed without wind; ArduPlane SITL reports an airspeed 1.067 times lower). Default 0.937.
+    #[serde(default = "default_plane_hud_airspeed_ratio")]
+    pub hud_airspeed_ratio: f64,
+    /// Speed floor, m/s (no stall model). Default 10.67: AIRSPEED_MIN 10 (VFR_HUD) / 0.937.
+    #[serde(default = "default_plane_speed_min")]
+    pub speed_min_mps: f64,
+    /// Radius of LOITER, RTL and the GUIDED loiter, m, clockwise; widened if the roll limit
+    /// cannot hold it. Default 97 (measured radius of ArduPlane SITL's own loiter).
+    #[serde(default = "default_plane_loiter_radius")]
+    pub loiter_radius_m: f64,
+    /// Mode at spawn: `"LOITER"` (default; around the spawn point), `"CRUISE"`, `"FBWA"`,
+    /// `"RTL"` or `"GUIDED"`.
+    #[serde(default = "default_plane_initial_mode")]
+    pub initial_mode: String,
+}
+
+impl Default for ArdupilotPlaneConfig {
+    fn default() -> Self {
+        Self {
+            guided_timeout_s: default_guided_timeout(),
+            roll_delay_s: default_plane_roll_delay(),
+            roll_tau_s: default_plane_roll_tau(),
+            roll_rate_max_rad_s: default_plane_roll_rate_max(),
+            roll_max_rad: default_plane_roll_max(),
+            turn_rate_factor: default_plane_turn_rate_factor(),
+            g_mps2: default_plane_g(),
+            weight_n: default_plane_weight(),
+            thrust_max_n: default_plane_thrust_max(),
+            drag_coeff_n_per_mps2: default_plane_drag_coeff(),
+            throttle_slew_per_s: one(),
+            trim_throttle_frac: default_plane_trim_throttle(),
+            hud_airspeed_ratio: default_plane_hud_airspeed_ratio(),
+            speed_min_mps: default_plane_speed_min(),
+            loiter_radius_m: default_plane_loiter_radius(),
+            initial_mode: default_plane_initial_mode(),
+        }
+    }
+}
+
+impl ArdupilotPlaneConfig {
+    /// The plant parameters.
+    pub fn plane_params(&self) -> PlaneParams {
+        PlaneParams {
+            g_mps2: self.g_mps2,
+            weight_n: self.weight_n,
+            thrust_max_n: self.thrust_max_n,
+            drag_coeff_n_per_mps2: self.drag_coeff_n_per_mps2,
+            roll_tau_s: self.roll_tau_s,
+            roll_rate_max_rad_s: self.roll_rate_max_rad_s,
+            roll_max_rad: self.roll_max_rad,
+            speed_min_mps: self.speed_min_mps,
+            roll_delay_s: self.roll_delay_s,
+            turn_rate_factor: self.turn_rate_factor,
+            throttle_slew_per_s: self.throttle_slew_per_s,
+        }
+    }
 }
 
 /// Geodetic origin of the shared local North-East frame.
@@ -121,7 +257,7 @@ impl Default for AircraftConfig {
 }
 
 /// Per-vehicle override of single aircraft fields.
-#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AircraftOverride {
     pub g_mps2: Option<f64>,
@@ -252,6 +388,54 @@ fn default_roll_max() -> f64 {
 fn default_speed_min() -> f64 {
     0.5
 }
+// Defaults of the `ardupilot-plane` personality, fitted to ArduPlane 4.7.0-dev SITL step
+// responses (/work/notes/arduplane_steps.md, fit: sitl/bench/fit_arduplane_steps.py); see
+// sitl/README.md for which measurement each comes from.
+fn default_guided_timeout() -> f64 {
+    3.0
+}
+fn default_plane_roll_delay() -> f64 {
+    0.21
+}
+fn default_plane_roll_tau() -> f64 {
+    0.08
+}
+fn default_plane_roll_rate_max() -> f64 {
+    1.55
+}
+fn default_plane_roll_max() -> f64 {
+    std::f64::consts::FRAC_PI_4
+}
+fn default_plane_turn_rate_factor() -> f64 {
+    0.75
+}
+fn default_plane_g() -> f64 {
+    9.80665
+}
+fn default_plane_weight() -> f64 {
+    20.0
+}
+fn default_plane_thrust_max() -> f64 {
+    16.9
+}
+fn default_plane_drag_coeff() -> f64 {
+    0.0146
+}
+fn default_plane_trim_throttle() -> f64 {
+    0.476
+}
+fn default_plane_hud_airspeed_ratio() -> f64 {
+    0.937
+}
+fn default_plane_speed_min() -> f64 {
+    10.67
+}
+fn default_plane_loiter_radius() -> f64 {
+    97.0
+}
+fn default_plane_initial_mode() -> String {
+    "LOITER".to_string()
+}
 fn default_altitude() -> f64 {
     100.0
 }
@@ -290,6 +474,11 @@ impl FleetConfig {
             speed_min_mps: o.speed_min_mps.unwrap_or(a.speed_min_mps),
             turn_law: o.turn_law.unwrap_or(a.turn_law),
         }
+    }
+
+    /// The `[ardupilot_plane]` parameters (defaults when the table is absent).
+    pub fn ardupilot_plane(&self) -> ArdupilotPlaneConfig {
+        self.ardupilot_plane.clone().unwrap_or_default()
     }
 
     /// The plant options (difficulty) shared by the fleet.
