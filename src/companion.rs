@@ -270,6 +270,7 @@ pub async fn run(
             }
             let errors = slot_errors_in(
                 cfg.controller.slot_frame,
+                cfg.leader.reference_at(apply_at - t0).map(|r| r.course_rad),
                 &snap.states,
                 &snap.slots,
                 snap.leader_pos,

@@ -372,6 +372,7 @@ impl ControllerConfig {
         for (key, v) in [
             ("aircraft.roll_tau_s", a.roll_tau_s),
             ("aircraft.roll_rate_max_rad_s", a.roll_rate_max_rad_s),
+            ("aircraft.roll_delay_s", a.roll_delay_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Invalid::new(key, v, "must be finite and >= 0 (0 = off)"));

@@ -21,7 +21,8 @@
 //!
 //! Beyond the paper, all opt-in ([`CostParams`]; the defaults are the paper's cost, bit for
 //! bit): slots given in the leader's frame ([`SlotFrame::Leader`], rotated with the leader's
-//! predicted course at every step, so a V stays a V through a turn); a [`LeaderReference`] (the
+//! predicted course at every step, or with its commanded course when it has one, so a V stays
+//! a V through a turn); a [`LeaderReference`] (the
 //! leader's speed and course are held to a commanded airspeed and course by two more tracking
 //! terms); and [`SpeedBounds`], whose violation at every step end (speed is monotone over a
 //! step) is added to the penalty integral like a Dsafe violation. With a non-paper aircraft the
@@ -352,10 +353,16 @@ impl FormationCost {
         for step in 0..p.prediction_steps {
             self.sample_step(cands, step);
             let lead = self.states[self.leader];
+            // The formation's frame turns with the leader's course, or with its commanded
+            // course when it has one (then the leader's own weaving does not swing the slots).
             let mut lead_sc = [(0.0, 1.0); LANES];
             if p.slot_frame == SlotFrame::Leader {
                 for l in 0..LANES {
-                    lead_sc[l] = sin_cos(lead[l].psi_rad);
+                    let course = match p.leader_reference {
+                        Some(r) => r.course_rad,
+                        None => lead[l].psi_rad,
+                    };
+                    lead_sc[l] = sin_cos(course);
                 }
             }
             for (s, slot) in self.states.iter().zip(&self.slots) {

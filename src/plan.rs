@@ -79,7 +79,8 @@ pub fn run(
             states = arcs.iter().map(|a| a.at(h)).collect();
             t += h;
         }
-        let errors = slot_errors_in(cc.controller.slot_frame, &states, &slots, leader);
+        let course = cc.leader.reference_at(t).map(|r| r.course_rad);
+        let errors = slot_errors_in(cc.controller.slot_frame, course, &states, &slots, leader);
         let record = HorizonRecord {
             k,
             t_start_s: t_start,

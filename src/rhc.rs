@@ -153,18 +153,20 @@ pub struct SlotError {
 
 /// Slot errors of every UAV relative to the leader at position `leader`, earth-frame slots.
 pub fn slot_errors(states: &[State], slots: &[[f64; 4]], leader: usize) -> Vec<SlotError> {
-    slot_errors_in(SlotFrame::Earth, states, slots, leader)
+    slot_errors_in(SlotFrame::Earth, None, states, slots, leader)
 }
 
-/// Slot errors with the slots' positions in `frame`.
+/// Slot errors with the slots' positions in `frame`, which turns with `course` (the leader's
+/// commanded course) if given, else with the leader's own.
 pub fn slot_errors_in(
     frame: SlotFrame,
+    course: Option<f64>,
     states: &[State],
     slots: &[[f64; 4]],
     leader: usize,
 ) -> Vec<SlotError> {
     let l = states[leader];
-    let (sn, cs) = l.psi_rad.sin_cos();
+    let (sn, cs) = course.unwrap_or(l.psi_rad).sin_cos();
     states
         .iter()
         .zip(slots)

@@ -100,9 +100,9 @@ fn formation_and_leader_errors_name_the_key() {
             "speed_floor_mps",
         ),
         (
-            "roll_tau_s = 0.4",
-            "roll_tau_s = -0.4",
-            "aircraft.roll_tau_s",
+            "roll_delay_s = 0.21",
+            "roll_delay_s = -0.21",
+            "aircraft.roll_delay_s",
         ),
         ("drag = \"quadratic\"", "drag = \"cubic\"", "cubic"),
         ("slot_frame = \"leader\"", "slot_frame = \"body\"", "body"),

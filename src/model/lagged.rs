@@ -5,7 +5,8 @@
 //! state carries the current roll from one horizon to the next.
 //!
 //! ```text
-//! phi'  = clamp((phi_c - phi) / tau, -r, r)      (exact: a ramp at rate r, then the lag)
+//! phi'  = clamp((phi_c - phi) / tau, -r, r)      (exact: a ramp at rate r, then the lag),
+//!         after a dead time of roll_delay_s during which phi holds
 //! v'    = g (T - D(v)) / W,  v >= speed_min
 //! psi'  = k g tan(phi) / v   (or sin, see TurnLaw; k = turn_gain, default 1)
 //! x', y' = v cos(psi), v sin(psi)
@@ -26,7 +27,7 @@ use super::{AircraftParams, Control, State, TurnLaw};
 use crate::fastmath::{exp, sin_cos};
 
 /// Longest RK4 step, s.
-pub const MAX_STEP_S: f64 = 0.05;
+pub const MAX_STEP_S: f64 = 0.034;
 
 /// The roll profile of `L` aircraft from `phi0` towards `target`, per lane.
 #[derive(Debug, Clone, Copy)]
@@ -41,6 +42,7 @@ struct Roll<const L: usize> {
     e1: [f64; L],
     inv_tau: f64,
     lagged: bool,
+    delay: f64,
 }
 
 impl<const L: usize> Roll<L> {
@@ -67,11 +69,13 @@ impl<const L: usize> Roll<L> {
             e1,
             inv_tau: if tau > 0.0 { 1.0 / tau } else { 0.0 },
             lagged: tau > 0.0,
+            delay: p.roll_delay_s,
         }
     }
 
     #[inline(always)]
     fn at(&self, t: f64) -> [f64; L] {
+        let t = (t - self.delay).max(0.0);
         let mut phi = [0.0; L];
         for l in 0..L {
             let ramp = self.phi0[l] + self.rate[l] * t.min(self.t_ramp[l]);
@@ -246,6 +250,7 @@ mod tests {
             drag_ref_speed_mps: 22.0,
             roll_tau_s: 0.4,
             roll_rate_max_rad_s: 1.2,
+            roll_delay_s: 0.0,
             turn_gain: 1.0,
             weight_n: 20.0,
             thrust_min_n: 0.0,
@@ -260,9 +265,14 @@ mod tests {
     fn reference(p: &AircraftParams, s: &State, u: &Control, t: f64) -> State {
         let h = 1e-4;
         let n = (t / h).round() as usize;
-        let f = |y: [f64; 5]| {
-            // Without a lag, roll meets the command within one reference step.
-            let lag = (u.roll_rad - y[4]) / p.roll_tau_s.max(h);
+        let f = |t: f64, y: [f64; 5]| {
+            // Without a lag, roll meets the command within one reference step; nothing moves
+            // it during the dead time.
+            let lag = if t < p.roll_delay_s {
+                0.0
+            } else {
+                (u.roll_rad - y[4]) / p.roll_tau_s.max(h)
+            };
             let dphi = if p.roll_rate_max_rad_s > 0.0 {
                 lag.clamp(-p.roll_rate_max_rad_s, p.roll_rate_max_rad_s)
             } else {
@@ -285,14 +295,15 @@ mod tests {
         };
         let add = |y: [f64; 5], k: [f64; 5], w: f64| std::array::from_fn(|i| y[i] + w * k[i]);
         let mut y = [s.v_mps, s.psi_rad, s.x_m, s.y_m, s.roll_rad];
-        if p.roll_tau_s == 0.0 && p.roll_rate_max_rad_s == 0.0 {
+        if p.roll_tau_s == 0.0 && p.roll_rate_max_rad_s == 0.0 && p.roll_delay_s == 0.0 {
             y[4] = u.roll_rad;
         }
-        for _ in 0..n {
-            let k1 = f(y);
-            let k2 = f(add(y, k1, h / 2.0));
-            let k3 = f(add(y, k2, h / 2.0));
-            let k4 = f(add(y, k3, h));
+        for q in 0..n {
+            let t = q as f64 * h;
+            let k1 = f(t, y);
+            let k2 = f(t + h / 2.0, add(y, k1, h / 2.0));
+            let k3 = f(t + h / 2.0, add(y, k2, h / 2.0));
+            let k4 = f(t + h, add(y, k3, h));
             y = std::array::from_fn(|i| y[i] + h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]));
             y[0] = y[0].max(p.speed_min_mps);
         }
@@ -306,11 +317,13 @@ mod tests {
         for case in 0..200 {
             let mut p = plane();
             // Also the lag alone, the rate limit alone, and neither (roll applied at once).
-            match case % 5 {
+            match case % 6 {
                 1 => p.roll_rate_max_rad_s = 0.0,
                 2 => p.roll_tau_s = 0.0,
                 3 => p.drag = DragLaw::Constant,
                 4 => p.turn_gain = 0.745,
+                // ArduPlane SITL's roll: 0.21 s dead time, 0.08 s lag, 1.55 rad/s.
+                5 => (p.roll_delay_s, p.roll_tau_s, p.roll_rate_max_rad_s) = (0.21, 0.08, 1.55),
                 _ => {}
             }
             let s = State::new(
@@ -391,7 +404,7 @@ mod tests {
         let end = sample_lanes(&p, &start, &u, 0.1, 10, &mut xs, &mut ys);
         for l in 0..LANES {
             let one = Flight::new(&p, &start[l], &u[l]).at(1.0);
-            // Same grid (0.1 s in two 0.05 s steps ten times vs. one second in twenty): the
+            // Same step length (0.1 s in three steps ten times vs. one second in thirty): the
             // arithmetic is the same but time is accumulated differently; agree to 1e-9.
             assert!((one.x_m - end[l].x_m).abs() < 1e-9, "{one:?} {:?}", end[l]);
             assert!((xs[9][l] - end[l].x_m).abs() == 0.0 && (ys[9][l] - end[l].y_m).abs() == 0.0);

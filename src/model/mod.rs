@@ -147,6 +147,9 @@ pub struct AircraftParams {
     pub roll_tau_s: f64,
     /// Largest roll rate, rad/s (default 0: unlimited).
     pub roll_rate_max_rad_s: f64,
+    /// Dead time before roll answers a new command, s (default 0); roll holds its value
+    /// meanwhile.
+    pub roll_delay_s: f64,
     /// Turn rate relative to the turn law's, `psi' = turn_gain g f(phi) / v` (default 1). A
     /// real airframe may turn slower than the coordinated-turn law at a given bank (ArduPlane
     /// SITL's default plane: 0.745).
@@ -174,6 +177,7 @@ impl Default for AircraftParams {
             drag_ref_speed_mps: 1.0,
             roll_tau_s: 0.0,
             roll_rate_max_rad_s: 0.0,
+            roll_delay_s: 0.0,
             turn_gain: 1.0,
             weight_n: 10000.0,
             thrust_min_n: 0.0,
@@ -192,6 +196,7 @@ impl AircraftParams {
         self.drag == DragLaw::Constant
             && self.roll_tau_s == 0.0
             && self.roll_rate_max_rad_s == 0.0
+            && self.roll_delay_s == 0.0
             && self.turn_gain == 1.0
     }
 
