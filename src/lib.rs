@@ -12,6 +12,7 @@ pub mod cost;
 pub mod de;
 pub mod demo;
 pub mod fastmath;
+pub mod fit;
 pub mod formation;
 pub mod frames;
 pub mod horizon;

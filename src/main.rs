@@ -1,5 +1,5 @@
-//! The `wingman` command line: `plan` (offline, against the model), `bench`, and (with the
-//! companion) `run` and `demo`.
+//! The `wingman` command line: `plan` (offline, against the model), `bench`, `fit` (aircraft
+//! parameters from a recorded flight), and (with the companion) `run` and `demo`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -69,6 +69,18 @@ enum Command {
         #[arg(long, value_enum, default_value_t = LogFormat::Text)]
         log_format: LogFormat,
     },
+    /// Estimate the lagged aircraft model's parameters from a recorded flight (.tlog) and print
+    /// them as an `[aircraft]` config fragment.
+    Fit {
+        /// The flight: a .tlog (`wingman run --record`, MAVProxy, QGroundControl).
+        tlog: PathBuf,
+        /// The vehicle's system id (default: the only vehicle in the log).
+        #[arg(long)]
+        sys_id: Option<u8>,
+        /// Weight, N: not identifiable from the flight; thrust and drag scale with it.
+        #[arg(long, default_value_t = 20.0)]
+        weight_n: f64,
+    },
     /// Time one horizon's solve (experiment 1, paper parameters) and print the median.
     Bench {
         /// Plan config to take the problem from.
@@ -125,6 +137,11 @@ fn main() -> ExitCode {
             seed,
         } => cmd_plan(&config, json, plots, seed),
         Command::Bench { config, runs } => cmd_bench(&config, runs),
+        Command::Fit {
+            tlog,
+            sys_id,
+            weight_n,
+        } => cmd_fit(&tlog, sys_id, weight_n),
         Command::Run {
             mission,
             record,
@@ -198,6 +215,17 @@ fn cmd_bench(config: &std::path::Path, runs: usize) -> AnyResult<ExitCode> {
     let cfg = PlanConfig::load(config)?;
     let b = wingman::bench::one_horizon(&cfg, runs.max(1))?;
     println!("{b}");
+    Ok(ExitCode::SUCCESS)
+}
+
+fn cmd_fit(tlog: &std::path::Path, sys_id: Option<u8>, weight_n: f64) -> AnyResult<ExitCode> {
+    let options = wingman::fit::FitOptions {
+        sys_id,
+        weight_n,
+        ..Default::default()
+    };
+    let fit = wingman::fit::fit_file(tlog, options)?;
+    print!("{}", fit.fragment());
     Ok(ExitCode::SUCCESS)
 }
 
