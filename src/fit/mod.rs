@@ -25,9 +25,9 @@
 //!
 //! # Speed: `v' = g (T - D(v)) / W`, `D = drag_n (v / drag_ref_speed_mps)^2`, `T = throttle thrust_max_n`
 //!
-//! 1. Trim: a throttle hold of at least 3 s whose speed moved less than 1.5 % over its last
-//!    40 % (beyond what the noise explains) has settled; its trim speed is the mean over its
-//!    last 20 %. Least squares through the origin of `v_trim^2 = c throttle` gives
+//! 1. Trim: a throttle hold of at least 3 s whose speed, over its last 40 %, drifted less than
+//!    1.5 % (beyond what the noise explains) and scattered about its trend by less than 2.5 %
+//!    (a phugoid is no trim) has settled; its trim speed is the mean over its last 20 %. Least squares through the origin of `v_trim^2 = c throttle` gives
 //!    `c = (thrust_max_n / drag_n) drag_ref_speed_mps^2`; the RMS of `v_trim - sqrt(c throttle)`
 //!    is reported. At least two distinct settled throttles are needed.
 //! 2. Scale: thrust and drag are identifiable only relative to the mass, from the speed's time
@@ -42,8 +42,9 @@
 //!
 //! # The rest
 //!
-//! `turn_law`: the course rate between consecutive GLOBAL_POSITION_INT velocities against
-//! `g tan(phi) / v` and `g sin(phi) / v` in banks of 0.1 rad or more; the smaller RMS wins.
+//! `turn_law`: the course rate over half a second of GLOBAL_POSITION_INT velocities against
+//! `g tan(phi) / v` and `g sin(phi) / v` in steady banks of 0.1 rad or more (roll within 0.05
+//! rad of its mean over the span); the smaller RMS wins.
 //! `roll_max_rad`: the largest commanded roll. `speed_min_mps`: the slowest speed seen (a floor
 //! for the model, not a stall speed). `g_mps2` and `weight_n` are not fitted.
 //!
@@ -347,7 +348,7 @@ impl Fit {
                     if t.law == TurnLaw::Tan { "tan" } else { "sin" }
                 ),
                 format!(
-                    "course rate vs g f(roll) / v over {} samples in a bank: RMS {} rad/s with tan, {} with sin",
+                    "course rate vs g f(roll) / v over {} half-second spans in a steady bank: RMS {} rad/s with tan, {} with sin",
                     t.samples,
                     num(t.rms_tan),
                     num(t.rms_sin)

@@ -14,6 +14,9 @@ const MIN_SETTLE_HOLD_S: f64 = 3.0;
 /// Settled: the speed moved less than this fraction over the last part of the hold (beyond
 /// what its noise explains).
 const SETTLED_DRIFT: f64 = 0.015;
+/// Settled: the speed's scatter about its trend over the last part of the hold is below this
+/// fraction of it (a phugoid is not a trim).
+const SETTLED_SCATTER: f64 = 0.025;
 /// Throttles closer than this are one throttle for identifiability.
 const DISTINCT_THROTTLE: f64 = 0.02;
 
@@ -87,7 +90,9 @@ fn settled(speed: &[(f64, f64)], h: &Hold) -> Option<f64> {
         / (n - 2.0).max(1.0);
     let slope_se = (res / stt).sqrt();
     let span = w[w.len() - 1].0 - w[0].0;
-    if slope.abs() * span > SETTLED_DRIFT * mv + 3.0 * slope_se * span {
+    if slope.abs() * span > SETTLED_DRIFT * mv + 3.0 * slope_se * span
+        || res.sqrt() > SETTLED_SCATTER * mv
+    {
         return None;
     }
     let tail = window(speed, h.t1 - 0.2 * len, h.t1);

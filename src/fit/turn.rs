@@ -1,6 +1,6 @@
 //! Turn law: the measured course rate against `g tan(phi) / v` and `g sin(phi) / v`.
 
-use super::series::interp;
+use super::series::window;
 use crate::model::{wrap_pi, TurnLaw};
 
 /// Roll below which a sample says nothing about the law, rad.
@@ -11,24 +11,33 @@ pub struct TurnFit {
     pub law: TurnLaw,
     pub rms_tan: f64,
     pub rms_sin: f64,
-    /// Samples in a bank of at least [`MIN_TURN_ROLL_RAD`].
+    /// Spans in a steady bank of at least [`MIN_TURN_ROLL_RAD`].
     pub samples: usize,
 }
 
-/// Course rates from consecutive ground velocities, against roll.
+/// Course rate over this baseline, s (consecutive fixes' course rate is mostly quantisation
+/// noise of the cm/s velocities and jitter of their stamps).
+const BASELINE_S: f64 = 0.5;
+
+/// Course rates from ground velocities [`BASELINE_S`] apart, against the mean roll between.
 pub fn fit(velocity: &[(f64, f64, f64)], roll: &[(f64, f64)], g: f64) -> Result<TurnFit, String> {
     let (mut jt, mut js, mut n) = (0.0, 0.0, 0usize);
-    for w in velocity.windows(2) {
-        let ((t0, n0, e0), (t1, n1, e1)) = (w[0], w[1]);
+    for (i, &(t0, n0, e0)) in velocity.iter().enumerate() {
+        let Some(&(t1, n1, e1)) = velocity[i..].iter().find(|p| p.0 >= t0 + BASELINE_S) else {
+            break;
+        };
         let dt = t1 - t0;
         let (v0, v1) = (n0.hypot(e0), n1.hypot(e1));
-        if !(dt > 0.0 && dt <= 1.0) || v0.min(v1) < 3.0 {
+        if dt > 2.0 * BASELINE_S || v0.min(v1) < 3.0 {
             continue;
         }
-        let Some(phi) = interp(roll, 0.5 * (t0 + t1)) else {
+        let w = window(roll, t0, t1);
+        if w.len() < 2 {
             continue;
-        };
-        if phi.abs() < MIN_TURN_ROLL_RAD || phi.abs() > 1.4 {
+        }
+        let phi = w.iter().map(|p| p.1).sum::<f64>() / w.len() as f64;
+        let spread = w.iter().map(|p| (p.1 - phi).abs()).fold(0.0, f64::max);
+        if phi.abs() < MIN_TURN_ROLL_RAD || phi.abs() > 1.4 || spread > 0.05 {
             continue;
         }
         let rate = wrap_pi(e1.atan2(n1) - e0.atan2(n0)) / dt;
@@ -39,7 +48,7 @@ pub fn fit(velocity: &[(f64, f64, f64)], roll: &[(f64, f64)], g: f64) -> Result<
     }
     if n < 10 {
         return Err(format!(
-            "needs turns: {n} ground-velocity samples in a bank of {MIN_TURN_ROLL_RAD} rad or more"
+            "needs steady turns: {n} half-second spans of ground velocity in a bank of {MIN_TURN_ROLL_RAD} rad or more"
         ));
     }
     let (rms_tan, rms_sin) = ((jt / n as f64).sqrt(), (js / n as f64).sqrt());
