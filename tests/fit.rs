@@ -97,7 +97,7 @@ fn synthetic_tlog(p: &AircraftParams, path: &Path) {
         let steps = (hold / dt).round() as u64;
         for _ in 0..steps {
             let t = tick as f64 * dt;
-            if tick % 5 == 0 {
+            if tick.is_multiple_of(5) {
                 let m = attitude_target(&link, u, Some(s.psi_rad), (t * 1000.0) as u32);
                 tlog.record_at(
                     stamp(t),
@@ -107,7 +107,7 @@ fn synthetic_tlog(p: &AircraftParams, path: &Path) {
             s = Flight::new(p, &s, &u).at(dt);
             tick += 1;
             let t = tick as f64 * dt;
-            if tick % 2 == 0 {
+            if tick.is_multiple_of(2) {
                 let boot = (t * 1000.0).round() as u32;
                 let (vn, ve) = (s.v_mps * s.psi_rad.cos(), s.v_mps * s.psi_rad.sin());
                 let noise = |rng: &mut rand_chacha::ChaCha8Rng, a: f64| rng.random_range(-a..a);
