@@ -21,7 +21,9 @@
 //! `roll_rate_max_rad_s` minimise the sum of squares over all holds: a log grid in both, then
 //! alternating golden-section searches. The fit without a limit is made too; a limit is reported
 //! only if it cuts the squared residual by more than 2 % and is reached in at least one step
-//! (else `roll_rate_max_rad_s = 0`, unlimited: steps too small to show one).
+//! (else `roll_rate_max_rad_s = 0`, unlimited: steps too small to show one). As a diagnostic
+//! (the model has no delay) the same fit is repeated behind a dead time (scanned 0-0.5 s, then
+//! refined), printed as a comment: it shows how much of the fitted lag is delay.
 //!
 //! # Speed: `v' = g (T - D(v)) / W`, `D = drag_n (v / drag_ref_speed_mps)^2`, `T = throttle thrust_max_n`
 //!
@@ -32,9 +34,10 @@
 //!    is reported. At least two distinct settled throttles are needed.
 //! 2. Scale: thrust and drag are identifiable only relative to the mass, from the speed's time
 //!    constant. With `k = drag_n / drag_ref_speed_mps^2` the model is `v' = a (c throttle - v^2)`,
-//!    `a = g k / W` (linearised time constant `W / (2 g k v) = 1 / (2 a v)`). Each throttle hold
-//!    is predicted in closed form (tanh / coth) from the measured speed at its start; `a`
-//!    minimises the squared residual (log grid, then golden-section).
+//!    `a = g k / W` (linearised time constant `W / (2 g k v) = 1 / (2 a v)`). Each settled
+//!    throttle hold is predicted in closed form (tanh / coth) from the measured speed at its
+//!    start; `a` minimises the squared residual (log grid, then golden-section). Holds that did
+//!    not settle are left out: there the trim law itself does not hold.
 //! 3. With `W` as given (`--weight-n`, default 20 N) and `g`: `k = a W / g`,
 //!    `drag_ref_speed_mps = sqrt(c * mean held throttle)` (the trim speed at the mean throttle),
 //!    `drag_n = k drag_ref_speed_mps^2`, `thrust_max_n = c k`, `thrust_min_n` = the lowest held
@@ -232,7 +235,7 @@ impl Fit {
                     "drag_n",
                     num(drag_n),
                     format!(
-                        "k v_ref^2, k = {} N s^2/m^2 from the speed response of {} throttle holds ({} steps, {} samples): linearised tau {} s at v_ref, RMS {} m/s",
+                        "k v_ref^2, k = {} N s^2/m^2 from the speed response of the {} settled holds ({} steps, {} samples): linearised tau {} s at v_ref, RMS {} m/s",
                         num(k),
                         sp.response_holds,
                         sp.response_steps,
@@ -301,6 +304,15 @@ impl Fit {
                         ),
                     );
                 }
+                let d = r.with_dead_time;
+                let _ = writeln!(
+                    s,
+                    "# (not in the model) with a dead time: {} s, then roll_tau_s {} and roll_rate_max_rad_s {}, RMS {} deg",
+                    num(d.dead_time_s),
+                    num(d.tau_s),
+                    if d.rate_max_rad_s > 0.0 { num(d.rate_max_rad_s) } else { "unlimited".into() },
+                    num(deg(d.rms_rad))
+                );
             }
             (None, _) => {
                 let _ = writeln!(
@@ -348,10 +360,11 @@ impl Fit {
                     if t.law == TurnLaw::Tan { "tan" } else { "sin" }
                 ),
                 format!(
-                    "course rate vs g f(roll) / v over {} half-second spans in a steady bank: RMS {} rad/s with tan, {} with sin",
+                    "course rate vs g f(roll) / v over {} half-second spans in a steady bank: RMS {} rad/s with tan, {} with sin; measured / (g tan(roll) / v) = {}",
                     t.samples,
                     num(t.rms_tan),
-                    num(t.rms_sin)
+                    num(t.rms_sin),
+                    num(t.gain_tan)
                 ),
             ),
             Err(why) => line(

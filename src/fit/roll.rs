@@ -47,6 +47,19 @@ pub struct RollFit {
     pub largest_lag_rate_rad_s: f64,
     /// Steps in which the fitted limit is reached.
     pub limited_steps: usize,
+    /// Diagnostic, not in the model: the same fit with a dead time before the response.
+    pub with_dead_time: DeadTimeFit,
+}
+
+/// The lag and limit fitted behind a dead time (the model has none; this shows how much of the
+/// fitted lag is delay).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DeadTimeFit {
+    pub dead_time_s: f64,
+    pub tau_s: f64,
+    /// 0: unlimited.
+    pub rate_max_rad_s: f64,
+    pub rms_rad: f64,
 }
 
 struct Case<'a> {
@@ -57,18 +70,76 @@ struct Case<'a> {
 }
 
 fn cost(cases: &[Case], tau: f64, rate: f64) -> f64 {
+    cost_delayed(cases, 0.0, tau, rate)
+}
+
+/// The squared residual with the response `delay` s late (roll held until then).
+fn cost_delayed(cases: &[Case], delay: f64, tau: f64, rate: f64) -> f64 {
     cases
         .iter()
         .map(|c| {
             c.samples
                 .iter()
                 .map(|&(t, phi)| {
-                    let e = response(c.phi0, c.target, tau, rate, t - c.t0) - phi;
-                    e * e
+                    let dt = t - c.t0 - delay;
+                    let model = if dt <= 0.0 {
+                        c.phi0
+                    } else {
+                        response(c.phi0, c.target, tau, rate, dt)
+                    };
+                    (model - phi) * (model - phi)
                 })
                 .sum::<f64>()
         })
         .sum()
+}
+
+/// Dead time, lag and limit: a scan of dead times with a coarse grid in the other two, then
+/// alternating golden-section searches in all three.
+fn fit_dead_time(cases: &[Case], n: f64) -> DeadTimeFit {
+    let taus = log_grid(0.01, 2.0, 16);
+    let mut rates = log_grid(0.1, 10.0, 16);
+    rates.push(0.0);
+    let mut best = (f64::INFINITY, 0.0, taus[0], 0.0);
+    for i in 0..=25 {
+        let d = 0.02 * i as f64;
+        for &tau in &taus {
+            for &r in &rates {
+                let j = cost_delayed(cases, d, tau, r);
+                if j < best.0 {
+                    best = (j, d, tau, r);
+                }
+            }
+        }
+    }
+    let (_, mut d, mut tau, mut r) = best;
+    for _ in 0..4 {
+        d = golden(
+            |x| cost_delayed(cases, x, tau, r),
+            (d - 0.04).max(0.0),
+            d + 0.04,
+        );
+        tau = golden(
+            |lt| cost_delayed(cases, d, lt.exp(), r),
+            (tau * 0.5).ln(),
+            (tau * 2.0).ln(),
+        )
+        .exp();
+        if r > 0.0 {
+            r = golden(
+                |lr| cost_delayed(cases, d, tau, lr.exp()),
+                (r * 0.6).ln(),
+                (r * 1.6).ln(),
+            )
+            .exp();
+        }
+    }
+    DeadTimeFit {
+        dead_time_s: d,
+        tau_s: tau,
+        rate_max_rad_s: r,
+        rms_rad: (cost_delayed(cases, d, tau, r) / n).sqrt(),
+    }
 }
 
 /// Fit `roll_tau_s` and `roll_rate_max_rad_s`; `None` without a roll step.
@@ -165,6 +236,7 @@ pub fn fit(roll: &[(f64, f64)], holds: &[Hold]) -> Option<RollFit> {
         largest_step_rad: largest_step,
         largest_lag_rate_rad_s: lag_rate(tau),
         limited_steps: if use_limit { limited(tau, rate) } else { 0 },
+        with_dead_time: fit_dead_time(&cases, n),
     })
 }
 

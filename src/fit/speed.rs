@@ -145,15 +145,17 @@ pub fn fit(speed: &[(f64, f64)], holds: &[Hold]) -> Result<SpeedFit, NotIdentifi
         t0: f64,
         samples: &'a [(f64, f64)],
     }
-    let cases: Vec<Case> = holds
+    // Only holds that settled: elsewhere the trim law itself is off (e.g. a TECS height-speed
+    // exchange at low throttle), and that is no evidence about the rate.
+    let cases: Vec<Case> = trims
         .iter()
-        .filter_map(|h| {
-            let v0 = interp(speed, h.t0)?;
-            let samples = window(speed, h.t0, h.t1);
+        .filter_map(|tr| {
+            let v0 = interp(speed, tr.t0)?;
+            let samples = window(speed, tr.t0, tr.t1);
             (!samples.is_empty()).then_some(Case {
-                vt: (c * h.value.max(0.0)).sqrt(),
+                vt: (c * tr.throttle).sqrt(),
                 v0,
-                t0: h.t0,
+                t0: tr.t0,
                 samples,
             })
         })
@@ -164,7 +166,7 @@ pub fn fit(speed: &[(f64, f64)], holds: &[Hold]) -> Result<SpeedFit, NotIdentifi
         .count();
     if steps == 0 {
         return Err(NotIdentified(
-            "no throttle step moved the speed by more than 5 %".into(),
+            "no step into a settled throttle moved the speed by more than 5 %".into(),
         ));
     }
     let cost = |a: f64| {
@@ -272,7 +274,7 @@ mod tests {
         speed.insert(0, (0.0, 22.0));
         let f = fit(&speed, &holds).expect("fits");
         assert!((f.c / c - 1.0).abs() < 1e-3, "{f:?}");
-        assert!((f.a / a - 1.0).abs() < 1e-3, "{f:?}");
+        assert!((f.a / a - 1.0).abs() < 5e-3, "{f:?}");
         // 0.2 starts 12 m/s above its trim and is still 3 % off at the end: not settled.
         assert_eq!(f.trims.len(), 3, "{f:?}");
         // One throttle only: not identified.

@@ -11,6 +11,8 @@ pub struct TurnFit {
     pub law: TurnLaw,
     pub rms_tan: f64,
     pub rms_sin: f64,
+    /// Least-squares ratio of the measured course rate to `g tan(phi) / v` (1: coordinated).
+    pub gain_tan: f64,
     /// Spans in a steady bank of at least [`MIN_TURN_ROLL_RAD`].
     pub samples: usize,
 }
@@ -22,6 +24,7 @@ const BASELINE_S: f64 = 0.5;
 /// Course rates from ground velocities [`BASELINE_S`] apart, against the mean roll between.
 pub fn fit(velocity: &[(f64, f64, f64)], roll: &[(f64, f64)], g: f64) -> Result<TurnFit, String> {
     let (mut jt, mut js, mut n) = (0.0, 0.0, 0usize);
+    let (mut rp, mut pp) = (0.0, 0.0);
     for (i, &(t0, n0, e0)) in velocity.iter().enumerate() {
         let Some(&(t1, n1, e1)) = velocity[i..].iter().find(|p| p.0 >= t0 + BASELINE_S) else {
             break;
@@ -42,7 +45,10 @@ pub fn fit(velocity: &[(f64, f64, f64)], roll: &[(f64, f64)], g: f64) -> Result<
         }
         let rate = wrap_pi(e1.atan2(n1) - e0.atan2(n0)) / dt;
         let v = 0.5 * (v0 + v1);
-        jt += (rate - g * phi.tan() / v).powi(2);
+        let pred = g * phi.tan() / v;
+        rp += rate * pred;
+        pp += pred * pred;
+        jt += (rate - pred).powi(2);
         js += (rate - g * phi.sin() / v).powi(2);
         n += 1;
     }
@@ -60,6 +66,7 @@ pub fn fit(velocity: &[(f64, f64, f64)], roll: &[(f64, f64)], g: f64) -> Result<
         },
         rms_tan,
         rms_sin,
+        gain_tan: rp / pp,
         samples: n,
     })
 }
