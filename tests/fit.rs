@@ -5,6 +5,8 @@
 //! - a real recording over loopback UDP of the bundled fleet (`wingman_sitl`, roll lag 0.5 s,
 //!   constant drag): the roll lag is recovered within 5 % and the speed law is reported as not
 //!   identified;
+//! - the companion's own `flight.tlog` of the paper's experiment through that fleet: the roll
+//!   lag within 5 % for a chosen vehicle;
 //! - malformed tlogs give an error naming the byte offset, from the library and the binary.
 
 use std::path::{Path, PathBuf};
@@ -26,6 +28,9 @@ use wingman::link::setpoint::attitude_target;
 use wingman::link::tlog::Tlog;
 use wingman::model::lagged::Flight;
 use wingman::model::{wrap_pi, AircraftParams, Control, DragLaw, State, TurnLaw};
+
+/// The flights share two cores: one at a time.
+static NET: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 /// The fragment as a config reads it.
 #[derive(Deserialize)]
@@ -415,6 +420,7 @@ async fn record_fleet_flight(path: &Path) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn recovers_the_roll_lag_of_a_bundled_fleet_recording() {
+    let _serial = NET.lock().await;
     let path = temp("fleet.tlog");
     tokio::time::timeout(Duration::from_secs(120), record_fleet_flight(&path))
         .await
@@ -436,4 +442,74 @@ async fn recovers_the_roll_lag_of_a_bundled_fleet_recording() {
     assert!(text.contains("not identified"), "{text}");
     assert_eq!(fit.sys_id, 7);
     let _ = std::fs::remove_file(&path);
+}
+
+/// `wingman run --record` then `wingman fit`: the companion flies the paper's experiment 1
+/// through the bundled fleet with a 0.5 s roll lag over loopback UDP; its flight.tlog (five
+/// vehicles, the companion's own wall-clock stamps, the DE's roll commands held one horizon each)
+/// gives that lag back for any one vehicle.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn fits_the_roll_lag_from_a_companion_flight_record() {
+    use wingman::companion::{self, RunOptions};
+    use wingman::mission::MissionConfig;
+    let _serial = NET.lock().await;
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut cfg = wingman_sitl::FleetConfig::from_file(root.join("configs/fleet_paper_exp1.toml"))
+        .expect("fleet config");
+    // Slower than the e2e tests' 5x: a vehicle task that the solver keeps off the CPU for a few
+    // ms delays a setpoint by that times the speed-up, which the fit (rightly) sees as lag.
+    cfg.speedup = 2.0;
+    cfg.plant.roll_tau_s = 0.5;
+    let fleet = wingman_sitl::spawn(cfg).await.expect("fleet starts");
+    let mut m =
+        MissionConfig::load(&root.join("configs/mission_paper_exp1.toml")).expect("mission");
+    m.mission.time_scale = 2.0;
+    m.tolerance.max_horizons = 10;
+    m.mission.handback_mode = None;
+    for (sys, addr) in fleet.endpoints() {
+        if let Some(v) = m.vehicles.iter_mut().find(|v| v.sys_id == sys) {
+            v.connection = format!("udpout:{addr}");
+        }
+    }
+    let dir = temp("companion");
+    let flown = tokio::time::timeout(
+        Duration::from_secs(300),
+        companion::run(
+            m,
+            RunOptions {
+                record_dir: Some(dir.clone()),
+                on_horizon: None,
+            },
+            std::future::pending(),
+        ),
+    )
+    .await
+    .expect("the flight finished (hang guard)")
+    .expect("the companion flies");
+    fleet.shutdown().await;
+    assert_eq!(flown.horizons.len(), 10);
+    let tlog = dir.join("flight.tlog");
+    let e = fit_file(&tlog, FitOptions::default()).expect_err("five vehicles");
+    assert!(e.to_string().contains("--sys-id"), "{e}");
+    for sys in [2u8, 4] {
+        let fit = fit_file(
+            &tlog,
+            FitOptions {
+                sys_id: Some(sys),
+                ..FitOptions::default()
+            },
+        )
+        .expect("fits");
+        let text = fit.fragment();
+        eprintln!("{text}");
+        parse_fragment(&text);
+        let roll = fit.roll.expect("roll fitted");
+        assert!(roll.steps >= 3, "{roll:?}");
+        within(&format!("vehicle {sys} roll_tau_s"), roll.tau_s, 0.5, 0.05);
+        assert_eq!(
+            roll.rate_max_rad_s, 0.0,
+            "the fleet's roll has no rate limit"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

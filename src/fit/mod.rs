@@ -10,7 +10,8 @@
 //! frames addressed to it: roll from the quaternion (ZYX), throttle = thrust (the companion sends
 //! `thrust = T / thrust_max_n` for generic and PX4, the throttle itself for ArduPlane, so it is
 //! the throttle either way; VFR_HUD.throttle when no command carries one). Everything is put on
-//! the vehicle's own clock (`time_boot_ms`) ([`series`]). Commands become *holds*: runs of the same
+//! the vehicle's own clock (`time_boot_ms`): messages without a vehicle stamp (VFR_HUD, the
+//! commands) by the least-delay fit of the vehicle's stamps to the log's stamps ([`series`]). Commands become *holds*: runs of the same
 //! value, each starting at its first frame.
 //!
 //! # Roll: `phi' = clamp((phi_c - phi) / roll_tau_s, ±roll_rate_max_rad_s)`
@@ -19,11 +20,12 @@
 //! would turn faster, then the exponential lag) is started from the measured roll at the hold's
 //! start and compared with ATTITUDE.roll until the hold ends. `roll_tau_s` and
 //! `roll_rate_max_rad_s` minimise the sum of squares over all holds: a log grid in both, then
-//! alternating golden-section searches. The fit without a limit is made too; a limit is reported
-//! only if it cuts the squared residual by more than 2 % and is reached in at least one step
-//! (else `roll_rate_max_rad_s = 0`, unlimited: steps too small to show one). As a diagnostic
-//! (the model has no delay) the same fit is repeated behind a dead time (scanned 0-0.5 s, then
-//! refined), printed as a comment: it shows how much of the fitted lag is delay.
+//! alternating golden-section searches. The same fit is repeated behind a dead time (scanned
+//! 0-0.5 s, then refined; the model has no delay, so this is only printed as a comment: it shows
+//! how much of the fitted lag is delay). The fit without a limit is made too; a limit is
+//! reported only if it cuts the squared residual by more than 2 %, is reached in at least one
+//! step, and is still reached in the fit with a dead time (else it only stands in for a delay);
+//! otherwise `roll_rate_max_rad_s = 0`, unlimited.
 //!
 //! # Speed: `v' = g (T - D(v)) / W`, `D = drag_n (v / drag_ref_speed_mps)^2`, `T = throttle thrust_max_n`
 //!

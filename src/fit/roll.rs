@@ -219,7 +219,11 @@ pub fn fit(roll: &[(f64, f64)], holds: &[Hold]) -> Option<RollFit> {
             .filter(|c| (c.target - c.phi0).abs() > r * tau)
             .count()
     };
-    let use_limit = j_l < (1.0 - LIMIT_GAIN) * j_u && limited(tau_l, rate_l) > 0;
+    // A limit that is not needed once a dead time is allowed for stands in for that delay.
+    let delayed = fit_dead_time(&cases, n);
+    let delayed_limit =
+        delayed.rate_max_rad_s > 0.0 && limited(delayed.tau_s, delayed.rate_max_rad_s) > 0;
+    let use_limit = j_l < (1.0 - LIMIT_GAIN) * j_u && limited(tau_l, rate_l) > 0 && delayed_limit;
     let (tau, rate, j) = if use_limit {
         (tau_l, rate_l, j_l)
     } else {
@@ -236,7 +240,7 @@ pub fn fit(roll: &[(f64, f64)], holds: &[Hold]) -> Option<RollFit> {
         largest_step_rad: largest_step,
         largest_lag_rate_rad_s: lag_rate(tau),
         limited_steps: if use_limit { limited(tau, rate) } else { 0 },
-        with_dead_time: fit_dead_time(&cases, n),
+        with_dead_time: delayed,
     })
 }
 

@@ -3,9 +3,9 @@
 //!
 //! ATTITUDE and GLOBAL_POSITION_INT carry the vehicle's `time_boot_ms`; VFR_HUD and the
 //! companion's SET_ATTITUDE_TARGET do not (the latter's `time_boot_ms` is the sender's clock), so
-//! they are placed on the vehicle clock by interpolating between the log times of the vehicle's
-//! stamped messages just before and after them. That works whatever the ratio of the vehicle's
-//! clock to the wall clock (a simulator's speed-up) is.
+//! they are placed on the vehicle clock through the log's own stamps: a line fitted to the
+//! stamped messages (whatever the ratio of the vehicle's clock to the wall clock, e.g. a
+//! simulator's speed-up), offset to the least-delayed of them nearby (see [`Clock`]).
 
 use mavlink::dialects::common::MavMessage;
 
@@ -48,29 +48,52 @@ pub struct Series {
     pub commands: usize,
 }
 
-/// Vehicle clock from log time: piecewise linear through the vehicle's stamped messages.
+/// Vehicle clock from log time: `vehicle = k log + c`, with `k` the vehicle clock's rate (least
+/// squares over the whole log: a simulator's speed-up, or about 1) and `c` the least-delay
+/// offset near the query: the largest `vehicle - k log` among the stamped messages logged within
+/// [`CLOCK_WINDOW_S`] of it. A message logged late (the receiver was busy) would otherwise make
+/// every command look late.
 struct Clock {
     /// (log s, vehicle s), sorted by log time, vehicle time non-decreasing.
     points: Vec<(f64, f64)>,
+    rate: f64,
 }
 
+/// Half-width of the window of stamped messages that sets the clock offset, log s.
+const CLOCK_WINDOW_S: f64 = 2.0;
+
 impl Clock {
+    fn new(points: Vec<(f64, f64)>) -> Self {
+        let n = points.len() as f64;
+        let mh = points.iter().map(|p| p.0).sum::<f64>() / n;
+        let mb = points.iter().map(|p| p.1).sum::<f64>() / n;
+        let shh = points.iter().map(|p| (p.0 - mh).powi(2)).sum::<f64>();
+        let shb = points.iter().map(|p| (p.0 - mh) * (p.1 - mb)).sum::<f64>();
+        let rate = if shh > 0.0 && shb > 0.0 {
+            shb / shh
+        } else {
+            1.0
+        };
+        Self { points, rate }
+    }
+
     fn at(&self, log_s: f64) -> Option<f64> {
         let p = &self.points;
-        let i = p.partition_point(|q| q.0 <= log_s);
-        if i == 0 {
+        if p.first().is_none_or(|q| log_s < q.0) {
             return None;
         }
-        let (h0, b0) = p[i - 1];
-        match p.get(i) {
-            Some(&(h1, b1)) if h1 > h0 => Some(b0 + (b1 - b0) * (log_s - h0) / (h1 - h0)),
-            // After the last stamped message: the vehicle's clock rate over the whole log.
-            _ => {
-                let (hf, bf) = p[0];
-                let rate = if h0 > hf { (b0 - bf) / (h0 - hf) } else { 1.0 };
-                Some(b0 + rate * (log_s - h0))
-            }
-        }
+        let a = p.partition_point(|q| q.0 < log_s - CLOCK_WINDOW_S);
+        let b = p.partition_point(|q| q.0 <= log_s + CLOCK_WINDOW_S);
+        let near = if a < b {
+            &p[a..b]
+        } else {
+            &p[b.saturating_sub(1)..b]
+        };
+        let c = near
+            .iter()
+            .map(|q| q.1 - self.rate * q.0)
+            .fold(f64::NEG_INFINITY, f64::max);
+        Some(self.rate * log_s + c)
     }
 }
 
@@ -162,7 +185,7 @@ pub fn extract(records: &[Record], sys_id: u8) -> Result<Series, FitError> {
             "no ATTITUDE or GLOBAL_POSITION_INT from system id {sys_id}"
         )));
     }
-    let clock = Clock { points };
+    let clock = Clock::new(points);
 
     let mut s = Series {
         sys_id,
@@ -288,11 +311,18 @@ mod tests {
         assert_eq!(interp(&[], 3.0), None);
         assert_eq!(window(&xs, 0.0, 2.0).len(), 2);
         assert_eq!(window(&xs, 5.0, 2.0).len(), 0);
-        let c = Clock {
-            points: vec![(10.0, 0.0), (11.0, 5.0), (12.0, 10.0)],
-        };
+        // A simulator at 5x whose every 7th message was logged 50 ms late.
+        let points = (0..100)
+            .map(|i| {
+                let h = 10.0 + 0.1 * i as f64;
+                (if i % 7 == 3 { h + 0.05 } else { h }, 5.0 * (h - 10.0))
+            })
+            .collect();
+        let c = Clock::new(points);
         assert_eq!(c.at(9.0), None);
-        assert_eq!(c.at(10.5), Some(2.5));
-        assert_eq!(c.at(13.0), Some(15.0));
+        for h in [10.0, 12.34, 19.9, 21.0] {
+            let t = c.at(h).expect("in range");
+            assert!((t - 5.0 * (h - 10.0)).abs() < 0.01, "{h}: {t}");
+        }
     }
 }
