@@ -83,6 +83,9 @@ pub struct RhcSection {
     pub speed_floor_mps: Option<f64>,
     /// Every aircraft's speed ceiling, m/s (default none), penalized like the floor.
     pub speed_ceiling_mps: Option<f64>,
+    /// Weight of each squared change of roll command, per rad^2 (default 0): from the roll
+    /// flown now to the first step's, then step to step.
+    pub roll_change_weight: f64,
 }
 
 impl RhcSection {
@@ -182,9 +185,16 @@ impl LeaderSection {
         let turn = (leg.course_deg - from + 540.0).rem_euclid(360.0) - 180.0;
         let most = self.turn_rate_max_deg_s * (t_s - start).max(0.0);
         let course_deg = from + turn.clamp(-most, most);
+        let left = turn - turn.clamp(-most, most);
         Some(LeaderReference {
             speed_mps: self.airspeed_mps,
             course_rad: course_deg.to_radians(),
+            course_rate_rad_s: if left == 0.0 {
+                0.0
+            } else {
+                self.turn_rate_max_deg_s.to_radians() * left.signum()
+            },
+            course_turn_left_rad: left.to_radians(),
             speed_weight: self.speed_weight,
             course_weight: self.course_weight,
             roll_max_rad: self.roll_max_rad,
@@ -241,6 +251,7 @@ impl Default for RhcSection {
             slot_frame: SlotFrame::Earth,
             speed_floor_mps: None,
             speed_ceiling_mps: None,
+            roll_change_weight: 0.0,
         }
     }
 }
@@ -432,6 +443,13 @@ impl ControllerConfig {
                 positive(key, v)?;
             }
         }
+        if !(c.roll_change_weight.is_finite() && c.roll_change_weight >= 0.0) {
+            return Err(Invalid::new(
+                "controller.roll_change_weight",
+                c.roll_change_weight,
+                "must be finite and >= 0",
+            ));
+        }
         if let (Some(lo), Some(hi)) = (c.speed_floor_mps, c.speed_ceiling_mps) {
             if lo >= hi {
                 return Err(Invalid::new(
@@ -484,6 +502,7 @@ impl ControllerConfig {
                 slot_frame: c.slot_frame,
                 leader_reference: None,
                 leader_fixed: None,
+                roll_change_weight: c.roll_change_weight,
                 speed_bounds: c.speed_bounds(),
                 ..CostParams::paper(
                     c.horizon_s,

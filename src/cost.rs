@@ -25,7 +25,8 @@
 //! a V through a turn); a [`LeaderReference`] (the
 //! leader's speed and course are held to a commanded airspeed and course by two more tracking
 //! terms); and [`SpeedBounds`], whose violation at every step end (speed is monotone over a
-//! step) is added to the penalty integral like a Dsafe violation. With a non-paper aircraft the
+//! step) is added to the penalty integral like a Dsafe violation; and a weight on every change
+//! of roll command (from the roll flown now, then step to step). With a non-paper aircraft the
 //! arcs come from the lagged model ([`crate::model::lagged`]) instead of the closed form.
 
 use crate::de::Problem;
@@ -64,13 +65,27 @@ impl SlotFrame {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LeaderReference {
     pub speed_mps: f64,
-    /// Course, rad clockwise from North.
+    /// Course at the start of the prediction, rad clockwise from North.
     pub course_rad: f64,
+    /// The commanded course turns at this rate, rad/s (signed) ...
+    pub course_rate_rad_s: f64,
+    /// ... until it is this far from `course_rad`, rad (signed like the rate).
+    pub course_turn_left_rad: f64,
     pub speed_weight: f64,
     pub course_weight: f64,
     /// The leader's own roll bound, rad (at most the aircraft's): a gentler turn that the
     /// wingmen on the outside of it can follow.
     pub roll_max_rad: f64,
+}
+
+impl LeaderReference {
+    /// The commanded course `t_s` after the start of the prediction.
+    #[inline(always)]
+    pub fn course_at(&self, t_s: f64) -> f64 {
+        let turned = self.course_rate_rad_s * t_s;
+        let most = self.course_turn_left_rad.abs();
+        self.course_rad + turned.clamp(-most, most)
+    }
 }
 
 /// Speeds every aircraft must keep within (a floor above stall, a ceiling).
@@ -104,6 +119,9 @@ pub struct CostParams {
     /// The leader flies on its own (its autopilot's mission or loiter): its control over the
     /// whole prediction is this estimate, not a decision (paper: none).
     pub leader_fixed: Option<Control>,
+    /// Weight of each squared change of roll command, per rad^2: from the roll flown now to the
+    /// first step's command, and from step to step (paper: 0). Damps bang-bang roll.
+    pub roll_change_weight: f64,
 }
 
 impl CostParams {
@@ -130,6 +148,7 @@ impl CostParams {
             leader_reference: None,
             speed_bounds: None,
             leader_fixed: None,
+            roll_change_weight: 0.0,
         }
     }
 }
@@ -351,15 +370,30 @@ impl FormationCost {
         let mut min2 = [f64::INFINITY; LANES];
         let mut max2 = [0.0f64; LANES];
         for step in 0..p.prediction_steps {
+            if p.roll_change_weight > 0.0 {
+                for i in 0..n {
+                    let k = 2 * (step * n + i) + 1;
+                    for l in 0..LANES {
+                        let before = if step == 0 {
+                            self.start[i].roll_rad
+                        } else {
+                            cands[l][k - 2 * n]
+                        };
+                        let d = cands[l][k] - before;
+                        tracking[l] += p.roll_change_weight * d * d;
+                    }
+                }
+            }
             self.sample_step(cands, step);
             let lead = self.states[self.leader];
             // The formation's frame turns with the leader's course, or with its commanded
             // course when it has one (then the leader's own weaving does not swing the slots).
+            let t_end = (step + 1) as f64 * p.horizon_s;
             let mut lead_sc = [(0.0, 1.0); LANES];
             if p.slot_frame == SlotFrame::Leader {
                 for l in 0..LANES {
                     let course = match p.leader_reference {
-                        Some(r) => r.course_rad,
+                        Some(r) => r.course_at(t_end),
                         None => lead[l].psi_rad,
                     };
                     lead_sc[l] = sin_cos(course);
@@ -381,7 +415,7 @@ impl FormationCost {
             if let Some(r) = p.leader_reference {
                 for l in 0..LANES {
                     let ev = lead[l].v_mps - r.speed_mps;
-                    let ec = wrap_pi(lead[l].psi_rad - r.course_rad);
+                    let ec = wrap_pi(lead[l].psi_rad - r.course_at(t_end));
                     tracking[l] += r.speed_weight * ev * ev + r.course_weight * ec * ec;
                 }
             }

@@ -173,6 +173,7 @@ impl Fit {
             roll_rate_max_rad_s: roll.rate_max_rad_s,
             speed_min_mps: self.speed_min_mps.unwrap_or(1.0).max(0.1),
             turn_law: self.turn.as_ref().map(|t| t.law).unwrap_or(TurnLaw::Tan),
+            ..AircraftParams::default()
         })
     }
 
