@@ -1,24 +1,23 @@
-//! `wingman run`: the companion's horizon loop over real links. Every horizon it snapshots the
-//! fleet's telemetry, builds the problem ([`crate::horizon::prepare`]), solves it on a blocking
-//! thread with a deadline inside the horizon, and streams each vehicle's controls through the
-//! link layer at the horizon's start. Stale vehicles are left out (and never commanded) until
-//! they report again; a lost leader is replaced by its configured successor.
+//! `wingman run`: the horizon driver ([`crate::driver`]) over real links. This file is the shell:
+//! it opens the links, waits for the fleet, streams trim (and asks for guided mode), then at every
+//! horizon boundary hands the driver the fleet's view and flies what it returns, solving on a
+//! blocking thread with a deadline inside the horizon; at the end (or on `shutdown`) it hands the
+//! vehicles back and writes the record. The loop's decisions (who flies, who leads, the verdict)
+//! are the driver's; staleness and the setpoint flown are the link's ([`crate::live`]).
 
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use tracing::{info, warn};
 
 use crate::de::{DeError, StopReason};
-use crate::horizon::{prepare, VehicleView};
-use crate::link::{LinkError, LinkEvent, Links, MissionClock, ModeRequest};
+use crate::driver::{Driver, DriverSetup, Step, StepOut};
+use crate::horizon::VehicleView;
+use crate::link::{LinkError, Links, MissionClock, ModeRequest};
+use crate::live::LiveFleet;
 use crate::mission::{MissionConfig, OnReached};
-use crate::model::{Control, State};
-use crate::plan::pair_range;
-use crate::record::{HorizonRecord, RunRecord, Sample};
-use crate::rhc::{slot_errors, Planner};
-use crate::vehicle::Telemetry;
+use crate::model::Control;
+use crate::record::{HorizonRecord, RunRecord};
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -46,31 +45,75 @@ pub struct RunOptions {
     pub on_horizon: Option<HorizonCallback>,
 }
 
-/// The shared picture of the fleet, written by the event task.
-struct FleetView {
-    latest: Vec<Option<Telemetry>>,
-}
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|p| p.into_inner())
-}
-
-/// Fly the mission until the formation is reached (and handed back), the horizons run out, or
-/// `shutdown` resolves; then send every vehicle a last wings-level trim setpoint, stop streaming
-/// (setting the hand-back mode if configured) and close the links.
+/// Fly the mission until the driver is done (formation reached and handed back, or the
+/// horizons ran out) or `shutdown` resolves; then send every vehicle a last wings-level trim
+/// setpoint, stop streaming (setting the hand-back mode if configured) and close the links.
 pub async fn run(
     cfg: MissionConfig,
     mut opts: RunOptions,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<RunRecord, RunError> {
+    let driver = driver_for(&cfg)?;
+    let fleet = open_fleet(&cfg, &opts, &driver).await?;
+    let mut horizons = Vec::new();
+    let mut driver = Some(driver);
+    let mut stopped = false;
+    let outcome = tokio::select! {
+        r = fly(&cfg, &fleet, &mut driver, &mut horizons, &mut opts) => r,
+        _ = shutdown => {
+            info!("stop requested: handing the vehicles back");
+            stopped = true;
+            Ok(())
+        }
+    };
+    let handback = cfg.mission.handback_mode.clone().map(ModeRequest::Mode);
+    fleet.hand_back(cfg.link.setpoint_rate_hz, handback).await;
+    let samples = fleet.close().await?;
+    outcome?;
+    let driver = driver.ok_or_else(|| RunError::Config("the driver was lost".into()))?;
+    let mut record = run_record(&cfg, &driver, horizons, samples);
+    record.stopped = stopped;
+    if let Some(dir) = &opts.record_dir {
+        std::fs::write(
+            dir.join("run.json"),
+            serde_json::to_string_pretty(&record).map_err(std::io::Error::other)?,
+        )?;
+        crate::plot::write_figures(&record, dir)?;
+    }
+    Ok(record)
+}
+
+/// The driver for the mission (the config is validated here, once).
+fn driver_for(cfg: &MissionConfig) -> Result<Driver, RunError> {
     cfg.validate()
         .map_err(|e| RunError::Config(format!("`{}` = {}: {}", e.key, e.value, e.message)))?;
     let params = cfg
         .controller_config()
         .planner_params()
         .map_err(|e| RunError::Config(e.message))?;
+    let leader_order = std::iter::once(cfg.formation.leader)
+        .chain(cfg.formation.successors.iter().copied())
+        .filter_map(|s| cfg.index_of(s))
+        .collect();
+    let setup = DriverSetup {
+        params,
+        slots: cfg.vehicles.iter().map(|v| v.slot).collect(),
+        leader_order,
+        tolerances: cfg.tolerance.tolerances(),
+        max_horizons: cfg.tolerance.max_horizons,
+        stop_when_reached: cfg.mission.on_reached == OnReached::HandBack,
+    };
+    Ok(Driver::new(setup, cfg.vehicles.len()))
+}
+
+/// Open the links (the shared frame centred on the leader's first fix unless an origin is
+/// configured) and start watching them.
+async fn open_fleet(
+    cfg: &MissionConfig,
+    opts: &RunOptions,
+    driver: &Driver,
+) -> Result<LiveFleet, RunError> {
     let clock = MissionClock::new(cfg.mission.time_scale)?;
-    // Without a configured origin the shared frame is centred on the leader's first fix.
     let mut link_cfg = cfg.link.clone();
     if link_cfg.origin.is_none() && link_cfg.reference_sys_id.is_none() {
         link_cfg.reference_sys_id = Some(cfg.formation.leader);
@@ -82,307 +125,146 @@ pub async fn run(
         }
         None => None,
     };
-    let (links, mut events) = Links::open(&link_cfg, &cfg.vehicle_links(), clock, tlog).await?;
-    let n = cfg.vehicles.len();
-    let sys: Vec<u8> = cfg.vehicles.iter().map(|v| v.sys_id).collect();
-    let view = Arc::new(Mutex::new(FleetView {
-        latest: vec![None; n],
-    }));
-    let samples = Arc::new(Mutex::new(Vec::<Sample>::new()));
+    let (links, events) = Links::open(&link_cfg, &cfg.vehicle_links(), clock, tlog).await?;
+    let sys = cfg.vehicles.iter().map(|v| v.sys_id).collect();
+    let trim = Control::new(driver.aircraft().trim_thrust_n(), 0.0);
+    let every = cfg.controller.horizon_s / 10.0;
+    Ok(LiveFleet::new(links, events, sys, trim, every))
+}
 
-    // Events: keep the latest telemetry per vehicle; the link layer has already warned about
-    // every rejection.
-    let event_task = {
-        let view = Arc::clone(&view);
-        let sys = sys.clone();
-        tokio::spawn(async move {
-            while let Some(ev) = events.recv().await {
-                match ev {
-                    LinkEvent::Telemetry(t) => {
-                        if let Some(i) = sys.iter().position(|&s| s == t.sys_id) {
-                            lock(&view).latest[i] = Some(t);
-                        }
-                    }
-                    LinkEvent::Connected { sys_id } => info!(sys_id, "vehicle {sys_id} connected"),
-                    LinkEvent::Stale { sys_id, .. } => warn!(
-                        sys_id,
-                        "vehicle {sys_id} lost: no telemetry; left out of the formation"
-                    ),
-                    LinkEvent::Rebooted { sys_id } => warn!(sys_id, "vehicle {sys_id} rebooted"),
-                    LinkEvent::Mode {
-                        sys_id,
-                        base_mode,
-                        custom_mode,
-                    } => {
-                        info!(
-                            sys_id,
-                            base_mode,
-                            custom_mode,
-                            "vehicle {sys_id} mode base {base_mode} custom {custom_mode}"
-                        )
-                    }
-                    LinkEvent::Rejected { .. } => {}
-                }
-            }
-        })
-    };
-    let h = params.cost.horizon_s;
-    // Trajectory samples for the record, ten per horizon.
-    let sampler = {
-        let view = Arc::clone(&view);
-        let samples = Arc::clone(&samples);
-        tokio::spawn(async move {
-            let mut t = clock.now_s();
-            loop {
-                t += h / 10.0;
-                clock.sleep_until(t).await;
-                let now = clock.now_s();
-                let latest = lock(&view).latest.clone();
-                let timeout = 3.0 * h;
-                let states = latest
-                    .iter()
-                    .map(|l| l.filter(|t| now - t.time_s < timeout).map(|t| t.state))
-                    .collect();
-                lock(&samples).push(Sample { t_s: now, states });
-            }
-        })
-    };
-
-    let trim = Control::new(cfg.aircraft.trim_thrust_n(), 0.0);
-    let mut flying = vec![trim; n];
-    let mut horizons = Vec::new();
-    let mut reached_at = None;
-    let body = async {
-        // Wait for the fleet's first telemetry.
-        let deadline = clock.now_s() + cfg.mission.startup_timeout_s;
-        loop {
-            let heard = lock(&view).latest.iter().filter(|l| l.is_some()).count();
-            if heard == n || clock.now_s() > deadline {
-                if heard == 0 {
-                    return Err(RunError::NoTelemetry(cfg.mission.startup_timeout_s));
-                }
-                if heard < n {
-                    warn!(
-                        "only {heard} of {n} vehicles reported within {} s; flying those",
-                        cfg.mission.startup_timeout_s
-                    );
-                }
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(5)).await;
-        }
-        // Stream wings-level trim first (PX4 needs the stream before OFFBOARD), then ask for
-        // guided mode if configured.
-        for &s in &sys {
-            links.set_setpoint(s, trim)?;
-        }
-        clock.sleep(cfg.mission.pre_stream_s).await;
-        if cfg.mission.set_guided {
-            for &s in &sys {
-                if let Err(e) = links.set_mode(s, ModeRequest::Guided).await {
-                    warn!(
-                        sys_id = s,
-                        "vehicle {s}: guided mode refused or not acknowledged: {e}"
-                    );
-                }
-            }
-        }
-
-        let leader_order: Vec<usize> = std::iter::once(cfg.formation.leader)
-            .chain(cfg.formation.successors.iter().copied())
-            .filter_map(|s| cfg.index_of(s))
-            .collect();
-        let all_slots: Vec<[f64; 4]> = cfg.vehicles.iter().map(|v| v.slot).collect();
-        let m = params.apply_steps;
-        let deadline_s = cfg.mission.solve_deadline_fraction * h;
-        let tol = cfg.tolerance.tolerances();
-        let mut planner = Some(Planner::new(params.clone(), n));
-        let t0 = clock.now_s() + deadline_s;
-        let mut end_at = t0;
-        for k in 0..cfg.tolerance.max_horizons {
-            let apply_at = t0 + (k * m) as f64 * h;
-            clock.sleep_until(apply_at - deadline_s).await;
-            let views: Vec<VehicleView> = (0..n)
-                .map(|i| VehicleView {
-                    telemetry: lock(&view).latest[i],
-                    stale: links.is_stale(sys[i]),
-                    flying: flying[i],
-                })
-                .collect();
-            let Some(snap) = prepare(&cfg.aircraft, &views, &all_slots, &leader_order, apply_at)
-            else {
-                warn!(k, "horizon {k}: no live vehicle to fly");
-                continue;
-            };
-            for &i in &snap.excluded {
-                links.stop(sys[i]);
-                flying[i] = trim;
-                if let Some(p) = planner.as_mut() {
-                    p.forget(i);
-                }
-            }
-            let errors = slot_errors(&snap.states, &snap.slots, snap.leader_pos);
-            let max_err = errors.iter().map(|e| e.position_m).fold(0.0, f64::max);
-            if tol.reached(&errors) && snap.excluded.is_empty() {
-                info!(
-                    k,
-                    "formation reached: largest slot error {max_err:.2} m <= {} m", tol.position_m
-                );
-                reached_at.get_or_insert(k);
-                if cfg.mission.on_reached == OnReached::HandBack {
-                    break;
-                }
-            }
-            // Solve on a blocking thread, never on the runtime's workers.
-            let wall_deadline = Instant::now() + clock.wall_duration(apply_at - clock.now_s());
-            let mut p = planner
-                .take()
-                .ok_or_else(|| RunError::Config("planner lost".into()))?;
-            let (ids, states, slots, lp) = (
-                snap.ids.clone(),
-                snap.states.clone(),
-                snap.slots.clone(),
-                snap.leader_pos,
-            );
-            let started = Instant::now();
-            let (p, plan) = tokio::task::spawn_blocking(move || {
-                let r = p.solve(&ids, &states, &slots, lp, &mut || {
-                    Instant::now() >= wall_deadline
-                });
-                (p, r)
-            })
-            .await
-            .map_err(|e| RunError::Config(format!("solver thread failed: {e}")))?;
-            planner = Some(p);
-            let plan = plan?;
-            let solve_ms = started.elapsed().as_secs_f64() * 1e3;
-            if plan.stop == StopReason::Deadline {
-                warn!(k, "horizon {k}: solve deadline reached after {} generations; using the best so far", plan.history.len() - 1);
-            }
-            clock.sleep_until(apply_at).await;
-            let mut applied = Vec::new();
-            for (j, step) in plan.controls.iter().take(m).enumerate() {
-                if j > 0 {
-                    clock.sleep_until(apply_at + j as f64 * h).await;
-                }
-                let mut row = vec![trim; n];
-                for (pos, &i) in snap.ids.iter().enumerate() {
-                    match links.set_setpoint(sys[i], step[pos]) {
-                        Ok(sent) => {
-                            flying[i] = sent;
-                            row[i] = sent;
-                        }
-                        Err(e) => warn!(
-                            sys_id = sys[i],
-                            "vehicle {}: setpoint not sent: {e}", sys[i]
-                        ),
-                    }
-                }
-                applied.push(row);
-            }
-            let mut all_states = vec![State::default(); n];
-            for (pos, &i) in snap.ids.iter().enumerate() {
-                all_states[i] = snap.states[pos];
-            }
-            let (min_pair, max_pair) = pair_range(&snap.states);
-            let stale: Vec<u8> = snap.excluded.iter().map(|&i| sys[i]).collect();
-            info!(
-                k,
-                fitness = plan.best_fitness,
-                max_slot_error_m = max_err,
-                min_pair_m = min_pair,
-                max_pair_m = max_pair,
-                solve_ms,
-                leader = sys[snap.leader_id()],
-                ?stale,
-                "horizon {k}: fitness {:.4e}, largest slot error {max_err:.2} m, pairs {min_pair:.1}..{max_pair:.1} m, solve {solve_ms:.1} ms, stale {stale:?}",
-                plan.best_fitness
-            );
-            let record = HorizonRecord {
-                k,
-                t_start_s: apply_at,
-                states: all_states,
-                controls: applied,
-                best_fitness: plan.best_fitness,
-                fitness_history: plan.history,
-                max_slot_error_m: max_err,
-                min_pair_m: min_pair,
-                max_pair_m: max_pair,
-                solve_ms,
-                stop_reason: plan.stop.to_string(),
-                excluded: snap.excluded.clone(),
-                leader: snap.leader_id(),
-            };
+/// Start-up, then one driver step per horizon boundary until the driver is done.
+async fn fly(
+    cfg: &MissionConfig,
+    fleet: &LiveFleet,
+    driver: &mut Option<Driver>,
+    horizons: &mut Vec<HorizonRecord>,
+    opts: &mut RunOptions,
+) -> Result<(), RunError> {
+    start_up(cfg, fleet).await?;
+    let clock = fleet.clock();
+    let h = cfg.controller.horizon_s * cfg.controller.apply_steps as f64;
+    let deadline_s = cfg.mission.solve_deadline_fraction * cfg.controller.horizon_s;
+    let t0 = clock.now_s() + deadline_s;
+    for i in 0usize.. {
+        let at = t0 + i as f64 * h;
+        clock.sleep_until(at - deadline_s).await;
+        let out = step_blocking(driver, at, fleet.views(), clock).await?;
+        if let Some(r) = out.closed {
+            log_horizon(&r, fleet);
             if let Some(cb) = opts.on_horizon.as_mut() {
-                cb(&record);
+                cb(&r);
             }
-            horizons.push(record);
-            end_at = apply_at + m as f64 * h;
+            horizons.push(r);
         }
-        // Let the last horizon's controls be flown to its end before handing back.
-        clock.sleep_until(end_at).await;
-        Ok(())
-    };
-    let outcome = tokio::select! {
-        r = body => r,
-        _ = shutdown => {
-            info!("stop requested: handing the vehicles back");
-            Ok(())
-        }
-    };
-    // Hand back: a last wings-level trim setpoint to every vehicle, then stop streaming.
-    for &s in &sys {
-        if let Err(e) = links.set_setpoint(s, trim) {
-            warn!(sys_id = s, "vehicle {s}: last setpoint not sent: {e}");
-        }
-    }
-    clock.sleep(1.0 / cfg.link.setpoint_rate_hz).await;
-    links.stop_all();
-    if let Some(mode) = &cfg.mission.handback_mode {
-        for &s in &sys {
-            if let Err(e) = links.set_mode(s, ModeRequest::Mode(mode.clone())).await {
-                warn!(
-                    sys_id = s,
-                    "vehicle {s}: hand-back mode {mode} not set: {e}"
-                );
+        match out.step {
+            Step::Fly(c) => {
+                if c.stop == StopReason::Deadline {
+                    warn!(k = c.k, "horizon {}: solve deadline reached after {} generations; using the best so far", c.k, c.generations);
+                }
+                fleet.fly(&c).await;
+            }
+            Step::Idle { k } => warn!(k, "horizon {k}: no live vehicle to fly"),
+            Step::Done => {
+                // The last horizon's controls are flown to its end before handing back.
+                clock.sleep_until(at).await;
+                return Ok(());
             }
         }
     }
-    sampler.abort();
-    links.close().await?;
-    event_task.abort();
-    outcome?;
+    Ok(())
+}
 
-    let samples = std::mem::take(&mut *lock(&samples));
-    let last_err = horizons
-        .last()
-        .map(|h| h.max_slot_error_m)
-        .unwrap_or(f64::NAN);
-    let verdict = match reached_at {
-        Some(k) => format!("formation reached at horizon {k} (largest slot error {last_err:.2} m at the last horizon)"),
-        None => format!("formation NOT reached in {} horizons: largest slot error {last_err:.2} m", horizons.len()),
-    };
-    let record = RunRecord {
-        names: sys.iter().map(|s| format!("sys {s}")).collect(),
+/// Wait for the fleet's first telemetry, stream trim (PX4 needs the stream before OFFBOARD),
+/// then ask for guided mode if configured.
+async fn start_up(cfg: &MissionConfig, fleet: &LiveFleet) -> Result<(), RunError> {
+    let n = fleet.sys_ids().len();
+    let timeout = cfg.mission.startup_timeout_s;
+    let clock = fleet.clock();
+    let deadline = clock.now_s() + timeout;
+    while fleet.heard() < n && clock.now_s() <= deadline {
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    }
+    match fleet.heard() {
+        0 => return Err(RunError::NoTelemetry(timeout)),
+        heard if heard < n => {
+            warn!("only {heard} of {n} vehicles reported within {timeout} s; flying those")
+        }
+        _ => {}
+    }
+    fleet.stream_trim()?;
+    clock.sleep(cfg.mission.pre_stream_s).await;
+    if cfg.mission.set_guided {
+        fleet.set_modes(ModeRequest::Guided).await;
+    }
+    Ok(())
+}
+
+/// One driver step on a blocking thread (never on the runtime's workers), stopped at the
+/// horizon's apply time `at` on the wall clock.
+async fn step_blocking(
+    slot: &mut Option<Driver>,
+    at: f64,
+    views: Vec<VehicleView>,
+    clock: MissionClock,
+) -> Result<StepOut, RunError> {
+    let mut driver = slot
+        .take()
+        .ok_or_else(|| RunError::Config("the driver was lost".into()))?;
+    let wall_deadline = Instant::now() + clock.wall_duration(at - clock.now_s());
+    let (driver, out) = tokio::task::spawn_blocking(move || {
+        let out = driver.step(at, &views, &mut || Instant::now() >= wall_deadline);
+        (driver, out)
+    })
+    .await
+    .map_err(|e| RunError::Config(format!("solver thread failed: {e}")))?;
+    *slot = Some(driver);
+    Ok(out?)
+}
+
+fn log_horizon(r: &HorizonRecord, fleet: &LiveFleet) {
+    let sys = fleet.sys_ids();
+    let stale: Vec<u8> = r.excluded.iter().map(|&i| sys[i]).collect();
+    info!(
+        k = r.k,
+        fitness = r.best_fitness,
+        max_slot_error_m = r.max_slot_error_m,
+        min_pair_m = r.min_pair_m,
+        max_pair_m = r.max_pair_m,
+        solve_ms = r.solve_ms,
+        leader = sys[r.leader],
+        ?stale,
+        verdict = r.verdict.word(),
+        "horizon {}: fitness {:.4e}, largest slot error {:.2} m, pairs {:.1}..{:.1} m, solve {:.1} ms, stale {stale:?}, {}",
+        r.k, r.best_fitness, r.max_slot_error_m, r.min_pair_m, r.max_pair_m, r.solve_ms, r.verdict
+    );
+}
+
+fn run_record(
+    cfg: &MissionConfig,
+    driver: &Driver,
+    horizons: Vec<HorizonRecord>,
+    samples: Vec<crate::record::Sample>,
+) -> RunRecord {
+    let outcome = driver.verdict();
+    RunRecord {
+        names: cfg
+            .vehicles
+            .iter()
+            .map(|v| format!("sys {}", v.sys_id))
+            .collect(),
         leader: cfg.index_of(cfg.formation.leader).unwrap_or(0),
         slots: cfg.vehicles.iter().map(|v| v.slot).collect(),
         d_safe_m: cfg.controller.d_safe_m,
         d_com_m: cfg.controller.d_com_m,
-        horizon_s: h * params.apply_steps as f64,
+        horizon_s: driver.horizon_s(),
         thrust_max_n: cfg.aircraft.thrust_max_n,
         roll_max_rad: cfg.aircraft.roll_max_rad,
         horizons,
         samples,
-        reached: reached_at.is_some(),
-        horizons_to_reach: reached_at,
-        verdict,
-    };
-    if let Some(dir) = &opts.record_dir {
-        std::fs::write(
-            dir.join("run.json"),
-            serde_json::to_string_pretty(&record).map_err(std::io::Error::other)?,
-        )?;
-        crate::plot::write_figures(&record, dir)?;
+        reached: outcome.in_formation(),
+        horizons_to_reach: driver.horizons_to_reach(),
+        outcome,
+        stopped: false,
+        verdict: driver.verdict_line(),
     }
-    Ok(record)
 }

@@ -122,7 +122,8 @@ impl Default for SolverSection {
     }
 }
 
-/// `[tolerance]`: when the formation counts as reached.
+/// `[tolerance]`: when the formation counts as reached (all three, judged at the end of every
+/// horizon; see [`crate::verdict`]). Defaults: 2 m, 0.5 m/s, 0.35 rad (20 degrees).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ToleranceSection {
@@ -140,8 +141,8 @@ impl Default for ToleranceSection {
     fn default() -> Self {
         Self {
             tolerance_m: 2.0,
-            speed_tolerance_mps: f64::INFINITY,
-            heading_tolerance_rad: f64::INFINITY,
+            speed_tolerance_mps: 0.5,
+            heading_tolerance_rad: 0.35,
             max_horizons: 20,
         }
     }

@@ -6,19 +6,24 @@
 //! that speaks MAVLink; the controller sees vehicles through [`vehicle`]'s own types.
 
 pub mod bench;
+pub mod closest;
 pub mod companion;
 pub mod config;
 pub mod cost;
 pub mod de;
 pub mod demo;
+pub mod driver;
 pub mod fastmath;
 pub mod frames;
 pub mod horizon;
 pub mod link;
+pub mod live;
 pub mod mission;
 pub mod model;
 pub mod plan;
 pub mod plot;
 pub mod record;
 pub mod rhc;
+pub mod table;
 pub mod vehicle;
+pub mod verdict;

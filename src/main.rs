@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use wingman::config::PlanConfig;
-use wingman::plan;
+use wingman::{plan, table};
 
 #[derive(Parser)]
 #[command(
@@ -166,10 +166,10 @@ fn cmd_plan(
     if let Some(seed) = seed {
         cfg.solver.seed = seed;
     }
-    println!("{}", plan::TABLE_HEADER);
+    println!("{}", table::TABLE_HEADER);
     let total = cfg.tolerance.max_horizons;
     let record = plan::run(&cfg, &mut |h| {
-        println!("{}", plan::table_row(h));
+        println!("{}", table::table_row(h));
         eprintln!(
             "[plan] horizon {}/{} done ({:.1} ms)",
             h.k + 1,
@@ -187,11 +187,7 @@ fn cmd_plan(
             eprintln!("wrote {}", p.display());
         }
     }
-    Ok(if record.reached {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(ExitCode::from(record.outcome.exit_code()))
 }
 
 fn cmd_bench(config: &std::path::Path, runs: usize) -> AnyResult<ExitCode> {
@@ -209,8 +205,8 @@ fn runtime() -> AnyResult<tokio::runtime::Runtime> {
 
 /// The table row printer shared by `run` and `demo`.
 fn table_printer() -> Box<dyn FnMut(&wingman::record::HorizonRecord) + Send> {
-    println!("{}", plan::TABLE_HEADER);
-    Box::new(|h| println!("{}", plan::table_row(h)))
+    println!("{}", table::TABLE_HEADER);
+    Box::new(|h| println!("{}", table::table_row(h)))
 }
 
 async fn cmd_run(mission: &std::path::Path, record: Option<PathBuf>) -> AnyResult<ExitCode> {
@@ -224,7 +220,12 @@ async fn cmd_run(mission: &std::path::Path, record: Option<PathBuf>) -> AnyResul
     if let Some(dir) = record {
         eprintln!("record written to {}", dir.display());
     }
-    Ok(ExitCode::SUCCESS)
+    // A stop request is a clean hand-back: exit 0 whatever the verdict so far.
+    Ok(if r.stopped {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(r.outcome.exit_code())
+    })
 }
 
 async fn cmd_demo(
@@ -265,9 +266,5 @@ async fn cmd_demo(
         "record (flight.tlog, run.json, figures) written to {}",
         out.display()
     );
-    Ok(if o.record.reached {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(ExitCode::from(o.record.outcome.exit_code()))
 }

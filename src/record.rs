@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::model::{Control, State};
+use crate::verdict::Verdict;
 
 /// Everything about one horizon.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -23,7 +24,19 @@ pub struct HorizonRecord {
     pub fitness_history: Vec<f64>,
     /// Largest distance from a UAV to its slot at the end of the applied steps, m.
     pub max_slot_error_m: f64,
-    /// Smallest and largest pairwise distance sampled during the applied steps, m.
+    /// Largest speed and heading difference from the slots' at the end of the applied steps.
+    #[serde(default)]
+    pub max_speed_error_mps: f64,
+    #[serde(default)]
+    pub max_heading_error_rad: f64,
+    /// Every UAV within every tolerance at the end of this horizon (and none left out).
+    #[serde(default)]
+    pub within_tolerance: bool,
+    /// The run's verdict as judged at the end of this horizon.
+    #[serde(default)]
+    pub verdict: Verdict,
+    /// Smallest and largest pairwise distance during the applied steps (within 1 cm of the true
+    /// extremes of the model's trajectories from this horizon's start states), m.
     pub min_pair_m: f64,
     pub max_pair_m: f64,
     /// Wall-clock solve time, ms.
@@ -63,9 +76,16 @@ pub struct RunRecord {
     pub horizons: Vec<HorizonRecord>,
     /// Trajectory samples over the whole run (at least 10 per horizon).
     pub samples: Vec<Sample>,
-    /// Whether the formation was reached, and at which horizon (count of horizons flown).
+    /// Whether the run ended in formation (reached or held), and after how many horizons flown
+    /// the formation was first reached.
     pub reached: bool,
     pub horizons_to_reach: Option<usize>,
+    /// The final verdict.
+    #[serde(default)]
+    pub outcome: Verdict,
+    /// The run was ended by a stop request (Ctrl-C, SIGTERM) before the driver was done.
+    #[serde(default)]
+    pub stopped: bool,
     /// Human-readable verdict line.
     pub verdict: String,
 }

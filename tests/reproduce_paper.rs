@@ -1,6 +1,9 @@
 //! Reproduction of the paper's two experiments with its own parameters, over 20 seeds: the
 //! largest slot error after 4 horizons (experiment 1) and 5 horizons (experiment 2), and the
-//! Dsafe/Dcom constraints at every sampled instant. Also the shipped fast config's tighter bar.
+//! Dsafe/Dcom constraints at every instant (each horizon's closest and farthest pair, within 1 cm
+//! of the true extremes of the model's trajectories). Also the shipped fast config's tighter bar.
+//! The position error alone is the paper's measure; the verdict (which also asks for heading and
+//! speed) is not asserted here.
 
 use wingman::config::PlanConfig;
 use wingman::plan;
@@ -8,7 +11,7 @@ use wingman::plan;
 const SEEDS: u64 = 20;
 
 /// Run `horizons` horizons of `path` with each seed; returns the sorted final slot errors and the
-/// extreme sampled pair distances.
+/// extreme pair distances.
 fn errors_after(path: &str, horizons: usize) -> (Vec<f64>, f64, f64) {
     let mut cfg = PlanConfig::load(std::path::Path::new(path)).expect("shipped config loads");
     cfg.tolerance.tolerance_m = 1e-9; // run exactly `horizons` horizons
@@ -29,15 +32,23 @@ fn errors_after(path: &str, horizons: usize) -> (Vec<f64>, f64, f64) {
     (errors, min_d, max_d)
 }
 
-/// Smallest and largest pair distance over every recorded sample.
+/// Smallest and largest pair distance over every horizon (and every recorded sample).
 fn plan_extremes(r: &wingman::record::RunRecord) -> (f64, f64) {
     let mut lo = f64::INFINITY;
     let mut hi = 0.0f64;
+    for h in &r.horizons {
+        lo = lo.min(h.min_pair_m);
+        hi = hi.max(h.max_pair_m);
+    }
     for s in &r.samples {
         let states: Vec<_> = s.states.iter().flatten().copied().collect();
         let (a, b) = plan::pair_range(&states);
-        lo = lo.min(a);
-        hi = hi.max(b);
+        // The extremes are within 1 cm of the true ones, so no sample lies further out.
+        let r = wingman::closest::RESOLUTION_M;
+        assert!(
+            a >= lo - r && b <= hi + r,
+            "a sample ({a}..{b} m) beyond the horizons' extremes ({lo}..{hi} m)"
+        );
     }
     (lo, hi)
 }
@@ -65,11 +76,11 @@ fn check(path: &str, horizons: usize, median_max: f64, worst_max: f64) {
     );
     assert!(
         min_d >= 5.0,
-        "{path}: a sampled pair distance {min_d:.3} m fell below Dsafe"
+        "{path}: a pair distance {min_d:.3} m fell below Dsafe"
     );
     assert!(
         max_d <= 50.0,
-        "{path}: a sampled pair distance {max_d:.3} m exceeded Dcom"
+        "{path}: a pair distance {max_d:.3} m exceeded Dcom"
     );
 }
 

@@ -502,6 +502,20 @@ impl Inbound for Core {
     }
 }
 
+/// Answers whether a vehicle is stale, by the link's one definition, from any task.
+#[derive(Clone)]
+pub struct StaleProbe(Arc<Inner>);
+
+impl StaleProbe {
+    /// As [`Links::is_stale`].
+    pub fn is_stale(&self, sys_id: SysId) -> bool {
+        let now = self.0.clock.now_s();
+        lock(&self.0.state)
+            .get(&sys_id)
+            .is_none_or(|st| self.0.is_stale(&st.health, now))
+    }
+}
+
 /// The open links to every configured vehicle.
 pub struct Links {
     inner: Arc<Inner>,
@@ -737,6 +751,11 @@ impl Links {
     /// unknown).
     pub fn is_stale(&self, sys_id: SysId) -> bool {
         self.health(sys_id).is_none_or(|h| h.stale)
+    }
+
+    /// A handle that answers [`Links::is_stale`] from another task (the same definition).
+    pub fn stale_probe(&self) -> StaleProbe {
+        StaleProbe(Arc::clone(&self.inner))
     }
 
     /// Stop heartbeats and streaming, send what is queued, close every link and flush the tlog.

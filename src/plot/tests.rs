@@ -49,6 +49,10 @@ fn record() -> RunRecord {
             best_fitness: [0.0, 1e-3, 2.0][k],
             fitness_history,
             max_slot_error_m: 1.0,
+            max_speed_error_mps: 0.1,
+            max_heading_error_rad: 0.1,
+            within_tolerance: k == 2,
+            verdict: Default::default(),
             min_pair_m: 10.0,
             max_pair_m: 200.0,
             solve_ms: 5.0,
@@ -70,8 +74,14 @@ fn record() -> RunRecord {
         samples,
         reached: true,
         horizons_to_reach: Some(3),
+        outcome: wingman_verdict(),
+        stopped: false,
         verdict: "reached the formation after 3 horizons".to_string(),
     }
+}
+
+fn wingman_verdict() -> crate::verdict::Verdict {
+    crate::verdict::Verdict::Reached { at: 2 }
 }
 
 fn temp_dir(tag: &str) -> PathBuf {

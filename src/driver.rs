@@ -1,0 +1,335 @@
+//! The horizon driver: the one receding-horizon loop of `plan`, `run` and `demo`, without I/O.
+//! Fed the time and what is known of every vehicle at each horizon boundary, it closes the
+//! horizon just flown (its record and the verdict, judged from the states it ended in), then
+//! builds and solves the next one and says what each vehicle should fly. It owns the planner, the
+//! leader order, the verdict and the horizon records; it never sleeps, reads a clock or touches a
+//! socket (it only times the solve for the record).
+//!
+//! It is not the plant: `plan` applies its commands to the model, `run` sends them over the links
+//! and reads telemetry back. Both call [`Driver::step`] until it returns [`Step::Done`].
+
+use std::time::Instant;
+
+use crate::closest::{pair_range, PairRange};
+use crate::de::{DeError, StopReason};
+use crate::horizon::{prepare, Snapshot, VehicleView};
+use crate::model::{AircraftParams, Arc, Control, State};
+use crate::record::HorizonRecord;
+use crate::rhc::{rebase_slots, slot_errors, Planner, PlannerParams, SlotError, Tolerances};
+use crate::verdict::{Judge, Verdict};
+
+/// What the driver is given once.
+#[derive(Debug, Clone)]
+pub struct DriverSetup {
+    pub params: PlannerParams,
+    /// Every vehicle's slot (fleet order) relative to the configured leader.
+    pub slots: Vec<[f64; 4]>,
+    /// The configured leader followed by its successors (fleet indices).
+    pub leader_order: Vec<usize>,
+    pub tolerances: Tolerances,
+    /// Horizons to fly at most.
+    pub max_horizons: usize,
+    /// End the run at the first horizon that ends within tolerance.
+    pub stop_when_reached: bool,
+}
+
+/// What to fly during one horizon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Commands {
+    /// Horizon index.
+    pub k: usize,
+    /// When the first step takes effect (the time given to [`Driver::step`]), s.
+    pub apply_at_s: f64,
+    /// Length of one step, s: step `j` is flown from `apply_at_s + j * step_s`.
+    pub step_s: f64,
+    /// `controls[j][i]`: what fleet index `i` flies during step `j`; `None` for vehicles left out.
+    pub controls: Vec<Vec<Option<Control>>>,
+    /// Fleet indices left out of this horizon (stale or never heard); not to be commanded.
+    pub excluded: Vec<usize>,
+    /// Fleet index of the acting leader.
+    pub leader: usize,
+    /// Why the solver stopped, and after how many generations.
+    pub stop: StopReason,
+    pub generations: usize,
+}
+
+/// What the caller should do next.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Step {
+    /// Fly these commands.
+    Fly(Commands),
+    /// No vehicle is live: nothing to fly this horizon.
+    Idle { k: usize },
+    /// The run is over: the horizons ran out, or the formation was reached and the run stops
+    /// there.
+    Done,
+}
+
+/// One call's result: what to do, and the record of the horizon that just ended (if any).
+#[derive(Debug, Clone)]
+pub struct StepOut {
+    pub step: Step,
+    pub closed: Option<HorizonRecord>,
+}
+
+/// The horizon being flown: its record so far and the pair range its prediction implies.
+struct Open {
+    record: HorizonRecord,
+    predicted: PairRange,
+}
+
+/// The receding-horizon loop's state.
+pub struct Driver {
+    setup: DriverSetup,
+    planner: Planner,
+    judge: Judge,
+    open: Option<Open>,
+    /// Next horizon index.
+    k: usize,
+    /// Over every closed horizon.
+    pairs: PairRange,
+    last_errors: Option<[f64; 3]>,
+}
+
+impl Driver {
+    pub fn new(setup: DriverSetup, fleet_size: usize) -> Self {
+        Self {
+            planner: Planner::new(setup.params.clone(), fleet_size),
+            setup,
+            judge: Judge::default(),
+            open: None,
+            k: 0,
+            pairs: PairRange::EMPTY,
+            last_errors: None,
+        }
+    }
+
+    /// The aircraft the driver plans for.
+    pub fn aircraft(&self) -> &AircraftParams {
+        &self.setup.params.aircraft
+    }
+
+    /// Length of one horizon as flown (m steps), s.
+    pub fn horizon_s(&self) -> f64 {
+        self.setup.params.cost.horizon_s * self.setup.params.apply_steps as f64
+    }
+
+    /// At horizon boundary `now_s`: close the horizon just flown with what `views` say (the
+    /// states are predicted to `now_s`), then unless the run is over, solve the next horizon,
+    /// whose first step takes effect at `now_s`. `should_stop` is asked once per generation.
+    pub fn step(
+        &mut self,
+        now_s: f64,
+        views: &[VehicleView],
+        should_stop: &mut dyn FnMut() -> bool,
+    ) -> Result<StepOut, DeError> {
+        let snap = prepare(
+            &self.setup.params.aircraft,
+            views,
+            &self.setup.slots,
+            &self.setup.leader_order,
+            now_s,
+        );
+        let closed = self.close(snap.as_ref());
+        let reached_stop =
+            self.setup.stop_when_reached && closed.as_ref().is_some_and(|r| r.within_tolerance);
+        if reached_stop || self.k >= self.setup.max_horizons {
+            return Ok(StepOut {
+                step: Step::Done,
+                closed,
+            });
+        }
+        let k = self.k;
+        self.k += 1;
+        let step = match snap {
+            None => Step::Idle { k },
+            Some(snap) => Step::Fly(self.solve(k, now_s, views.len(), &snap, should_stop)?),
+        };
+        Ok(StepOut { step, closed })
+    }
+
+    /// The verdict so far.
+    pub fn verdict(&self) -> Verdict {
+        self.judge.verdict()
+    }
+
+    /// Horizons flown until the formation was first reached.
+    pub fn horizons_to_reach(&self) -> Option<usize> {
+        self.judge.first_reached().map(|k| k + 1)
+    }
+
+    /// The final line: the verdict, the last horizon's errors against the tolerances, and the
+    /// pair distances over the whole run.
+    pub fn verdict_line(&self) -> String {
+        let t = &self.setup.tolerances;
+        let errors = match self.last_errors {
+            Some([p, s, h]) => format!(
+                "; at the last horizon largest slot error {p:.2} m (tolerance {} m), speed {s:.2} m/s ({} m/s), heading {h:.3} rad ({} rad)",
+                t.position_m, t.speed_mps, t.heading_rad
+            ),
+            None => String::new(),
+        };
+        let pairs = if self.pairs.min_m.is_finite() {
+            format!(
+                "; pair distances {:.2}..{:.2} m",
+                self.pairs.min_m, self.pairs.max_m
+            )
+        } else {
+            String::new()
+        };
+        format!("{}{errors}{pairs}", self.verdict())
+    }
+
+    /// Solve horizon `k` for `snap`'s vehicles.
+    fn solve(
+        &mut self,
+        k: usize,
+        now_s: f64,
+        n: usize,
+        snap: &Snapshot,
+        should_stop: &mut dyn FnMut() -> bool,
+    ) -> Result<Commands, DeError> {
+        for &i in &snap.excluded {
+            self.planner.forget(i);
+        }
+        let started = Instant::now();
+        let plan = self.planner.solve(
+            &snap.ids,
+            &snap.states,
+            &snap.slots,
+            snap.leader_pos,
+            should_stop,
+        )?;
+        let solve_ms = started.elapsed().as_secs_f64() * 1e3;
+        let m = self.setup.params.apply_steps;
+        let applied: Vec<Vec<Control>> = plan.controls.iter().take(m).cloned().collect();
+        let trim = Control::new(self.aircraft().trim_thrust_n(), 0.0);
+        let mut controls = vec![vec![None; n]; applied.len()];
+        let mut rows = vec![vec![trim; n]; applied.len()];
+        for (j, step) in applied.iter().enumerate() {
+            for (pos, &i) in snap.ids.iter().enumerate() {
+                controls[j][i] = Some(step[pos]);
+                rows[j][i] = step[pos];
+            }
+        }
+        let mut states = vec![State::default(); n];
+        for (pos, &i) in snap.ids.iter().enumerate() {
+            states[i] = snap.states[pos];
+        }
+        let generations = plan.history.len().saturating_sub(1);
+        let record = HorizonRecord {
+            k,
+            t_start_s: now_s,
+            states,
+            controls: rows,
+            best_fitness: plan.best_fitness,
+            fitness_history: plan.history,
+            max_slot_error_m: f64::NAN,
+            max_speed_error_mps: f64::NAN,
+            max_heading_error_rad: f64::NAN,
+            within_tolerance: false,
+            verdict: Verdict::default(),
+            min_pair_m: f64::NAN,
+            max_pair_m: f64::NAN,
+            solve_ms,
+            stop_reason: plan.stop.to_string(),
+            excluded: snap.excluded.clone(),
+            leader: snap.leader_id(),
+        };
+        self.open = Some(Open {
+            record,
+            predicted: self.predicted_pairs(&snap.states, &applied),
+        });
+        Ok(Commands {
+            k,
+            apply_at_s: now_s,
+            step_s: self.setup.params.cost.horizon_s,
+            controls,
+            excluded: snap.excluded.clone(),
+            leader: snap.leader_id(),
+            stop: plan.stop,
+            generations,
+        })
+    }
+
+    /// The pair range along the model's trajectories from `states` under `applied`.
+    fn predicted_pairs(&self, states: &[State], applied: &[Vec<Control>]) -> PairRange {
+        let h = self.setup.params.cost.horizon_s;
+        let mut now = states.to_vec();
+        let mut r = PairRange::EMPTY;
+        for step in applied {
+            let arcs: Vec<Arc> = now
+                .iter()
+                .zip(step)
+                .map(|(s, u)| Arc::new(self.aircraft(), s, u))
+                .collect();
+            r.merge(PairRange::over_arcs(&arcs, h));
+            now = arcs.iter().map(|a| a.at(h)).collect();
+        }
+        r
+    }
+
+    /// Close the open horizon with the states it ended in (`None`: nobody live).
+    fn close(&mut self, end: Option<&Snapshot>) -> Option<HorizonRecord> {
+        let Open {
+            mut record,
+            predicted,
+        } = self.open.take()?;
+        let mut pairs = predicted;
+        let mut within = false;
+        if let Some(snap) = end {
+            let errors = slot_errors(&snap.states, &snap.slots, snap.leader_pos);
+            // The record's errors are those of the vehicles this horizon flew, around the
+            // leader it flew with (one that rejoins at its end did not fly it); the verdict asks
+            // for every vehicle around the leader of the next horizon.
+            let flown = self.flown_errors(snap, &record);
+            let worst = worst(flown.as_deref().unwrap_or(&errors));
+            [
+                record.max_slot_error_m,
+                record.max_speed_error_mps,
+                record.max_heading_error_rad,
+            ] = worst;
+            self.last_errors = Some(worst);
+            within = self.setup.tolerances.reached(&errors) && snap.excluded.is_empty();
+            let (lo, hi) = pair_range(&snap.states);
+            if snap.states.len() > 1 {
+                pairs.include(lo);
+                pairs.include(hi);
+            }
+        }
+        record.min_pair_m = pairs.min_m;
+        record.max_pair_m = pairs.max_m;
+        self.pairs.merge(pairs);
+        record.within_tolerance = within;
+        record.verdict = self.judge.judge(record.k, within);
+        Some(record)
+    }
+}
+
+impl Driver {
+    /// Slot errors at the end snapshot of the vehicles `record` flew, relative to its leader;
+    /// `None` when its leader is not in the snapshot.
+    fn flown_errors(&self, snap: &Snapshot, record: &HorizonRecord) -> Option<Vec<SlotError>> {
+        let flown: Vec<usize> = (0..snap.ids.len())
+            .filter(|&p| !record.excluded.contains(&snap.ids[p]))
+            .collect();
+        let leader = flown.iter().position(|&p| snap.ids[p] == record.leader)?;
+        let states: Vec<State> = flown.iter().map(|&p| snap.states[p]).collect();
+        let slots: Vec<[f64; 4]> = flown
+            .iter()
+            .map(|&p| self.setup.slots[snap.ids[p]])
+            .collect();
+        Some(slot_errors(&states, &rebase_slots(&slots, leader), leader))
+    }
+}
+
+/// Largest position, speed and heading error.
+fn worst(errors: &[SlotError]) -> [f64; 3] {
+    errors.iter().fold([0.0f64; 3], |w, e| {
+        [
+            w[0].max(e.position_m),
+            w[1].max(e.speed_mps),
+            w[2].max(e.heading_rad),
+        ]
+    })
+}

@@ -1,0 +1,214 @@
+//! The fleet as the companion sees it over the links: the latest accepted telemetry of every
+//! vehicle (kept by one task that drains the link's events), the driver's view of each vehicle
+//! (telemetry, the link's staleness, the link's streamed setpoint), the trajectory samples for the
+//! record, and flying the driver's commands. Not the loop: that is [`crate::companion`] over
+//! [`crate::driver`]. Staleness and the setpoint flown are the link's; this keeps neither.
+
+use std::sync::{Arc, Mutex};
+
+use tracing::{info, warn};
+
+use crate::driver::Commands;
+use crate::horizon::VehicleView;
+use crate::link::{LinkError, LinkEvent, Links, MissionClock, ModeRequest};
+use crate::model::Control;
+use crate::record::Sample;
+use crate::vehicle::{SysId, Telemetry};
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// The links, and what has been heard on them.
+pub struct LiveFleet {
+    links: Links,
+    clock: MissionClock,
+    sys: Vec<SysId>,
+    trim: Control,
+    /// Latest telemetry per fleet index; written only by the event task.
+    latest: Arc<Mutex<Vec<Option<Telemetry>>>>,
+    samples: Arc<Mutex<Vec<Sample>>>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+impl LiveFleet {
+    /// Start draining `events` and sampling the fleet every `sample_every_s` mission seconds.
+    pub fn new(
+        links: Links,
+        events: tokio::sync::mpsc::Receiver<LinkEvent>,
+        sys: Vec<SysId>,
+        trim: Control,
+        sample_every_s: f64,
+    ) -> Self {
+        let clock = links.clock();
+        let latest = Arc::new(Mutex::new(vec![None; sys.len()]));
+        let samples = Arc::new(Mutex::new(Vec::new()));
+        let mut fleet = Self {
+            links,
+            clock,
+            sys,
+            trim,
+            latest,
+            samples,
+            tasks: Vec::new(),
+        };
+        let drain = drain_events(events, fleet.sys.clone(), Arc::clone(&fleet.latest));
+        fleet.tasks.push(tokio::spawn(drain));
+        fleet
+            .tasks
+            .push(tokio::spawn(fleet.sampler_task(sample_every_s)));
+        fleet
+    }
+
+    /// The links' mission clock.
+    pub fn clock(&self) -> MissionClock {
+        self.clock
+    }
+
+    pub fn sys_ids(&self) -> &[SysId] {
+        &self.sys
+    }
+
+    /// How many vehicles have reported at least once.
+    pub fn heard(&self) -> usize {
+        lock(&self.latest).iter().filter(|t| t.is_some()).count()
+    }
+
+    /// What the driver knows of every vehicle now.
+    pub fn views(&self) -> Vec<VehicleView> {
+        let latest = lock(&self.latest).clone();
+        self.sys
+            .iter()
+            .zip(latest)
+            .map(|(&s, telemetry)| {
+                let health = self.links.health(s);
+                VehicleView {
+                    telemetry,
+                    stale: health.is_none_or(|h| h.stale),
+                    flying: health.and_then(|h| h.setpoint).unwrap_or(self.trim),
+                }
+            })
+            .collect()
+    }
+
+    /// Stream wings-level trim to every vehicle.
+    pub fn stream_trim(&self) -> Result<(), LinkError> {
+        for &s in &self.sys {
+            self.links.set_setpoint(s, self.trim)?;
+        }
+        Ok(())
+    }
+
+    /// Ask every vehicle for `mode`, warning about those that refuse.
+    pub async fn set_modes(&self, mode: ModeRequest) {
+        for &s in &self.sys {
+            if let Err(e) = self.links.set_mode(s, mode.clone()).await {
+                warn!(sys_id = s, "vehicle {s}: mode {mode:?} not set: {e}");
+            }
+        }
+    }
+
+    /// Fly `c`: stop streaming to the vehicles left out, then each step's setpoints at its time.
+    pub async fn fly(&self, c: &Commands) {
+        for &i in &c.excluded {
+            self.links.stop(self.sys[i]);
+        }
+        for (j, step) in c.controls.iter().enumerate() {
+            self.clock
+                .sleep_until(c.apply_at_s + j as f64 * c.step_s)
+                .await;
+            for (i, u) in step.iter().enumerate() {
+                let Some(u) = u else { continue };
+                let s = self.sys[i];
+                if let Err(e) = self.links.set_setpoint(s, *u) {
+                    warn!(sys_id = s, "vehicle {s}: setpoint not sent: {e}");
+                }
+            }
+        }
+    }
+
+    /// A last wings-level trim setpoint to every vehicle, flown for one setpoint period, then
+    /// no more streaming (and `handback` mode if given).
+    pub async fn hand_back(&self, setpoint_rate_hz: f64, handback: Option<ModeRequest>) {
+        for &s in &self.sys {
+            if let Err(e) = self.links.set_setpoint(s, self.trim) {
+                warn!(sys_id = s, "vehicle {s}: last setpoint not sent: {e}");
+            }
+        }
+        self.clock.sleep(1.0 / setpoint_rate_hz).await;
+        self.links.stop_all();
+        if let Some(mode) = handback {
+            self.set_modes(mode).await;
+        }
+    }
+
+    /// Stop the tasks, close the links; the trajectory samples taken.
+    pub async fn close(mut self) -> Result<Vec<Sample>, LinkError> {
+        for t in self.tasks.drain(..) {
+            t.abort();
+        }
+        self.links.close().await?;
+        Ok(std::mem::take(&mut *lock(&self.samples)))
+    }
+
+    /// Every `every_s`: the fresh vehicles' latest states (the link decides what is fresh).
+    fn sampler_task(&self, every_s: f64) -> impl std::future::Future<Output = ()> + Send {
+        let (clock, latest, samples) = (
+            self.clock,
+            Arc::clone(&self.latest),
+            Arc::clone(&self.samples),
+        );
+        let (probe, sys) = (self.links.stale_probe(), self.sys.clone());
+        async move {
+            let mut t = clock.now_s();
+            loop {
+                t += every_s;
+                clock.sleep_until(t).await;
+                let now = lock(&latest).clone();
+                let states = now
+                    .iter()
+                    .zip(&sys)
+                    .map(|(l, &s)| l.filter(|_| !probe.is_stale(s)).map(|t| t.state))
+                    .collect();
+                lock(&samples).push(Sample {
+                    t_s: clock.now_s(),
+                    states,
+                });
+            }
+        }
+    }
+}
+
+/// Keep the latest telemetry per vehicle and log the rest (rejections were logged by the link).
+async fn drain_events(
+    mut events: tokio::sync::mpsc::Receiver<LinkEvent>,
+    sys: Vec<SysId>,
+    latest: Arc<Mutex<Vec<Option<Telemetry>>>>,
+) {
+    while let Some(ev) = events.recv().await {
+        match ev {
+            LinkEvent::Telemetry(t) => {
+                if let Some(i) = sys.iter().position(|&s| s == t.sys_id) {
+                    lock(&latest)[i] = Some(t);
+                }
+            }
+            LinkEvent::Connected { sys_id } => info!(sys_id, "vehicle {sys_id} connected"),
+            LinkEvent::Stale { sys_id, .. } => warn!(
+                sys_id,
+                "vehicle {sys_id} lost: no telemetry; left out of the formation"
+            ),
+            LinkEvent::Rebooted { sys_id } => warn!(sys_id, "vehicle {sys_id} rebooted"),
+            LinkEvent::Mode {
+                sys_id,
+                base_mode,
+                custom_mode,
+            } => info!(
+                sys_id,
+                base_mode,
+                custom_mode,
+                "vehicle {sys_id} mode base {base_mode} custom {custom_mode}"
+            ),
+            LinkEvent::Rejected { .. } => {}
+        }
+    }
+}
