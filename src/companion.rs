@@ -6,7 +6,6 @@
 //! are the driver's; staleness and the setpoint flown are the link's ([`crate::live`]).
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use tracing::{info, warn};
 
@@ -199,8 +198,9 @@ async fn start_up(cfg: &MissionConfig, fleet: &LiveFleet) -> Result<(), RunError
     Ok(())
 }
 
-/// One driver step on a blocking thread (never on the runtime's workers), stopped at the
-/// horizon's apply time `at` on the wall clock.
+/// One driver step on a blocking thread (never on the runtime's workers), stopped when the
+/// mission clock reaches the horizon's apply time `at`. On a lock-step runtime simulated time
+/// stands still while the solve runs, so it always runs to its generations.
 async fn step_blocking(
     slot: &mut Option<Driver>,
     at: f64,
@@ -210,9 +210,8 @@ async fn step_blocking(
     let mut driver = slot
         .take()
         .ok_or_else(|| RunError::Config("the driver was lost".into()))?;
-    let wall_deadline = Instant::now() + clock.wall_duration(at - clock.now_s());
     let (driver, out) = tokio::task::spawn_blocking(move || {
-        let out = driver.step(at, &views, &mut || Instant::now() >= wall_deadline);
+        let out = driver.step(at, &views, &mut || clock.now_s() >= at);
         (driver, out)
     })
     .await

@@ -1,5 +1,7 @@
 //! `wingman demo`: the bundled fake autopilot fleet started in-process on loopback UDP ports,
-//! and the companion flying it over real sockets — the whole system on one machine.
+//! and the companion flying it over real sockets — the whole system on one machine. By default
+//! both run in lock-step on one simulated clock (the same flight for the same seed, as fast as
+//! the machine computes); optionally on the wall clock at the configured speed-up.
 
 use std::path::{Path, PathBuf};
 
@@ -7,12 +9,19 @@ use crate::companion::{self, HorizonCallback, RunError, RunOptions};
 use crate::mission::MissionConfig;
 use crate::record::RunRecord;
 
+/// Longest jump of simulated time in lock-step, s of tokio time.
+pub const LOCKSTEP_STEP_S: f64 = 0.001;
+
 /// Which fleet and mission to fly.
 pub struct DemoSetup {
     pub fleet: PathBuf,
     pub mission: PathBuf,
     /// Overrides both the fleet's speed-up and the mission's time scale.
     pub speedup: Option<f64>,
+    /// Run in lock-step on simulated time: the caller runs [`run`] on a lock-step runtime
+    /// ([`wingman_common::lockstep_runtime`]); this keeps simulated time from jumping more than
+    /// a millisecond at once, so every run with the same seed flies the same flight.
+    pub lockstep: bool,
 }
 
 impl DemoSetup {
@@ -27,6 +36,7 @@ impl DemoSetup {
             fleet: configs_dir.join(fleet),
             mission: configs_dir.join("mission_paper_exp1.toml"),
             speedup: None,
+            lockstep: true,
         })
     }
 }
@@ -60,6 +70,12 @@ pub async fn run(
         )
         .into());
     }
+    let pacer = setup.lockstep.then(|| {
+        tokio::spawn(wingman_common::pace(
+            wingman_common::ScaledClock::starting_now(1.0),
+            LOCKSTEP_STEP_S,
+        ))
+    });
     let fleet = wingman_sitl::spawn(fleet_cfg).await?;
     for (sys, addr) in fleet.endpoints() {
         match mission.vehicles.iter_mut().find(|v| v.sys_id == sys) {
@@ -123,6 +139,9 @@ pub async fn run(
         None => f64::NAN,
     };
     fleet.shutdown().await;
+    if let Some(p) = pacer {
+        p.abort();
+    }
     Ok(DemoOutcome {
         record: record?,
         true_max_slot_error_m: worst,

@@ -59,9 +59,12 @@ enum Command {
         /// Mission config (instead of a scenario).
         #[arg(long, requires = "fleet")]
         mission: Option<PathBuf>,
-        /// Simulated time runs this many times faster than the wall clock.
+        /// With --real-time: simulated time runs this many times faster than the wall clock.
         #[arg(long)]
         speedup: Option<f64>,
+        /// Fly on the wall clock (at --speedup) instead of in lock-step on simulated time.
+        #[arg(long)]
+        real_time: bool,
         /// Where to write the record.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
@@ -138,11 +141,18 @@ fn main() -> ExitCode {
             fleet,
             mission,
             speedup,
+            real_time,
             out,
             log_format,
         } => {
             init_logging(log_format);
-            runtime().and_then(|rt| rt.block_on(cmd_demo(&scenario, fleet, mission, speedup, out)))
+            let rt = if real_time {
+                runtime()
+            } else {
+                wingman_common::lockstep_runtime().map_err(Into::into)
+            };
+            let demo = cmd_demo(&scenario, fleet, mission, speedup, !real_time, out);
+            rt.and_then(|rt| rt.block_on(demo))
         }
     };
     match result {
@@ -203,17 +213,17 @@ fn runtime() -> AnyResult<tokio::runtime::Runtime> {
         .build()?)
 }
 
-/// The table row printer shared by `run` and `demo`.
-fn table_printer() -> Box<dyn FnMut(&wingman::record::HorizonRecord) + Send> {
+/// The table row printer shared by `run` and `demo` (solve times shown if `timing`).
+fn table_printer(timing: bool) -> Box<dyn FnMut(&wingman::record::HorizonRecord) + Send> {
     println!("{}", table::TABLE_HEADER);
-    Box::new(|h| println!("{}", table::table_row(h)))
+    Box::new(move |h| println!("{}", table::row(h, timing)))
 }
 
 async fn cmd_run(mission: &std::path::Path, record: Option<PathBuf>) -> AnyResult<ExitCode> {
     let cfg = wingman::mission::MissionConfig::load(mission)?;
     let opts = wingman::companion::RunOptions {
         record_dir: record.clone(),
-        on_horizon: Some(table_printer()),
+        on_horizon: Some(table_printer(true)),
     };
     let r = wingman::companion::run(cfg, opts, stop_signal()).await?;
     println!("{}", r.verdict);
@@ -233,6 +243,7 @@ async fn cmd_demo(
     fleet: Option<PathBuf>,
     mission: Option<PathBuf>,
     speedup: Option<f64>,
+    lockstep: bool,
     out: PathBuf,
 ) -> AnyResult<ExitCode> {
     // The shipped configs: ./configs when run from the checkout, else the source tree's.
@@ -246,14 +257,16 @@ async fn cmd_demo(
             fleet,
             mission,
             speedup: None,
+            lockstep,
         },
         _ => wingman::demo::DemoSetup::scenario(scenario, &configs)?,
     };
     setup.speedup = speedup;
+    setup.lockstep = lockstep;
     let o = wingman::demo::run(
         &setup,
         Some(out.clone()),
-        Some(table_printer()),
+        Some(table_printer(!lockstep)),
         stop_signal(),
     )
     .await?;

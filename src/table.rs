@@ -9,14 +9,25 @@ pub const TABLE_HEADER: &str =
 
 /// One table row.
 pub fn table_row(h: &HorizonRecord) -> String {
+    row(h, true)
+}
+
+/// One table row; without `timing` the solve time (the one number that differs between two
+/// lock-step runs) is shown as `-`.
+pub fn row(h: &HorizonRecord, timing: bool) -> String {
+    let solve_ms = if timing {
+        format!("{:>9.2}", h.solve_ms)
+    } else {
+        format!("{:>9}", "-")
+    };
     format!(
-        "{:>3}  {:>16.6e}  {:>15.3}  {:>11.3}  {:>11.3}  {:>9.2}  {:<11}  {}{}",
+        "{:>3}  {:>16.6e}  {:>15.3}  {:>11.3}  {:>11.3}  {}  {:<11}  {}{}",
         h.k,
         h.best_fitness,
         h.max_slot_error_m,
         h.min_pair_m,
         h.max_pair_m,
-        h.solve_ms,
+        solve_ms,
         h.stop_reason,
         h.verdict.word(),
         if h.excluded.is_empty() {

@@ -1,5 +1,8 @@
 //! End to end: the companion (`wingman::companion::run`) flies the bundled fake autopilot fleet
-//! (`wingman_sitl`) over real loopback UDP, and the fleet's ground truth is checked.
+//! (`wingman_sitl`) over real loopback UDP, and the fleet's ground truth is checked. Every test
+//! runs the fleet and the companion in lock-step on one simulated clock (a paused current-thread
+//! runtime), so the tests run in parallel, faster than real time, and fly the same flight on
+//! every run whatever the machine's load.
 
 mod common;
 use common::{require_pymavlink, root};
@@ -17,14 +20,16 @@ use wingman::mission::MissionConfig;
 use wingman::record::RunRecord;
 use wingman_sitl::{Faults, Fleet, FleetConfig};
 
-/// Flights share two cores: run them one at a time so that solves meet their deadlines.
-static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
-
 const SPEEDUP: f64 = 5.0;
 
+/// Spawn the fleet, and the pacer that keeps simulated time from jumping more than 1 ms.
 async fn start_fleet(file: &str) -> Fleet {
     let mut cfg = FleetConfig::from_file(root().join("configs").join(file)).expect("fleet config");
     cfg.speedup = SPEEDUP;
+    tokio::spawn(wingman_common::pace(
+        wingman_common::ScaledClock::starting_now(1.0),
+        wingman::demo::LOCKSTEP_STEP_S,
+    ));
     wingman_sitl::spawn(cfg).await.expect("fleet starts")
 }
 
@@ -115,8 +120,7 @@ async fn fly<F: std::future::Future<Output = ()>>(
     (record, min_pair.get())
 }
 
-async fn closes_the_loop(fleet_file: &str) {
-    let _serial = SERIAL.lock().await;
+async fn closes_the_loop(fleet_file: &str) -> RunRecord {
     let fleet = start_fleet(fleet_file).await;
     let m = mission(&fleet, 6);
     let (record, min_pair) = fly(&fleet, m.clone(), None, async {}).await;
@@ -132,16 +136,44 @@ async fn closes_the_loop(fleet_file: &str) {
         "{fleet_file}: true pair distance {min_pair:.2} m < Dsafe"
     );
     fleet.shutdown().await;
+    record
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test(start_paused = true)]
 async fn experiment_1_closes_the_loop_over_udp() {
     closes_the_loop("fleet_paper_exp1.toml").await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test(start_paused = true)]
 async fn experiment_2_closes_the_loop_over_udp() {
     closes_the_loop("fleet_paper_exp2.toml").await;
+}
+
+/// The record as JSON, without the one thing a lock-step run may not repeat: wall-clock solve
+/// times.
+fn without_timing(r: &RunRecord) -> serde_json::Value {
+    let mut v = serde_json::to_value(r).expect("record serializes");
+    if let Some(hs) = v["horizons"].as_array_mut() {
+        for h in hs {
+            h["solve_ms"] = serde_json::Value::Null;
+        }
+    }
+    v
+}
+
+#[test]
+fn two_lock_step_flights_give_identical_records() {
+    let flight = || {
+        let rt = wingman_common::lockstep_runtime().expect("runtime");
+        rt.block_on(closes_the_loop("fleet_paper_exp1.toml"))
+    };
+    let (a, b) = (flight(), flight());
+    assert!(!a.horizons.is_empty() && !a.samples.is_empty());
+    assert_eq!(
+        without_timing(&a),
+        without_timing(&b),
+        "two lock-step flights differ"
+    );
 }
 
 /// Sleep until the fleet's simulated clock reaches `t` s.
@@ -152,7 +184,6 @@ async fn until_sim(fleet: &Fleet, t: f64) {
 }
 
 async fn lost_and_back(lost: u8, expect_leader_while_lost: u8) {
-    let _serial = SERIAL.lock().await;
     let fleet = start_fleet("fleet_paper_exp1.toml").await;
     let m = mission(&fleet, 12);
     let timeout = m.link.telemetry_timeout_s;
@@ -224,12 +255,12 @@ async fn lost_and_back(lost: u8, expect_leader_while_lost: u8) {
     fleet.shutdown().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test(start_paused = true)]
 async fn a_lost_wingman_is_left_out_and_rejoins() {
     lost_and_back(5, 3).await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test(start_paused = true)]
 async fn a_lost_leader_is_replaced_by_its_successor() {
     lost_and_back(3, 2).await;
 }
@@ -361,10 +392,9 @@ fn bad_frames(sys: u8, boot_ms: u32) -> Vec<Vec<u8>> {
     ]
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test(start_paused = true)]
 async fn bad_input_is_rejected_and_pymavlink_decodes_the_plan_and_the_tlog() {
     require_pymavlink();
-    let _serial = SERIAL.lock().await;
     let fleet = start_fleet("fleet_paper_exp1.toml").await;
     let mut m = mission(&fleet, 7);
     // pymavlink listens on the same link as vehicle 2 (through the relay's tee).

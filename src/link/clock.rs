@@ -1,17 +1,19 @@
 //! The mission clock: seconds since the companion started, running `time_scale` times faster
-//! than the wall clock so that a simulator flying N x real time can be driven at N x. The link
+//! than tokio's time so that a simulator flying N x real time can be driven at N x. The link
 //! stamps telemetry with it and paces heartbeats and setpoints on it; the controller uses it too.
+//! It is a [`wingman_common::Clock`]: on an ordinary runtime it follows the wall clock, on a
+//! lock-step runtime ([`wingman_common::clock::lockstep_runtime`]) simulated time.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use tokio::time::Instant;
+use wingman_common::{Clock, ScaledClock};
 
 use super::error::LinkError;
 
-/// A cheap, copyable mission clock: `mission_s = time_scale * wall seconds since start`.
+/// A cheap, copyable mission clock: `mission_s = time_scale * seconds since start`.
 #[derive(Debug, Clone, Copy)]
-pub struct MissionClock {
-    start: Instant,
-    time_scale: f64,
-}
+pub struct MissionClock(ScaledClock);
 
 impl MissionClock {
     /// A clock starting now. `time_scale` must be finite and in (0, 10000].
@@ -28,45 +30,37 @@ impl MissionClock {
                 "must be finite and in (0, 10000]",
             ));
         }
-        Ok(Self { start, time_scale })
+        Ok(Self(ScaledClock::new(start, time_scale)))
     }
 
     /// Real time (scale 1), starting now.
     pub fn real_time() -> Self {
-        Self {
-            start: Instant::now(),
-            time_scale: 1.0,
-        }
+        Self(ScaledClock::starting_now(1.0))
     }
 
-    /// The speed-up over the wall clock.
+    /// The speed-up over tokio's time.
     pub fn time_scale(&self) -> f64 {
-        self.time_scale
+        self.0.scale()
     }
 
-    /// The wall-clock instant of mission time 0.
+    /// The instant of mission time 0.
     pub fn start(&self) -> Instant {
-        self.start
+        self.0.start()
     }
 
     /// Mission seconds now.
     pub fn now_s(&self) -> f64 {
-        self.at(Instant::now())
+        self.0.now_s()
     }
 
-    /// Mission seconds at a wall-clock instant.
+    /// Mission seconds at an instant.
     pub fn at(&self, t: Instant) -> f64 {
-        t.saturating_duration_since(self.start).as_secs_f64() * self.time_scale
+        self.0.at(t)
     }
 
-    /// The wall-clock duration of `mission_s` mission seconds (negative or NaN gives zero).
+    /// The duration in tokio time of `mission_s` mission seconds (negative or NaN gives zero).
     pub fn wall_duration(&self, mission_s: f64) -> Duration {
-        let w = mission_s / self.time_scale;
-        if w.is_finite() && w > 0.0 {
-            Duration::from_secs_f64(w.min(1e9))
-        } else {
-            Duration::ZERO
-        }
+        self.0.duration_of(mission_s)
     }
 
     /// Sleep for `mission_s` mission seconds.
@@ -76,13 +70,22 @@ impl MissionClock {
 
     /// Sleep until mission time `mission_s` (returns at once if it has passed).
     pub async fn sleep_until(&self, mission_s: f64) {
-        let wall = self.start + self.wall_duration(mission_s);
-        tokio::time::sleep_until(tokio::time::Instant::from_std(wall)).await;
+        self.0.sleep_until(mission_s).await;
     }
 
     /// Milliseconds since start on the mission clock, wrapped into u32 (MAVLink time_boot_ms).
     pub fn boot_ms(&self) -> u32 {
         ((self.now_s() * 1000.0) as u64 & 0xFFFF_FFFF) as u32
+    }
+}
+
+impl Clock for MissionClock {
+    fn now_s(&self) -> f64 {
+        self.0.now_s()
+    }
+
+    fn sleep_until(&self, t_s: f64) -> tokio::time::Sleep {
+        self.0.sleep_until(t_s)
     }
 }
 
