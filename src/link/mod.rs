@@ -17,6 +17,7 @@ pub mod events;
 pub mod framing;
 pub mod links;
 pub mod mode;
+pub mod protocol;
 pub mod serial;
 pub mod setpoint;
 pub mod telemetry;

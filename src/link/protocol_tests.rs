@@ -1,0 +1,246 @@
+//! The protocol state machine fed frames and times by hand: no sockets, no tasks, no clock.
+
+use mavlink::dialects::common::{
+    MavCmd, MavMessage, MavModeFlag, MavResult, COMMAND_ACK_DATA, GLOBAL_POSITION_INT_DATA,
+    HEARTBEAT_DATA,
+};
+use mavlink::MavlinkVersion;
+
+use super::{Output, Protocol};
+use crate::link::config::{LinkConfig, Origin, Profile, VehicleLink};
+use crate::link::error::LinkError;
+use crate::link::events::LinkEvent;
+use crate::link::framing::Frame;
+use crate::model::Control;
+
+const LAT: f64 = 47.397742;
+const LON: f64 = 8.545594;
+
+fn vehicle(sys_id: u8) -> (VehicleLink, usize) {
+    let v = VehicleLink {
+        sys_id,
+        component_id: 1,
+        connection: "udpout:127.0.0.1:1".into(),
+        profile: Profile::Generic,
+        thrust_max_n: 6000.0,
+        roll_max_rad: 1.0,
+    };
+    (v, 0)
+}
+
+fn protocol() -> Protocol {
+    let cfg = LinkConfig {
+        origin: Some(Origin {
+            lat_deg: LAT,
+            lon_deg: LON,
+            alt_m: 488.0,
+        }),
+        ..LinkConfig::default()
+    };
+    Protocol::new(&cfg, &[vehicle(1), vehicle(2)], 1, 1.0)
+}
+
+fn frame(sys_id: u8, msg: MavMessage) -> Frame {
+    Frame {
+        version: MavlinkVersion::V2,
+        sequence: 0,
+        sys_id,
+        comp_id: 1,
+        msg_id: 0,
+        msg,
+        raw: Vec::new(),
+    }
+}
+
+fn heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        ..HEARTBEAT_DATA::default()
+    })
+}
+
+fn position(time_boot_ms: u32) -> MavMessage {
+    MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+        time_boot_ms,
+        lat: (LAT * 1e7) as i32,
+        lon: (LON * 1e7) as i32,
+        alt: 588_000,
+        relative_alt: 100_000,
+        vx: 200,
+        vy: 0,
+        vz: 0,
+        hdg: 0,
+    })
+}
+
+fn ack(command: MavCmd, result: MavResult) -> MavMessage {
+    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command, result })
+}
+
+/// The COMMAND_LONGs among `out`: (command, confirmation).
+fn commands(out: &[Output]) -> Vec<(MavCmd, u8)> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Send { out, .. } => match &out.msg {
+                MavMessage::COMMAND_LONG(c) => Some((c.command, c.confirmation)),
+                _ => None,
+            },
+            _ => None,
+        })
+        .collect()
+}
+
+fn setpoints(out: &[Output]) -> usize {
+    out.iter()
+        .filter(|o| {
+            matches!(o, Output::Send { out, .. } if matches!(out.msg, MavMessage::SET_ATTITUDE_TARGET(_)))
+        })
+        .count()
+}
+
+fn events(out: &[Output]) -> Vec<&LinkEvent> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Event(e) => Some(e),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn first_heartbeat_connects_and_requests_telemetry_one_command_at_a_time() {
+    let mut p = protocol();
+    let mut out = Vec::new();
+    p.on_frame(0, "l", &frame(1, heartbeat()), 0.0, &mut out);
+    assert!(events(&out)
+        .iter()
+        .any(|e| matches!(e, LinkEvent::Connected { sys_id: 1 })));
+    // Two SET_MESSAGE_INTERVALs, but the second waits for the first's ack.
+    let interval = MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL;
+    assert_eq!(commands(&out), vec![(interval, 0)]);
+    out.clear();
+    p.on_frame(
+        0,
+        "l",
+        &frame(1, ack(interval, MavResult::MAV_RESULT_ACCEPTED)),
+        0.1,
+        &mut out,
+    );
+    assert_eq!(commands(&out), vec![(interval, 0)]);
+    // A second heartbeat is not a new connection.
+    out.clear();
+    p.on_frame(0, "l", &frame(1, heartbeat()), 1.0, &mut out);
+    assert!(commands(&out).is_empty() && events(&out).is_empty());
+}
+
+#[test]
+fn setpoints_flow_only_while_telemetry_is_fresh() {
+    let mut p = protocol();
+    let mut out = Vec::new();
+    p.set_setpoint(1, Control::new(2000.0, 0.1), 0.0, &mut out)
+        .expect("known vehicle");
+    p.tick(0.1, &mut out);
+    assert_eq!(setpoints(&out), 0, "no setpoint before any telemetry");
+    assert!(p.is_stale(1, 0.1));
+    out.clear();
+    p.on_frame(0, "l", &frame(1, position(100)), 0.2, &mut out);
+    assert!(events(&out)
+        .iter()
+        .any(|e| matches!(e, LinkEvent::Telemetry(t) if t.sys_id == 1)));
+    p.tick(0.3, &mut out);
+    assert_eq!(setpoints(&out), 1);
+    assert!(!p.is_stale(1, 1.2) && p.is_stale(1, 1.21));
+    // One period past the timeout: stale once (one event), no setpoint, until telemetry returns.
+    out.clear();
+    p.tick(1.3, &mut out);
+    p.tick(1.4, &mut out);
+    assert_eq!(setpoints(&out), 0);
+    let stale: Vec<_> = events(&out)
+        .into_iter()
+        .filter(|e| matches!(e, LinkEvent::Stale { sys_id: 1, .. }))
+        .collect();
+    assert_eq!(stale.len(), 1);
+    assert_eq!(
+        p.health(1, 1.4).and_then(|h| h.setpoint),
+        Some(Control::new(2000.0, 0.1))
+    );
+    p.stop(Some(1));
+    assert_eq!(p.health(1, 1.4).and_then(|h| h.setpoint), None);
+}
+
+#[test]
+fn commands_retry_then_time_out_or_finish_on_the_ack() {
+    let mut p = protocol();
+    let mut out = Vec::new();
+    let mode = MavCmd::MAV_CMD_DO_SET_MODE;
+    let id = p.command(2, mode, [0.0; 7], 0.0, &mut out).expect("known");
+    assert_eq!(commands(&out), vec![(mode, 0)]);
+    out.clear();
+    p.tick(0.4, &mut out);
+    assert!(commands(&out).is_empty(), "not overdue yet");
+    p.tick(0.5, &mut out);
+    p.tick(1.0, &mut out);
+    assert_eq!(commands(&out), vec![(mode, 1), (mode, 2)]);
+    out.clear();
+    p.tick(1.5, &mut out);
+    let done: Vec<_> = out
+        .iter()
+        .filter_map(|o| match o {
+            Output::CommandDone { id: d, result } => Some((*d, result)),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        matches!(done[..], [(d, Err(LinkError::CommandTimeout { sys_id: 2, attempts: 3, .. }))] if d == id)
+    );
+
+    out.clear();
+    let id = p.command(2, mode, [0.0; 7], 2.0, &mut out).expect("known");
+    p.on_frame(
+        0,
+        "l",
+        &frame(2, ack(mode, MavResult::MAV_RESULT_DENIED)),
+        2.1,
+        &mut out,
+    );
+    assert!(out.iter().any(|o| matches!(o, Output::CommandDone { id: d, result: Err(LinkError::CommandRefused { .. }) } if *d == id)));
+    out.clear();
+    let id = p.command(2, mode, [0.0; 7], 3.0, &mut out).expect("known");
+    p.on_frame(
+        0,
+        "l",
+        &frame(2, ack(mode, MavResult::MAV_RESULT_ACCEPTED)),
+        3.1,
+        &mut out,
+    );
+    assert!(out
+        .iter()
+        .any(|o| matches!(o, Output::CommandDone { id: d, result: Ok(()) } if *d == id)));
+    assert!(matches!(
+        p.command(9, mode, [0.0; 7], 3.0, &mut out),
+        Err(LinkError::UnknownVehicle(9))
+    ));
+}
+
+#[test]
+fn strangers_and_other_components_are_not_believed() {
+    let mut p = protocol();
+    let mut out = Vec::new();
+    p.on_frame(0, "l", &frame(77, position(100)), 0.0, &mut out);
+    assert!(matches!(
+        events(&out)[..],
+        [LinkEvent::Rejected {
+            sys_id: Some(77),
+            ..
+        }]
+    ));
+    out.clear();
+    let mut f = frame(1, position(100));
+    f.comp_id = 42;
+    p.on_frame(0, "l", &f, 0.0, &mut out);
+    assert!(out.is_empty());
+    assert!(p.is_stale(1, 0.0));
+    // A frame from a configured vehicle on another link is ignored too.
+    p.on_frame(3, "other", &frame(1, position(100)), 0.0, &mut out);
+    assert!(out.is_empty());
+}
