@@ -16,7 +16,9 @@ use crate::link::{LinkError, Links, MissionClock, ModeRequest};
 use crate::live::LiveFleet;
 use crate::mission::{MissionConfig, OnReached};
 use crate::model::Control;
-use crate::record::{HorizonRecord, RunRecord};
+use crate::progress::{Progress, ProgressCallback};
+use crate::record::{HorizonRecord, RunRecord, Sample};
+use crate::recorder::Recorder;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -38,10 +40,16 @@ pub type HorizonCallback = Box<dyn FnMut(&HorizonRecord) + Send>;
 /// Options of a run besides the config.
 #[derive(Default)]
 pub struct RunOptions {
-    /// Write the `.tlog`, the JSON record and the figures here.
+    /// Write the `.tlog`, the streamed record (`horizons.jsonl`, `samples.jsonl`), `run.json`
+    /// and the figures here.
     pub record_dir: Option<PathBuf>,
     /// Called after every horizon (e.g. to print the table).
     pub on_horizon: Option<HorizonCallback>,
+    /// Called while the run waits for the fleet and after every horizon.
+    pub on_progress: Option<ProgressCallback>,
+    /// Return the horizons and samples in the record even without a `record_dir` (they are
+    /// then kept in memory for the whole run).
+    pub keep_in_memory: bool,
 }
 
 /// Fly the mission until the driver is done (formation reached and handed back, or the
@@ -54,11 +62,10 @@ pub async fn run(
 ) -> Result<RunRecord, RunError> {
     let driver = driver_for(&cfg)?;
     let fleet = open_fleet(&cfg, &opts, &driver).await?;
-    let mut horizons = Vec::new();
     let mut driver = Some(driver);
     let mut stopped = false;
     let outcome = tokio::select! {
-        r = fly(&cfg, &fleet, &mut driver, &mut horizons, &mut opts) => r,
+        r = fly(&cfg, &fleet, &mut driver, &mut opts) => r,
         _ = shutdown => {
             info!("stop requested: handing the vehicles back");
             stopped = true;
@@ -67,19 +74,12 @@ pub async fn run(
     };
     let handback = cfg.mission.handback_mode.clone().map(ModeRequest::Mode);
     fleet.hand_back(cfg.link.setpoint_rate_hz, handback).await;
-    let samples = fleet.close().await?;
+    let recorder = fleet.close().await?;
     outcome?;
     let driver = driver.ok_or_else(|| RunError::Config("the driver was lost".into()))?;
-    let mut record = run_record(&cfg, &driver, horizons, samples);
-    record.stopped = stopped;
-    if let Some(dir) = &opts.record_dir {
-        std::fs::write(
-            dir.join("run.json"),
-            serde_json::to_string_pretty(&record).map_err(std::io::Error::other)?,
-        )?;
-        crate::plot::write_figures(&record, dir)?;
-    }
-    Ok(record)
+    let mut header = run_record(&cfg, &driver, Vec::new(), Vec::new());
+    header.stopped = stopped;
+    Ok(recorder.finish(header)?)
 }
 
 /// The driver for the mission (the config is validated here, once).
@@ -124,11 +124,12 @@ async fn open_fleet(
         }
         None => None,
     };
+    let recorder = Recorder::new(opts.record_dir.as_deref(), opts.keep_in_memory)?;
     let (links, events) = Links::open(&link_cfg, &cfg.vehicle_links(), clock, tlog).await?;
     let sys = cfg.vehicles.iter().map(|v| v.sys_id).collect();
     let trim = Control::new(driver.aircraft().trim_thrust_n(), 0.0);
     let every = cfg.controller.horizon_s / 10.0;
-    Ok(LiveFleet::new(links, events, sys, trim, every))
+    Ok(LiveFleet::new(links, events, sys, trim, every, recorder))
 }
 
 /// Start-up, then one driver step per horizon boundary until the driver is done.
@@ -136,10 +137,9 @@ async fn fly(
     cfg: &MissionConfig,
     fleet: &LiveFleet,
     driver: &mut Option<Driver>,
-    horizons: &mut Vec<HorizonRecord>,
     opts: &mut RunOptions,
 ) -> Result<(), RunError> {
-    start_up(cfg, fleet).await?;
+    start_up(cfg, fleet, opts).await?;
     let clock = fleet.clock();
     let h = cfg.controller.horizon_s * cfg.controller.apply_steps as f64;
     let deadline_s = cfg.mission.solve_deadline_fraction * cfg.controller.horizon_s;
@@ -153,7 +153,16 @@ async fn fly(
             if let Some(cb) = opts.on_horizon.as_mut() {
                 cb(&r);
             }
-            horizons.push(r);
+            if let Some(cb) = opts.on_progress.as_mut() {
+                let max = cfg.tolerance.max_horizons;
+                let verdict = r.verdict.word();
+                cb(&Progress::Flown {
+                    k: r.k,
+                    max,
+                    verdict,
+                });
+            }
+            fleet.record(&r)?;
         }
         match out.step {
             Step::Fly(c) => {
@@ -175,12 +184,22 @@ async fn fly(
 
 /// Wait for the fleet's first telemetry, stream trim (PX4 needs the stream before OFFBOARD),
 /// then ask for guided mode if configured.
-async fn start_up(cfg: &MissionConfig, fleet: &LiveFleet) -> Result<(), RunError> {
+async fn start_up(
+    cfg: &MissionConfig,
+    fleet: &LiveFleet,
+    opts: &mut RunOptions,
+) -> Result<(), RunError> {
     let n = fleet.sys_ids().len();
     let timeout = cfg.mission.startup_timeout_s;
     let clock = fleet.clock();
     let deadline = clock.now_s() + timeout;
     while fleet.heard() < n && clock.now_s() <= deadline {
+        if let Some(cb) = opts.on_progress.as_mut() {
+            cb(&Progress::Waiting {
+                heard: fleet.heard(),
+                of: n,
+            });
+        }
         tokio::time::sleep(std::time::Duration::from_millis(5)).await;
     }
     match fleet.heard() {
@@ -242,7 +261,7 @@ fn run_record(
     cfg: &MissionConfig,
     driver: &Driver,
     horizons: Vec<HorizonRecord>,
-    samples: Vec<crate::record::Sample>,
+    samples: Vec<Sample>,
 ) -> RunRecord {
     let outcome = driver.verdict();
     RunRecord {

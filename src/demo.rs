@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use crate::companion::{self, HorizonCallback, RunError, RunOptions};
 use crate::mission::MissionConfig;
+use crate::progress::ProgressCallback;
 use crate::record::RunRecord;
 
 /// Longest jump of simulated time in lock-step, s of tokio time.
@@ -55,6 +56,7 @@ pub async fn run(
     setup: &DemoSetup,
     record_dir: Option<PathBuf>,
     on_horizon: Option<HorizonCallback>,
+    on_progress: Option<ProgressCallback>,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<DemoOutcome, Box<dyn std::error::Error>> {
     let mut fleet_cfg = wingman_sitl::FleetConfig::from_file(&setup.fleet)?;
@@ -111,6 +113,8 @@ pub async fn run(
     let opts = RunOptions {
         record_dir,
         on_horizon,
+        on_progress,
+        keep_in_memory: false,
     };
     let record: Result<RunRecord, RunError> = tokio::select! {
         r = companion::run(mission, opts, shutdown) => r,

@@ -1,7 +1,7 @@
 //! The fleet as the companion sees it over the links: the latest accepted telemetry of every
 //! vehicle (kept by one task that drains the link's events), the driver's view of each vehicle
 //! (telemetry, the link's staleness, the link's streamed setpoint), the trajectory samples for the
-//! record, and flying the driver's commands. Not the loop: that is [`crate::companion`] over
+//! record (into the [`Recorder`]), and flying the driver's commands. Not the loop: that is [`crate::companion`] over
 //! [`crate::driver`]. Staleness and the setpoint flown are the link's; this keeps neither.
 
 use std::sync::{Arc, Mutex};
@@ -12,7 +12,8 @@ use crate::driver::Commands;
 use crate::horizon::VehicleView;
 use crate::link::{LinkError, LinkEvent, Links, MissionClock, ModeRequest};
 use crate::model::Control;
-use crate::record::Sample;
+use crate::record::{HorizonRecord, Sample};
+use crate::recorder::Recorder;
 use crate::vehicle::{SysId, Telemetry};
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -27,29 +28,31 @@ pub struct LiveFleet {
     trim: Control,
     /// Latest telemetry per fleet index; written only by the event task.
     latest: Arc<Mutex<Vec<Option<Telemetry>>>>,
-    samples: Arc<Mutex<Vec<Sample>>>,
+    /// The run record as it is made (samples from the sampler task, horizons from the loop).
+    recorder: Arc<Mutex<Recorder>>,
     tasks: Vec<tokio::task::JoinHandle<()>>,
 }
 
 impl LiveFleet {
-    /// Start draining `events` and sampling the fleet every `sample_every_s` mission seconds.
+    /// Start draining `events` and sampling the fleet into `recorder` every `sample_every_s`
+    /// mission seconds.
     pub fn new(
         links: Links,
         events: tokio::sync::mpsc::Receiver<LinkEvent>,
         sys: Vec<SysId>,
         trim: Control,
         sample_every_s: f64,
+        recorder: Recorder,
     ) -> Self {
         let clock = links.clock();
         let latest = Arc::new(Mutex::new(vec![None; sys.len()]));
-        let samples = Arc::new(Mutex::new(Vec::new()));
         let mut fleet = Self {
             links,
             clock,
             sys,
             trim,
             latest,
-            samples,
+            recorder: Arc::new(Mutex::new(recorder)),
             tasks: Vec::new(),
         };
         let drain = drain_events(events, fleet.sys.clone(), Arc::clone(&fleet.latest));
@@ -142,21 +145,29 @@ impl LiveFleet {
         }
     }
 
-    /// Stop the tasks, close the links; the trajectory samples taken.
-    pub async fn close(mut self) -> Result<Vec<Sample>, LinkError> {
+    /// Add a closed horizon to the record.
+    pub fn record(&self, h: &HorizonRecord) -> std::io::Result<()> {
+        lock(&self.recorder).horizon(h)
+    }
+
+    /// Stop the tasks, close the links; the record made so far.
+    pub async fn close(mut self) -> Result<Recorder, LinkError> {
         for t in self.tasks.drain(..) {
             t.abort();
         }
         self.links.close().await?;
-        Ok(std::mem::take(&mut *lock(&self.samples)))
+        Ok(std::mem::replace(
+            &mut *lock(&self.recorder),
+            Recorder::discard(),
+        ))
     }
 
     /// Every `every_s`: the fresh vehicles' latest states (the link decides what is fresh).
     fn sampler_task(&self, every_s: f64) -> impl std::future::Future<Output = ()> + Send {
-        let (clock, latest, samples) = (
+        let (clock, latest, recorder) = (
             self.clock,
             Arc::clone(&self.latest),
-            Arc::clone(&self.samples),
+            Arc::clone(&self.recorder),
         );
         let (probe, sys) = (self.links.stale_probe(), self.sys.clone());
         async move {
@@ -170,10 +181,13 @@ impl LiveFleet {
                     .zip(&sys)
                     .map(|(l, &s)| l.filter(|_| !probe.is_stale(s)).map(|t| t.state))
                     .collect();
-                lock(&samples).push(Sample {
+                let sample = Sample {
                     t_s: clock.now_s(),
                     states,
-                });
+                };
+                if let Err(e) = lock(&recorder).sample(sample) {
+                    warn!("trajectory sample not recorded: {e}");
+                }
             }
         }
     }

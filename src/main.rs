@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use wingman::config::PlanConfig;
+use wingman::progress::{Progress, ProgressLine};
 use wingman::{plan, table};
 
 #[derive(Parser)]
@@ -16,6 +17,9 @@ use wingman::{plan, table};
     about = "DE receding-horizon formation reconfiguration for MAVLink UAV fleets"
 )]
 struct Cli {
+    /// Log more on stderr: -v info, -vv debug (default: warnings only; RUST_LOG overrides).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
     #[command(subcommand)]
     command: Command,
 }
@@ -89,10 +93,15 @@ enum LogFormat {
     Json,
 }
 
-/// `tracing` to stderr; `RUST_LOG` sets the filter (default `info`).
-fn init_logging(format: LogFormat) {
+/// `tracing` to stderr: warnings, `-v` info, `-vv` debug; `RUST_LOG` overrides.
+fn init_logging(format: LogFormat, verbose: u8) {
+    let level = match verbose {
+        0 => "warn",
+        1 => "info",
+        _ => "debug",
+    };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr);
@@ -133,7 +142,7 @@ fn main() -> ExitCode {
             record,
             log_format,
         } => {
-            init_logging(log_format);
+            init_logging(log_format, cli.verbose);
             runtime().and_then(|rt| rt.block_on(cmd_run(&mission, record)))
         }
         Command::Demo {
@@ -145,7 +154,7 @@ fn main() -> ExitCode {
             out,
             log_format,
         } => {
-            init_logging(log_format);
+            init_logging(log_format, cli.verbose);
             let rt = if real_time {
                 runtime()
             } else {
@@ -178,15 +187,17 @@ fn cmd_plan(
     }
     println!("{}", table::TABLE_HEADER);
     let total = cfg.tolerance.max_horizons;
+    let mut line = ProgressLine::default();
     let record = plan::run(&cfg, &mut |h| {
+        line.clear();
         println!("{}", table::table_row(h));
-        eprintln!(
-            "[plan] horizon {}/{} done ({:.1} ms)",
-            h.k + 1,
-            total,
-            h.solve_ms
-        );
+        line.show(&Progress::Flown {
+            k: h.k,
+            max: total,
+            verdict: h.verdict.word(),
+        });
     })?;
+    line.clear();
     println!("{}", record.verdict);
     if let Some(path) = json {
         std::fs::write(&path, serde_json::to_string_pretty(&record)?)?;
@@ -213,19 +224,51 @@ fn runtime() -> AnyResult<tokio::runtime::Runtime> {
         .build()?)
 }
 
-/// The table row printer shared by `run` and `demo` (solve times shown if `timing`).
-fn table_printer(timing: bool) -> Box<dyn FnMut(&wingman::record::HorizonRecord) + Send> {
-    println!("{}", table::TABLE_HEADER);
-    Box::new(move |h| println!("{}", table::row(h, timing)))
+/// The table on stdout and the progress line on stderr, shared by `run` and `demo` (solve
+/// times shown if `timing`): the line is cleared before each row.
+struct Screen {
+    line: std::sync::Arc<std::sync::Mutex<ProgressLine>>,
+}
+
+impl Screen {
+    fn new() -> Self {
+        println!("{}", table::TABLE_HEADER);
+        Self {
+            line: Default::default(),
+        }
+    }
+
+    fn rows(&self, timing: bool) -> wingman::companion::HorizonCallback {
+        let line = std::sync::Arc::clone(&self.line);
+        Box::new(move |h| {
+            let mut l = line.lock().unwrap_or_else(|p| p.into_inner());
+            l.clear();
+            println!("{}", table::row(h, timing));
+        })
+    }
+
+    fn progress(&self) -> wingman::progress::ProgressCallback {
+        let line = std::sync::Arc::clone(&self.line);
+        Box::new(move |p| line.lock().unwrap_or_else(|p| p.into_inner()).show(p))
+    }
+
+    fn done(&self) {
+        self.line.lock().unwrap_or_else(|p| p.into_inner()).clear();
+    }
 }
 
 async fn cmd_run(mission: &std::path::Path, record: Option<PathBuf>) -> AnyResult<ExitCode> {
     let cfg = wingman::mission::MissionConfig::load(mission)?;
+    let screen = Screen::new();
     let opts = wingman::companion::RunOptions {
         record_dir: record.clone(),
-        on_horizon: Some(table_printer(true)),
+        on_horizon: Some(screen.rows(true)),
+        on_progress: Some(screen.progress()),
+        keep_in_memory: false,
     };
-    let r = wingman::companion::run(cfg, opts, stop_signal()).await?;
+    let r = wingman::companion::run(cfg, opts, stop_signal()).await;
+    screen.done();
+    let r = r?;
     println!("{}", r.verdict);
     if let Some(dir) = record {
         eprintln!("record written to {}", dir.display());
@@ -263,13 +306,17 @@ async fn cmd_demo(
     };
     setup.speedup = speedup;
     setup.lockstep = lockstep;
+    let screen = Screen::new();
     let o = wingman::demo::run(
         &setup,
         Some(out.clone()),
-        Some(table_printer(!lockstep)),
+        Some(screen.rows(!lockstep)),
+        Some(screen.progress()),
         stop_signal(),
     )
-    .await?;
+    .await;
+    screen.done();
+    let o = o?;
     println!("{}", o.record.verdict);
     println!(
         "ground truth from the simulator: largest slot error {:.2} m, smallest pair distance {:.2} m (Dsafe {} m)",

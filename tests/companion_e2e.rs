@@ -105,7 +105,8 @@ async fn fly<F: std::future::Future<Output = ()>>(
         m,
         RunOptions {
             record_dir,
-            on_horizon: None,
+            keep_in_memory: true,
+            ..RunOptions::default()
         },
         std::future::pending(),
     );
