@@ -11,6 +11,7 @@ pub mod companion;
 pub mod config;
 pub mod cost;
 pub mod de;
+#[cfg(feature = "demo")]
 pub mod demo;
 pub mod driver;
 pub mod fastmath;

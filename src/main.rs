@@ -53,6 +53,7 @@ enum Command {
     },
     /// Start the bundled fake autopilot fleet on loopback and fly the paper's experiment through
     /// it over real UDP; the record and figures go to out/demo/.
+    #[cfg(feature = "demo")]
     Demo {
         /// exp1 (default) or exp2.
         #[arg(long, default_value = "exp1")]
@@ -145,6 +146,7 @@ fn main() -> ExitCode {
             init_logging(log_format, cli.verbose);
             runtime().and_then(|rt| rt.block_on(cmd_run(&mission, record)))
         }
+        #[cfg(feature = "demo")]
         Command::Demo {
             scenario,
             fleet,
@@ -281,6 +283,7 @@ async fn cmd_run(mission: &std::path::Path, record: Option<PathBuf>) -> AnyResul
     })
 }
 
+#[cfg(feature = "demo")]
 async fn cmd_demo(
     scenario: &str,
     fleet: Option<PathBuf>,

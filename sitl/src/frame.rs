@@ -11,15 +11,10 @@
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion, Message};
 
-const STX_V1: u8 = 0xFE;
-const STX_V2: u8 = 0xFD;
-const V1_HEADER: usize = 6;
-const V2_HEADER: usize = 10;
-const SIGNATURE_LEN: usize = 13;
+use wingman_common::mavframe::{frame_len, FrameLen, STX_V1, STX_V2, V1_HEADER, V2_HEADER};
 const COMMAND_LONG_ID: u32 = 76;
 const COMMAND_ACK_ID: u32 = 77;
 const COMMAND_ACK_EXTRA_CRC: u8 = 143;
-const IFLAG_SIGNED: u8 = 0x01;
 /// More than this many buffered bytes without a frame means the peer sends junk: keep the tail.
 const MAX_BUFFER: usize = 4096;
 
@@ -107,20 +102,12 @@ enum Decode {
 fn decode_at(b: &[u8]) -> Decode {
     let v2 = b[0] == STX_V2;
     let header = if v2 { V2_HEADER } else { V1_HEADER };
-    if b.len() < header {
-        return Decode::NeedMore;
-    }
+    let total = match frame_len(b) {
+        FrameLen::NeedMore => return Decode::NeedMore,
+        FrameLen::Invalid => return Decode::Reject,
+        FrameLen::Len(n) => n,
+    };
     let payload_len = usize::from(b[1]);
-    let mut total = header + payload_len + 2;
-    if v2 {
-        let incompat = b[2];
-        if incompat & !IFLAG_SIGNED != 0 {
-            return Decode::Reject;
-        }
-        if incompat & IFLAG_SIGNED != 0 {
-            total += SIGNATURE_LEN;
-        }
-    }
     if b.len() < total {
         return Decode::NeedMore;
     }

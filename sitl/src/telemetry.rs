@@ -5,7 +5,7 @@
 //! Rates come from `[rates_hz]` and change at run time with MAV_CMD_SET_MESSAGE_INTERVAL (interval
 //! in µs of simulated time; -1 disables, 0 restores the default). `time_boot_ms` is simulated time.
 
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::TAU;
 
 use mavlink::dialects::common::{
     MavAutopilot, MavMessage, MavModeFlag, MavState, MavSysStatusSensor, MavType, ATTITUDE_DATA,
@@ -173,15 +173,8 @@ pub fn wrap_2pi(a: f64) -> f64 {
     }
 }
 
-/// Angle wrapped to (-π, π].
-pub fn wrap_pi(a: f64) -> f64 {
-    let w = wrap_2pi(a);
-    if w > PI {
-        w - TAU
-    } else {
-        w
-    }
-}
+/// Angle wrapped to (-π, π] (the definition shared with the companion).
+pub use wingman_common::angle::wrap_pi;
 
 fn time_ms(t: f64) -> u32 {
     (t * 1000.0).round().clamp(0.0, f64::from(u32::MAX)) as u32
@@ -275,6 +268,7 @@ pub fn build(stream: Stream, s: &Snapshot) -> MavMessage {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::PI;
 
     #[test]
     fn wraps() {

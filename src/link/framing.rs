@@ -12,12 +12,9 @@ use mavlink::{
     MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, SigningConfig, SigningData,
 };
 
-const STX_V1: u8 = 0xFE;
-const STX_V2: u8 = 0xFD;
-const V1_HEADER: usize = 6;
-const V2_HEADER: usize = 10;
-const V2_SIGNATURE: usize = 13;
-const IFLAG_SIGNED: u8 = 0x01;
+use wingman_common::mavframe::{
+    IFLAG_SIGNED, SIGNATURE_LEN as V2_SIGNATURE, STX_V1, STX_V2, V1_HEADER, V2_HEADER,
+};
 
 /// One valid, decoded frame.
 #[derive(Debug, Clone)]

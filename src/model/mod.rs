@@ -179,23 +179,8 @@ impl AircraftParams {
     }
 }
 
-/// Wrap an angle to (-pi, pi].
-#[inline]
-pub fn wrap_pi(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    // Subtract the nearest multiple of 2 pi (rounding by the 1.5 * 2^52 shifter: `rem_euclid`
-    // and `round` are library calls, and this runs once per UAV per candidate), then fix the
-    // ends of the interval, which rounding of a near-odd multiple of pi can leave just outside.
-    const SHIFTER: f64 = 6_755_399_441_055_744.0;
-    let n = (a * (1.0 / TAU) + SHIFTER) - SHIFTER;
-    let mut r = a - n * TAU;
-    if r <= -PI {
-        r += TAU;
-    } else if r > PI {
-        r -= TAU;
-    }
-    r
-}
+/// Wrap an angle to (-pi, pi] (the definition shared with the simulator).
+pub use wingman_common::angle::wrap_pi;
 
 /// The closed-form trajectory of one aircraft under one constant control: everything that does
 /// not depend on the time is computed once here, so sampling it many times is cheap.
