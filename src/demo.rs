@@ -1,11 +1,17 @@
 //! `wingman demo`: the bundled fake autopilot fleet started in-process on loopback UDP ports,
-//! and the companion flying it over real sockets — the whole system on one machine.
+//! and the companion flying it over real sockets — the whole system on one machine. By default
+//! both run in lock-step on one simulated clock (the same flight for the same seed, as fast as
+//! the machine computes); optionally on the wall clock at the configured speed-up.
 
 use std::path::{Path, PathBuf};
 
 use crate::companion::{self, HorizonCallback, RunError, RunOptions};
 use crate::mission::MissionConfig;
+use crate::progress::ProgressCallback;
 use crate::record::RunRecord;
+
+/// Longest jump of simulated time in lock-step, s of tokio time.
+pub const LOCKSTEP_STEP_S: f64 = 0.001;
 
 /// Which fleet and mission to fly.
 pub struct DemoSetup {
@@ -13,6 +19,10 @@ pub struct DemoSetup {
     pub mission: PathBuf,
     /// Overrides both the fleet's speed-up and the mission's time scale.
     pub speedup: Option<f64>,
+    /// Run in lock-step on simulated time: the caller runs [`run`] on a lock-step runtime
+    /// ([`wingman_common::lockstep_runtime`]); this keeps simulated time from jumping more than
+    /// a millisecond at once, so every run with the same seed flies the same flight.
+    pub lockstep: bool,
 }
 
 impl DemoSetup {
@@ -27,6 +37,7 @@ impl DemoSetup {
             fleet: configs_dir.join(fleet),
             mission: configs_dir.join("mission_paper_exp1.toml"),
             speedup: None,
+            lockstep: true,
         })
     }
 }
@@ -45,6 +56,7 @@ pub async fn run(
     setup: &DemoSetup,
     record_dir: Option<PathBuf>,
     on_horizon: Option<HorizonCallback>,
+    on_progress: Option<ProgressCallback>,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<DemoOutcome, Box<dyn std::error::Error>> {
     let mut fleet_cfg = wingman_sitl::FleetConfig::from_file(&setup.fleet)?;
@@ -60,6 +72,12 @@ pub async fn run(
         )
         .into());
     }
+    let pacer = setup.lockstep.then(|| {
+        tokio::spawn(wingman_common::pace(
+            wingman_common::ScaledClock::starting_now(1.0),
+            LOCKSTEP_STEP_S,
+        ))
+    });
     let fleet = wingman_sitl::spawn(fleet_cfg).await?;
     for (sys, addr) in fleet.endpoints() {
         match mission.vehicles.iter_mut().find(|v| v.sys_id == sys) {
@@ -100,6 +118,8 @@ pub async fn run(
     let opts = RunOptions {
         record_dir,
         on_horizon,
+        on_progress,
+        keep_in_memory: false,
     };
     let record: Result<RunRecord, RunError> = tokio::select! {
         r = companion::run(mission, opts, shutdown) => r,
@@ -128,6 +148,9 @@ pub async fn run(
         None => f64::NAN,
     };
     fleet.shutdown().await;
+    if let Some(p) = pacer {
+        p.abort();
+    }
     Ok(DemoOutcome {
         record: record?,
         true_max_slot_error_m: worst,

@@ -6,22 +6,30 @@
 //! that speaks MAVLink; the controller sees vehicles through [`vehicle`]'s own types.
 
 pub mod bench;
+pub mod closest;
 pub mod companion;
 pub mod config;
 pub mod cost;
 pub mod de;
+#[cfg(feature = "demo")]
 pub mod demo;
+pub mod driver;
 pub mod fastmath;
 pub mod fit;
 pub mod formation;
 pub mod frames;
 pub mod horizon;
 pub mod link;
+pub mod live;
 pub mod mission;
 pub mod model;
 pub mod plan;
 pub mod plot;
+pub mod progress;
 pub mod record;
+pub mod recorder;
 pub mod reform;
 pub mod rhc;
+pub mod table;
 pub mod vehicle;
+pub mod verdict;

@@ -7,7 +7,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use wingman::config::PlanConfig;
-use wingman::plan;
+use wingman::progress::{Progress, ProgressLine};
+use wingman::{plan, table};
 
 #[derive(Parser)]
 #[command(
@@ -16,6 +17,9 @@ use wingman::plan;
     about = "DE receding-horizon formation reconfiguration for MAVLink UAV fleets"
 )]
 struct Cli {
+    /// Log more on stderr: -v info, -vv debug (default: warnings only; RUST_LOG overrides).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
     #[command(subcommand)]
     command: Command,
 }
@@ -49,6 +53,7 @@ enum Command {
     },
     /// Start the bundled fake autopilot fleet on loopback and fly the paper's experiment through
     /// it over real UDP; the record and figures go to out/demo/.
+    #[cfg(feature = "demo")]
     Demo {
         /// exp1 (default) or exp2.
         #[arg(long, default_value = "exp1")]
@@ -59,9 +64,12 @@ enum Command {
         /// Mission config (instead of a scenario).
         #[arg(long, requires = "fleet")]
         mission: Option<PathBuf>,
-        /// Simulated time runs this many times faster than the wall clock.
+        /// With --real-time: simulated time runs this many times faster than the wall clock.
         #[arg(long)]
         speedup: Option<f64>,
+        /// Fly on the wall clock (at --speedup) instead of in lock-step on simulated time.
+        #[arg(long)]
+        real_time: bool,
         /// Where to write the record.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
@@ -98,10 +106,15 @@ enum LogFormat {
     Json,
 }
 
-/// `tracing` to stderr; `RUST_LOG` sets the filter (default `info`).
-fn init_logging(format: LogFormat) {
+/// `tracing` to stderr: warnings, `-v` info, `-vv` debug; `RUST_LOG` overrides.
+fn init_logging(format: LogFormat, verbose: u8) {
+    let level = match verbose {
+        0 => "warn",
+        1 => "info",
+        _ => "debug",
+    };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr);
@@ -147,19 +160,27 @@ fn main() -> ExitCode {
             record,
             log_format,
         } => {
-            init_logging(log_format);
+            init_logging(log_format, cli.verbose);
             runtime().and_then(|rt| rt.block_on(cmd_run(&mission, record)))
         }
+        #[cfg(feature = "demo")]
         Command::Demo {
             scenario,
             fleet,
             mission,
             speedup,
+            real_time,
             out,
             log_format,
         } => {
-            init_logging(log_format);
-            runtime().and_then(|rt| rt.block_on(cmd_demo(&scenario, fleet, mission, speedup, out)))
+            init_logging(log_format, cli.verbose);
+            let rt = if real_time {
+                runtime()
+            } else {
+                wingman_common::lockstep_runtime().map_err(Into::into)
+            };
+            let demo = cmd_demo(&scenario, fleet, mission, speedup, !real_time, out);
+            rt.and_then(|rt| rt.block_on(demo))
         }
     };
     match result {
@@ -183,17 +204,19 @@ fn cmd_plan(
     if let Some(seed) = seed {
         cfg.solver.seed = seed;
     }
-    println!("{}", plan::TABLE_HEADER);
+    println!("{}", table::TABLE_HEADER);
     let total = cfg.tolerance.max_horizons;
+    let mut line = ProgressLine::default();
     let record = plan::run(&cfg, &mut |h| {
-        println!("{}", plan::table_row(h));
-        eprintln!(
-            "[plan] horizon {}/{} done ({:.1} ms)",
-            h.k + 1,
-            total,
-            h.solve_ms
-        );
+        line.clear();
+        println!("{}", table::table_row(h));
+        line.show(&Progress::Flown {
+            k: h.k,
+            max: total,
+            verdict: h.verdict.word(),
+        });
     })?;
+    line.clear();
     println!("{}", record.verdict);
     if let Some(path) = json {
         std::fs::write(&path, serde_json::to_string_pretty(&record)?)?;
@@ -204,11 +227,7 @@ fn cmd_plan(
             eprintln!("wrote {}", p.display());
         }
     }
-    Ok(if record.reached {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(ExitCode::from(record.outcome.exit_code()))
 }
 
 fn cmd_bench(config: &std::path::Path, runs: usize) -> AnyResult<ExitCode> {
@@ -235,31 +254,70 @@ fn runtime() -> AnyResult<tokio::runtime::Runtime> {
         .build()?)
 }
 
-/// The table row printer shared by `run` and `demo`.
-fn table_printer() -> Box<dyn FnMut(&wingman::record::HorizonRecord) + Send> {
-    println!("{}", plan::TABLE_HEADER);
-    Box::new(|h| println!("{}", plan::table_row(h)))
+/// The table on stdout and the progress line on stderr, shared by `run` and `demo` (solve
+/// times shown if `timing`): the line is cleared before each row.
+struct Screen {
+    line: std::sync::Arc<std::sync::Mutex<ProgressLine>>,
+}
+
+impl Screen {
+    fn new() -> Self {
+        println!("{}", table::TABLE_HEADER);
+        Self {
+            line: Default::default(),
+        }
+    }
+
+    fn rows(&self, timing: bool) -> wingman::companion::HorizonCallback {
+        let line = std::sync::Arc::clone(&self.line);
+        Box::new(move |h| {
+            let mut l = line.lock().unwrap_or_else(|p| p.into_inner());
+            l.clear();
+            println!("{}", table::row(h, timing));
+        })
+    }
+
+    fn progress(&self) -> wingman::progress::ProgressCallback {
+        let line = std::sync::Arc::clone(&self.line);
+        Box::new(move |p| line.lock().unwrap_or_else(|p| p.into_inner()).show(p))
+    }
+
+    fn done(&self) {
+        self.line.lock().unwrap_or_else(|p| p.into_inner()).clear();
+    }
 }
 
 async fn cmd_run(mission: &std::path::Path, record: Option<PathBuf>) -> AnyResult<ExitCode> {
     let cfg = wingman::mission::MissionConfig::load(mission)?;
+    let screen = Screen::new();
     let opts = wingman::companion::RunOptions {
         record_dir: record.clone(),
-        on_horizon: Some(table_printer()),
+        on_horizon: Some(screen.rows(true)),
+        on_progress: Some(screen.progress()),
+        keep_in_memory: false,
     };
-    let r = wingman::companion::run(cfg, opts, stop_signal()).await?;
+    let r = wingman::companion::run(cfg, opts, stop_signal()).await;
+    screen.done();
+    let r = r?;
     println!("{}", r.verdict);
     if let Some(dir) = record {
         eprintln!("record written to {}", dir.display());
     }
-    Ok(ExitCode::SUCCESS)
+    // A stop request is a clean hand-back: exit 0 whatever the verdict so far.
+    Ok(if r.stopped {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(r.outcome.exit_code())
+    })
 }
 
+#[cfg(feature = "demo")]
 async fn cmd_demo(
     scenario: &str,
     fleet: Option<PathBuf>,
     mission: Option<PathBuf>,
     speedup: Option<f64>,
+    lockstep: bool,
     out: PathBuf,
 ) -> AnyResult<ExitCode> {
     // The shipped configs: ./configs when run from the checkout, else the source tree's.
@@ -273,17 +331,23 @@ async fn cmd_demo(
             fleet,
             mission,
             speedup: None,
+            lockstep,
         },
         _ => wingman::demo::DemoSetup::scenario(scenario, &configs)?,
     };
     setup.speedup = speedup;
+    setup.lockstep = lockstep;
+    let screen = Screen::new();
     let o = wingman::demo::run(
         &setup,
         Some(out.clone()),
-        Some(table_printer()),
+        Some(screen.rows(!lockstep)),
+        Some(screen.progress()),
         stop_signal(),
     )
-    .await?;
+    .await;
+    screen.done();
+    let o = o?;
     println!("{}", o.record.verdict);
     println!(
         "ground truth from the simulator: largest slot error {:.2} m, smallest pair distance {:.2} m (Dsafe {} m)",
@@ -293,9 +357,5 @@ async fn cmd_demo(
         "record (flight.tlog, run.json, figures) written to {}",
         out.display()
     );
-    Ok(if o.record.reached {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(ExitCode::from(o.record.outcome.exit_code()))
 }

@@ -63,6 +63,7 @@ fn plane() -> AircraftParams {
         roll_rate_max_rad_s: 1.2,
         speed_min_mps: 8.0,
         turn_law: TurnLaw::Tan,
+        ..AircraftParams::default()
     }
 }
 
@@ -478,7 +479,7 @@ async fn fits_the_roll_lag_from_a_companion_flight_record() {
             m,
             RunOptions {
                 record_dir: Some(dir.clone()),
-                on_horizon: None,
+                ..Default::default()
             },
             std::future::pending(),
         ),

@@ -17,6 +17,7 @@ pub mod events;
 pub mod framing;
 pub mod links;
 pub mod mode;
+pub mod protocol;
 pub mod serial;
 pub mod setpoint;
 pub mod telemetry;
@@ -28,5 +29,5 @@ pub use config::{LinkConfig, Origin, Profile, SigningSettings, TelemetryRates, V
 pub use conn::Connection;
 pub use error::LinkError;
 pub use events::{LinkEvent, VehicleHealth};
-pub use links::{Links, COMPANION_COMPONENT_ID};
+pub use links::{Links, StaleProbe, COMPANION_COMPONENT_ID};
 pub use mode::{is_guided, ModeRequest, ModeSpec};
