@@ -23,8 +23,8 @@
 //! alternating golden-section searches. The same fit is repeated behind a dead time (scanned
 //! 0-0.5 s, then refined; the model has no delay, so this is only printed as a comment: it shows
 //! how much of the fitted lag is delay). The fit without a limit is made too; a limit is
-//! reported only if it cuts the squared residual by more than 2 %, is reached in at least one
-//! step, and is still reached in the fit with a dead time (else it only stands in for a delay);
+//! reported only if it cuts the squared residual by more than 2 %, is reached in at least two
+//! steps, and is still reached in the fit with a dead time (else it only stands in for a delay);
 //! otherwise `roll_rate_max_rad_s = 0`, unlimited.
 //!
 //! # Speed: `v' = g (T - D(v)) / W`, `D = drag_n (v / drag_ref_speed_mps)^2`, `T = throttle thrust_max_n`

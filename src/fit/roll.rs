@@ -223,7 +223,8 @@ pub fn fit(roll: &[(f64, f64)], holds: &[Hold]) -> Option<RollFit> {
     let delayed = fit_dead_time(&cases, n);
     let delayed_limit =
         delayed.rate_max_rad_s > 0.0 && limited(delayed.tau_s, delayed.rate_max_rad_s) > 0;
-    let use_limit = j_l < (1.0 - LIMIT_GAIN) * j_u && limited(tau_l, rate_l) > 0 && delayed_limit;
+    // And one step alone is no evidence of a limit (one late command looks the same).
+    let use_limit = j_l < (1.0 - LIMIT_GAIN) * j_u && limited(tau_l, rate_l) >= 2 && delayed_limit;
     let (tau, rate, j) = if use_limit {
         (tau_l, rate_l, j_l)
     } else {

@@ -60,19 +60,37 @@ struct Clock {
 }
 
 /// Half-width of the window of stamped messages that sets the clock offset, log s.
-const CLOCK_WINDOW_S: f64 = 2.0;
+const CLOCK_WINDOW_S: f64 = 0.5;
 
 impl Clock {
     fn new(points: Vec<(f64, f64)>) -> Self {
-        let n = points.len() as f64;
-        let mh = points.iter().map(|p| p.0).sum::<f64>() / n;
-        let mb = points.iter().map(|p| p.1).sum::<f64>() / n;
-        let shh = points.iter().map(|p| (p.0 - mh).powi(2)).sum::<f64>();
-        let shb = points.iter().map(|p| (p.0 - mh) * (p.1 - mb)).sum::<f64>();
-        let rate = if shh > 0.0 && shb > 0.0 {
-            shb / shh
-        } else {
-            1.0
+        // Least squares, then again over the less-delayed half (residual above the median), so
+        // that the delays do not tilt the line.
+        let fit = |pts: &[(f64, f64)]| {
+            let n = pts.len() as f64;
+            let mh = pts.iter().map(|p| p.0).sum::<f64>() / n;
+            let mb = pts.iter().map(|p| p.1).sum::<f64>() / n;
+            let shh = pts.iter().map(|p| (p.0 - mh).powi(2)).sum::<f64>();
+            let shb = pts.iter().map(|p| (p.0 - mh) * (p.1 - mb)).sum::<f64>();
+            if shh > 0.0 && shb > 0.0 {
+                Some((shb / shh, mb - shb / shh * mh))
+            } else {
+                None
+            }
+        };
+        let rate = match fit(&points) {
+            Some((k, c)) => {
+                let mut res: Vec<f64> = points.iter().map(|p| p.1 - k * p.0 - c).collect();
+                res.sort_by(f64::total_cmp);
+                let median = res[res.len() / 2];
+                let early: Vec<(f64, f64)> = points
+                    .iter()
+                    .copied()
+                    .filter(|p| p.1 - k * p.0 - c >= median)
+                    .collect();
+                fit(&early).map_or(k, |(k2, _)| k2)
+            }
+            None => 1.0,
         };
         Self { points, rate }
     }
