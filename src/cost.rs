@@ -21,7 +21,8 @@
 //!
 //! Beyond the paper, all opt-in ([`CostParams`]; the defaults are the paper's cost, bit for
 //! bit): slots given in the leader's frame ([`SlotFrame::Leader`], rotated with the leader's
-//! predicted course at every step, so a V stays a V through a turn); a [`LeaderReference`] (the
+//! predicted course at every step, or with its commanded course when it has one, so a V stays
+//! a V through a turn); a [`LeaderReference`] (the
 //! leader's speed and course are held to a commanded airspeed and course by two more tracking
 //! terms); and [`SpeedBounds`], whose violation at every step end (speed is monotone over a
 //! step) is added to the penalty integral like a Dsafe violation. With a non-paper aircraft the
@@ -100,6 +101,9 @@ pub struct CostParams {
     pub leader_reference: Option<LeaderReference>,
     /// Speed bounds for every aircraft (paper: none).
     pub speed_bounds: Option<SpeedBounds>,
+    /// The leader flies on its own (its autopilot's mission or loiter): its control over the
+    /// whole prediction is this estimate, not a decision (paper: none).
+    pub leader_fixed: Option<Control>,
 }
 
 impl CostParams {
@@ -125,6 +129,7 @@ impl CostParams {
             slot_frame: SlotFrame::Earth,
             leader_reference: None,
             speed_bounds: None,
+            leader_fixed: None,
         }
     }
 }
@@ -184,6 +189,14 @@ impl FormationCost {
             for j in 0..params.prediction_steps {
                 lo[2 * (j * n + leader) + 1] = -roll;
                 hi[2 * (j * n + leader) + 1] = roll;
+            }
+        }
+        if let Some(u) = params.leader_fixed {
+            let u = aircraft.clamp(u);
+            for j in 0..params.prediction_steps {
+                let k = 2 * (j * n + leader);
+                (lo[k], hi[k]) = (u.thrust_n, u.thrust_n);
+                (lo[k + 1], hi[k + 1]) = (u.roll_rad, u.roll_rad);
             }
         }
         let stride = params.samples_per_step + 1;
@@ -340,10 +353,16 @@ impl FormationCost {
         for step in 0..p.prediction_steps {
             self.sample_step(cands, step);
             let lead = self.states[self.leader];
+            // The formation's frame turns with the leader's course, or with its commanded
+            // course when it has one (then the leader's own weaving does not swing the slots).
             let mut lead_sc = [(0.0, 1.0); LANES];
             if p.slot_frame == SlotFrame::Leader {
                 for l in 0..LANES {
-                    lead_sc[l] = sin_cos(lead[l].psi_rad);
+                    let course = match p.leader_reference {
+                        Some(r) => r.course_rad,
+                        None => lead[l].psi_rad,
+                    };
+                    lead_sc[l] = sin_cos(course);
                 }
             }
             for (s, slot) in self.states.iter().zip(&self.slots) {
@@ -589,6 +608,34 @@ mod tests {
         );
         assert_eq!(b.penalty_integral, 0.0);
         assert_eq!(cost.cost(&x), b.total);
+    }
+
+    #[test]
+    fn a_fixed_leader_has_no_freedom_and_frames_rotate_slots() {
+        let start = vec![
+            State::new(20.0, 0.0, 0.0, 0.0),
+            State::new(20.0, 0.0, -30.0, 30.0),
+        ];
+        let slots = vec![[0.0; 4], [0.0, 0.0, -30.0, 30.0]];
+        let p = CostParams {
+            leader_fixed: Some(Control::new(1500.0, 0.2)),
+            ..params()
+        };
+        let cost = FormationCost::new(AircraftParams::default(), p, start, slots, 0);
+        let (lo, hi) = cost.bounds();
+        assert_eq!((lo[0], hi[0], lo[1], hi[1]), (1500.0, 1500.0, 0.2, 0.2));
+        assert!(lo[2] < hi[2] && lo[3] < hi[3], "the wingman stays free");
+        // Behind a leader heading East is West and its right is South: the slot 30 m behind
+        // and 30 m right is (-30 North, -30 East) of it.
+        let (dx, dy) = SlotFrame::Leader.offset(&[0.0, 0.0, -30.0, 30.0], 1.0, 0.0);
+        assert!(
+            (dx + 30.0).abs() < 1e-12 && (dy + 30.0).abs() < 1e-12,
+            "{dx} {dy}"
+        );
+        assert_eq!(
+            SlotFrame::Earth.offset(&[0.0, 0.0, -30.0, 30.0], 1.0, 0.0),
+            (-30.0, 30.0)
+        );
     }
 
     #[test]

@@ -85,7 +85,7 @@ fn formation_and_leader_errors_name_the_key() {
             "a diamond is four aircraft",
         ),
         (
-            "airspeed_mps = 22.0",
+            "airspeed_mps = 25.0",
             "airspeed_mps = -1.0",
             "leader.airspeed_mps",
         ),
@@ -95,14 +95,14 @@ fn formation_and_leader_errors_name_the_key() {
             "leader.legs[0].duration_s",
         ),
         (
-            "speed_floor_mps = 16.0",
+            "speed_floor_mps = 19.0",
             "speed_floor_mps = 40.0",
             "speed_floor_mps",
         ),
         (
-            "roll_tau_s = 0.4",
-            "roll_tau_s = -0.4",
-            "aircraft.roll_tau_s",
+            "roll_delay_s = 0.21",
+            "roll_delay_s = -0.21",
+            "aircraft.roll_delay_s",
         ),
         ("drag = \"quadratic\"", "drag = \"cubic\"", "cubic"),
         ("slot_frame = \"leader\"", "slot_frame = \"body\"", "body"),
