@@ -48,7 +48,8 @@ fn temp(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("wingman-fit-{}-{name}", std::process::id()))
 }
 
-/// plane_v_commanded.toml's aircraft: 2 kg, 22 m/s trim at 4 N, roll lag 0.4 s, 1.2 rad/s.
+/// plane_v_commanded.toml's aircraft: 2 kg, 22 m/s trim at 4 N, roll lag 0.4 s, 1.2 rad/s;
+/// with a 0.15 s roll dead time and turning at 0.8 of the coordinated rate.
 fn plane() -> AircraftParams {
     AircraftParams {
         g_mps2: 9.8,
@@ -61,6 +62,8 @@ fn plane() -> AircraftParams {
         roll_max_rad: 0.785,
         roll_tau_s: 0.4,
         roll_rate_max_rad_s: 1.2,
+        roll_delay_s: 0.15,
+        turn_gain: 0.8,
         speed_min_mps: 8.0,
         turn_law: TurnLaw::Tan,
     }
@@ -100,6 +103,8 @@ fn synthetic_tlog(p: &AircraftParams, path: &Path) {
     for (roll, thr, hold) in schedule {
         let u = Control::new(thr * p.thrust_max_n, roll);
         let steps = (hold / dt).round() as u64;
+        // One flight per command (the dead time runs from the change).
+        let (flight, t_start) = (Flight::new(p, &s, &u), tick as f64 * dt);
         for _ in 0..steps {
             let t = tick as f64 * dt;
             if tick.is_multiple_of(5) {
@@ -109,9 +114,9 @@ fn synthetic_tlog(p: &AircraftParams, path: &Path) {
                     &companion.encode(&MavMessage::SET_ATTITUDE_TARGET(m)),
                 );
             }
-            s = Flight::new(p, &s, &u).at(dt);
             tick += 1;
             let t = tick as f64 * dt;
+            s = flight.at(t - t_start);
             if tick.is_multiple_of(2) {
                 let boot = (t * 1000.0).round() as u32;
                 let (vn, ve) = (s.v_mps * s.psi_rad.cos(), s.v_mps * s.psi_rad.sin());
@@ -180,6 +185,8 @@ fn recovers_the_lagged_models_parameters_from_a_synthetic_flight() {
         p.roll_rate_max_rad_s,
         0.05,
     );
+    within("roll_delay_s", got.roll_delay_s, p.roll_delay_s, 0.05);
+    within("turn_gain", got.turn_gain, p.turn_gain, 0.05);
     within("thrust_max_n", got.thrust_max_n, p.thrust_max_n, 0.05);
     // drag_ref_speed_mps is a choice (the trim at the mean throttle): compare the drag law.
     for v in [18.0, 22.0, 30.0] {
@@ -429,9 +436,15 @@ async fn recovers_the_roll_lag_of_a_bundled_fleet_recording() {
     let text = fit.fragment();
     eprintln!("{text}");
     let got = parse_fragment(&text);
-    let roll = fit.roll.expect("roll fitted");
+    let roll = fit.roll.expect("roll fitted").model;
     within("roll_tau_s", roll.tau_s, 0.5, 0.05);
     within("roll_tau_s (printed)", got.roll_tau_s, 0.5, 0.05);
+    assert!(
+        got.roll_delay_s < 0.02,
+        "no dead time in the fleet: {}",
+        got.roll_delay_s
+    );
+    within("turn_gain", got.turn_gain, 1.0, 0.05);
     assert_eq!(
         got.roll_rate_max_rad_s, 0.0,
         "the fleet's roll has no rate limit"
@@ -505,10 +518,17 @@ async fn fits_the_roll_lag_from_a_companion_flight_record() {
         parse_fragment(&text);
         let roll = fit.roll.expect("roll fitted");
         assert!(roll.steps >= 3, "{roll:?}");
-        within(&format!("vehicle {sys} roll_tau_s"), roll.tau_s, 0.5, 0.05);
-        assert_eq!(
-            roll.rate_max_rad_s, 0.0,
-            "the fleet's roll has no rate limit"
+        let m = roll.model;
+        // Behind the delivery delay (the vehicle tasks share the cores with the solver) the lag
+        // is the plant's.
+        within(&format!("vehicle {sys} roll_tau_s"), m.tau_s, 0.5, 0.05);
+        assert!(m.delay_s < 0.05, "{m:?}");
+        assert_eq!(m.rate_max_rad_s, 0.0, "the fleet's roll has no rate limit");
+        within(
+            &format!("vehicle {sys} roll_tau_s without a dead time"),
+            roll.without_delay.tau_s,
+            0.5,
+            0.05,
         );
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -14,18 +14,17 @@
 //! commands) by the least-delay fit of the vehicle's stamps to the log's stamps ([`series`]). Commands become *holds*: runs of the same
 //! value, each starting at its first frame.
 //!
-//! # Roll: `phi' = clamp((phi_c - phi) / roll_tau_s, ±roll_rate_max_rad_s)`
+//! # Roll: after `roll_delay_s`, `phi' = clamp((phi_c - phi) / roll_tau_s, ±roll_rate_max_rad_s)`
 //!
-//! For every roll hold the model's roll (closed form: a ramp at the rate limit while the lag
-//! would turn faster, then the exponential lag) is started from the measured roll at the hold's
-//! start and compared with ATTITUDE.roll until the hold ends. `roll_tau_s` and
-//! `roll_rate_max_rad_s` minimise the sum of squares over all holds: a log grid in both, then
-//! alternating golden-section searches. The same fit is repeated behind a dead time (scanned
-//! 0-0.5 s, then refined; the model has no delay, so this is only printed as a comment: it shows
-//! how much of the fitted lag is delay). The fit without a limit is made too; a limit is
-//! reported only if it cuts the squared residual by more than 2 %, is reached in at least two
-//! steps, and is still reached in the fit with a dead time (else it only stands in for a delay);
-//! otherwise `roll_rate_max_rad_s = 0`, unlimited.
+//! For every roll hold the model's roll (closed form: held for the dead time, then a ramp at the
+//! rate limit while the lag would turn faster, then the exponential lag) is started from the
+//! measured roll at the hold's start and compared with ATTITUDE.roll until the hold ends. The
+//! dead time, `roll_tau_s` and `roll_rate_max_rad_s` minimise the sum of squares over all holds:
+//! a grid (dead times 0-0.5 s, log grids in the other two), then alternating golden-section
+//! searches. The fit without a limit is made too; a limit is reported only if it cuts the
+//! squared residual by more than 2 % and is reached in at least two steps (one late command
+//! looks like a limit), else `roll_rate_max_rad_s = 0`, unlimited. The best fit without a dead
+//! time is printed as a comment, for a model without one.
 //!
 //! # Speed: `v' = g (T - D(v)) / W`, `D = drag_n (v / drag_ref_speed_mps)^2`, `T = throttle thrust_max_n`
 //!
@@ -53,8 +52,8 @@
 //! `roll_max_rad`: the largest commanded roll. `speed_min_mps`: the slowest speed seen (a floor
 //! for the model, not a stall speed). `g_mps2` and `weight_n` are not fitted.
 //!
-//! Not modelled, so absorbed into the fit and visible in the residuals: dead time, roll
-//! overshoot or steady-state error, climb or descent with throttle, wind, and commands the
+//! Not modelled, so absorbed into the fit and visible in the residuals: roll overshoot or
+//! steady-state error, climb or descent with throttle, wind, and commands the
 //! vehicle ignored (e.g. sent before it was in GUIDED).
 
 pub mod read;
@@ -169,8 +168,10 @@ impl Fit {
             thrust_min_n: self.throttle_min.unwrap_or(0.0) * thrust_max,
             thrust_max_n: thrust_max,
             roll_max_rad: self.roll_cmd_max_rad.unwrap_or(self.roll_measured_max_rad),
-            roll_tau_s: roll.tau_s,
-            roll_rate_max_rad_s: roll.rate_max_rad_s,
+            roll_tau_s: roll.model.tau_s,
+            roll_rate_max_rad_s: roll.model.rate_max_rad_s,
+            roll_delay_s: roll.model.delay_s,
+            turn_gain: self.turn.as_ref().map(|t| t.gain).unwrap_or(1.0),
             speed_min_mps: self.speed_min_mps.unwrap_or(1.0).max(0.1),
             turn_law: self.turn.as_ref().map(|t| t.law).unwrap_or(TurnLaw::Tan),
         })
@@ -270,34 +271,41 @@ impl Fit {
         }
         match (&self.roll, self.roll_cmd_max_rad) {
             (Some(r), _) => {
-                line(
-&mut s,
-                    "roll_tau_s",
-                    num(r.tau_s),
-                    format!(
-                        "first-order lag fitted to {} roll holds ({} steps, largest {} deg; {} ATTITUDE samples), RMS {} deg",
-                        r.holds,
-                        r.steps,
-                        num(deg(r.largest_step_rad)),
-                        r.samples,
-                        num(deg(r.rms_rad))
-                    ),
+                let m = r.model;
+                let fitted = format!(
+                    "{} roll holds ({} steps, largest {} deg; {} ATTITUDE samples)",
+                    r.holds,
+                    r.steps,
+                    num(deg(r.largest_step_rad)),
+                    r.samples
                 );
-                if r.rate_max_rad_s > 0.0 {
+                line(
+                    &mut s,
+                    "roll_delay_s",
+                    num(m.delay_s),
+                    format!("dead time, fitted with the lag and limit to {fitted}"),
+                );
+                line(
+                    &mut s,
+                    "roll_tau_s",
+                    num(m.tau_s),
+                    format!("first-order lag, same fit: RMS {} deg", num(deg(m.rms_rad))),
+                );
+                if m.rate_max_rad_s > 0.0 {
                     line(
                         &mut s,
                         "roll_rate_max_rad_s",
-                        num(r.rate_max_rad_s),
+                        num(m.rate_max_rad_s),
                         format!(
                             "same fit; reached in {} of {} steps (without a limit RMS {} deg)",
-                            r.limited_steps,
+                            m.limited_steps,
                             r.steps,
-                            num(deg(r.rms_unlimited_rad))
+                            num(deg(m.rms_unlimited_rad))
                         ),
                     );
                 } else {
                     line(
-&mut s,
+                        &mut s,
                         "roll_rate_max_rad_s",
                         "0.0".into(),
                         format!(
@@ -306,20 +314,19 @@ impl Fit {
                         ),
                     );
                 }
-                let d = r.with_dead_time;
+                let w = r.without_delay;
                 let _ = writeln!(
                     s,
-                    "# (not in the model) with a dead time: {} s, then roll_tau_s {} and roll_rate_max_rad_s {}, RMS {} deg",
-                    num(d.dead_time_s),
-                    num(d.tau_s),
-                    if d.rate_max_rad_s > 0.0 { num(d.rate_max_rad_s) } else { "unlimited".into() },
-                    num(deg(d.rms_rad))
+                    "# without a dead time (roll_delay_s = 0): roll_tau_s = {}, roll_rate_max_rad_s = {}, RMS {} deg",
+                    num(w.tau_s),
+                    num(w.rate_max_rad_s),
+                    num(deg(w.rms_rad))
                 );
             }
             (None, _) => {
                 let _ = writeln!(
                     s,
-                    "# roll_tau_s, roll_rate_max_rad_s: not identified: no roll command step of {} rad or more with ATTITUDE after it",
+                    "# roll_delay_s, roll_tau_s, roll_rate_max_rad_s: not identified: no roll command step of {} rad or more with ATTITUDE after it",
                     roll::MIN_STEP_RAD
                 );
             }
@@ -354,27 +361,53 @@ impl Fit {
             );
         }
         match &self.turn {
-            Ok(t) => line(
-&mut s,
-                "turn_law",
-                format!(
-                    "\"{}\"",
-                    if t.law == TurnLaw::Tan { "tan" } else { "sin" }
-                ),
-                format!(
-                    "course rate vs g f(roll) / v over {} half-second spans in a steady bank: RMS {} rad/s with tan, {} with sin; measured / (g tan(roll) / v) = {}",
-                    t.samples,
-                    num(t.rms_tan),
-                    num(t.rms_sin),
-                    num(t.gain_tan)
-                ),
-            ),
-            Err(why) => line(
-&mut s,
-                "turn_law",
-                "\"tan\"".into(),
-                format!("not identified, the coordinated turn assumed: {why}"),
-            ),
+            Ok(t) => {
+                let (name, other) = if t.law == TurnLaw::Tan {
+                    ("tan", "sin")
+                } else {
+                    ("sin", "tan")
+                };
+                let (rms, rms_other, gain_other) = if t.law == TurnLaw::Tan {
+                    (t.rms_tan, t.rms_sin, t.gain_sin)
+                } else {
+                    (t.rms_sin, t.rms_tan, t.gain_tan)
+                };
+                line(
+                    &mut s,
+                    "turn_law",
+                    format!("\"{name}\""),
+                    format!(
+                        "course rate vs turn_gain g {name}(roll) / v over {} half-second spans in a steady bank: RMS {} rad/s ({other}: RMS {} with gain {})",
+                        t.samples,
+                        num(rms),
+                        num(rms_other),
+                        num(gain_other)
+                    ),
+                );
+                line(
+                    &mut s,
+                    "turn_gain",
+                    num(t.gain),
+                    format!(
+                        "same fit (1: the law exactly; measured / (g tan(roll) / v) = {})",
+                        num(t.gain_tan)
+                    ),
+                );
+            }
+            Err(why) => {
+                line(
+                    &mut s,
+                    "turn_law",
+                    "\"tan\"".into(),
+                    format!("not identified, the coordinated turn assumed: {why}"),
+                );
+                line(
+                    &mut s,
+                    "turn_gain",
+                    "1.0".into(),
+                    "not identified (see turn_law)".into(),
+                );
+            }
         }
         if let Ok(sp) = &self.speed {
             let _ = writeln!(s, "# trims (throttle: settled speed, law):");
@@ -401,9 +434,9 @@ fn line(s: &mut String, key: &str, value: String, note: String) {
     let _ = writeln!(s, "{kv:<36} # {note}");
 }
 
-/// A TOML float with four significant digits.
+/// A TOML float with four significant digits (below 1e-6: 0).
 pub fn num(x: f64) -> String {
-    if x == 0.0 || !x.is_finite() {
+    if x.abs() < 1e-6 || !x.is_finite() {
         return if x.is_finite() {
             "0.0".into()
         } else {
@@ -501,6 +534,7 @@ mod tests {
         assert_eq!(num(1452.3), "1452.0");
         assert_eq!(num(22.06), "22.06");
         assert_eq!(num(0.0), "0.0");
+        assert_eq!(num(5e-15), "0.0");
         assert_eq!(num(-0.5), "-0.5");
     }
 }

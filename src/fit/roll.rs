@@ -1,5 +1,5 @@
-//! Roll: the lagged model's first-order lag with a rate limit, fitted by least squares to the
-//! measured roll after every roll command.
+//! Roll: the lagged model's dead time, first-order lag and rate limit, fitted by least squares
+//! to the measured roll after every roll command.
 
 use super::search::{golden, log_grid};
 use super::series::{interp, window, Hold};
@@ -29,15 +29,26 @@ pub fn response(phi0: f64, target: f64, tau: f64, rate: f64, t: f64) -> f64 {
     }
 }
 
+/// One fitted roll response: dead time, lag, limit (0: unlimited).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RollModel {
+    pub delay_s: f64,
+    pub tau_s: f64,
+    pub rate_max_rad_s: f64,
+    pub rms_rad: f64,
+    /// RMS of the best fit of the same kind without a rate limit.
+    pub rms_unlimited_rad: f64,
+    /// Steps in which the limit is reached.
+    pub limited_steps: usize,
+}
+
 /// The fitted roll response.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RollFit {
-    pub tau_s: f64,
-    /// 0: no limit seen (the lag alone explains the steps).
-    pub rate_max_rad_s: f64,
-    pub rms_rad: f64,
-    /// RMS residual of the best fit without a rate limit.
-    pub rms_unlimited_rad: f64,
+    /// The model's fit: dead time, lag and limit.
+    pub model: RollModel,
+    /// The same without a dead time (for a model without `roll_delay_s`).
+    pub without_delay: RollModel,
     /// Holds used, steps among them (error > [`MIN_STEP_RAD`]), samples.
     pub holds: usize,
     pub steps: usize,
@@ -45,21 +56,6 @@ pub struct RollFit {
     /// Largest step, rad, and the largest rate the lag alone asks for in these steps, rad/s.
     pub largest_step_rad: f64,
     pub largest_lag_rate_rad_s: f64,
-    /// Steps in which the fitted limit is reached.
-    pub limited_steps: usize,
-    /// Diagnostic, not in the model: the same fit with a dead time before the response.
-    pub with_dead_time: DeadTimeFit,
-}
-
-/// The lag and limit fitted behind a dead time (the model has none; this shows how much of the
-/// fitted lag is delay).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DeadTimeFit {
-    pub dead_time_s: f64,
-    pub tau_s: f64,
-    /// 0: unlimited.
-    pub rate_max_rad_s: f64,
-    pub rms_rad: f64,
 }
 
 struct Case<'a> {
@@ -69,8 +65,13 @@ struct Case<'a> {
     samples: &'a [(f64, f64)],
 }
 
-fn cost(cases: &[Case], tau: f64, rate: f64) -> f64 {
-    cost_delayed(cases, 0.0, tau, rate)
+/// The model's roll `t` s after the command with a dead time `delay` (roll holds until then).
+pub fn response_delayed(phi0: f64, target: f64, delay: f64, tau: f64, rate: f64, t: f64) -> f64 {
+    if t <= delay {
+        phi0
+    } else {
+        response(phi0, target, tau, rate, t - delay)
+    }
 }
 
 /// The squared residual with the response `delay` s late (roll held until then).
@@ -81,12 +82,7 @@ fn cost_delayed(cases: &[Case], delay: f64, tau: f64, rate: f64) -> f64 {
             c.samples
                 .iter()
                 .map(|&(t, phi)| {
-                    let dt = t - c.t0 - delay;
-                    let model = if dt <= 0.0 {
-                        c.phi0
-                    } else {
-                        response(c.phi0, c.target, tau, rate, dt)
-                    };
+                    let model = response_delayed(c.phi0, c.target, delay, tau, rate, t - c.t0);
                     (model - phi) * (model - phi)
                 })
                 .sum::<f64>()
@@ -94,15 +90,22 @@ fn cost_delayed(cases: &[Case], delay: f64, tau: f64, rate: f64) -> f64 {
         .sum()
 }
 
-/// Dead time, lag and limit: a scan of dead times with a coarse grid in the other two, then
-/// alternating golden-section searches in all three.
-fn fit_dead_time(cases: &[Case], n: f64) -> DeadTimeFit {
-    let taus = log_grid(0.01, 2.0, 16);
-    let mut rates = log_grid(0.1, 10.0, 16);
-    rates.push(0.0);
-    let mut best = (f64::INFINITY, 0.0, taus[0], 0.0);
-    for i in 0..=25 {
-        let d = 0.02 * i as f64;
+/// Least squares in (dead time, lag) without a limit, or in (dead time, lag, limit): a grid
+/// (dead times 0-0.5 s, or 0 only), then alternating golden-section searches.
+fn search(cases: &[Case], delays: bool, limit: bool) -> (f64, f64, f64, f64) {
+    let ds: Vec<f64> = if delays {
+        (0..=25).map(|i| 0.02 * f64::from(i)).collect()
+    } else {
+        vec![0.0]
+    };
+    let taus = log_grid(0.01, 5.0, if limit { 24 } else { 48 });
+    let rates = if limit {
+        log_grid(0.05, 20.0, 24)
+    } else {
+        vec![0.0]
+    };
+    let mut best = (f64::INFINITY, 0.0, taus[0], rates[0]);
+    for &d in &ds {
         for &tau in &taus {
             for &r in &rates {
                 let j = cost_delayed(cases, d, tau, r);
@@ -113,36 +116,64 @@ fn fit_dead_time(cases: &[Case], n: f64) -> DeadTimeFit {
         }
     }
     let (_, mut d, mut tau, mut r) = best;
-    for _ in 0..4 {
-        d = golden(
-            |x| cost_delayed(cases, x, tau, r),
-            (d - 0.04).max(0.0),
-            d + 0.04,
-        );
+    let tstep = (taus[1] / taus[0]).ln();
+    // The dead time and the limit trade off against each other: enough rounds to walk the
+    // valley.
+    for _ in 0..12 {
+        if delays {
+            d = golden(
+                |x| cost_delayed(cases, x, tau, r),
+                (d - 0.04).max(0.0),
+                d + 0.04,
+            );
+        }
         tau = golden(
             |lt| cost_delayed(cases, d, lt.exp(), r),
-            (tau * 0.5).ln(),
-            (tau * 2.0).ln(),
+            tau.ln() - 2.0 * tstep,
+            tau.ln() + 2.0 * tstep,
         )
         .exp();
-        if r > 0.0 {
+        if limit {
+            let rstep = (rates[1] / rates[0]).ln();
             r = golden(
                 |lr| cost_delayed(cases, d, tau, lr.exp()),
-                (r * 0.6).ln(),
-                (r * 1.6).ln(),
+                r.ln() - 2.0 * rstep,
+                r.ln() + 2.0 * rstep,
             )
             .exp();
         }
     }
-    DeadTimeFit {
-        dead_time_s: d,
+    (cost_delayed(cases, d, tau, r), d, tau, r)
+}
+
+/// The best model with or without a dead time; a limit only if it earns its place.
+fn best_model(cases: &[Case], steps: &[&Case], n: f64, delays: bool) -> RollModel {
+    let limited = |tau: f64, r: f64| {
+        steps
+            .iter()
+            .filter(|c| (c.target - c.phi0).abs() > r * tau)
+            .count()
+    };
+    let (j_u, d_u, tau_u, _) = search(cases, delays, false);
+    let (j_l, d_l, tau_l, r_l) = search(cases, delays, true);
+    // One step alone is no evidence of a limit (one late command looks the same).
+    let use_limit = j_l < (1.0 - LIMIT_GAIN) * j_u && limited(tau_l, r_l) >= 2;
+    let (j, d, tau, r) = if use_limit {
+        (j_l, d_l, tau_l, r_l)
+    } else {
+        (j_u, d_u, tau_u, 0.0)
+    };
+    RollModel {
+        delay_s: d,
         tau_s: tau,
         rate_max_rad_s: r,
-        rms_rad: (cost_delayed(cases, d, tau, r) / n).sqrt(),
+        rms_rad: (j / n).sqrt(),
+        rms_unlimited_rad: (j_u / n).sqrt(),
+        limited_steps: if use_limit { limited(tau, r) } else { 0 },
     }
 }
 
-/// Fit `roll_tau_s` and `roll_rate_max_rad_s`; `None` without a roll step.
+/// Fit `roll_delay_s`, `roll_tau_s` and `roll_rate_max_rad_s`; `None` without a roll step.
 pub fn fit(roll: &[(f64, f64)], holds: &[Hold]) -> Option<RollFit> {
     let cases: Vec<Case> = holds
         .iter()
@@ -170,94 +201,21 @@ pub fn fit(roll: &[(f64, f64)], holds: &[Hold]) -> Option<RollFit> {
         .iter()
         .map(|c| (c.target - c.phi0).abs())
         .fold(0.0, f64::max);
-
-    // Without a limit: tau alone, a log grid then golden-section.
-    let taus = log_grid(0.01, 5.0, 48);
-    let lt = |tau: f64| cost(&cases, tau, 0.0);
-    let tau_u = refine_1d(&taus, lt);
-    let j_u = lt(tau_u);
-
-    // With a limit: the grid in (tau, rate), then alternate golden-section on each.
-    let rates = log_grid(0.05, 20.0, 48);
-    let mut best = (f64::INFINITY, tau_u, rates[rates.len() - 1]);
-    for &tau in &taus {
-        for &r in &rates {
-            let j = cost(&cases, tau, r);
-            if j < best.0 {
-                best = (j, tau, r);
-            }
-        }
-    }
-    let (mut tau_l, mut rate_l) = (best.1, best.2);
-    let step = (taus[1] / taus[0]).ln();
-    let rstep = (rates[1] / rates[0]).ln();
-    for _ in 0..4 {
-        tau_l = golden(
-            |lt| cost(&cases, lt.exp(), rate_l),
-            tau_l.ln() - 2.0 * step,
-            tau_l.ln() + 2.0 * step,
-        )
-        .exp();
-        rate_l = golden(
-            |lr| cost(&cases, tau_l, lr.exp()),
-            rate_l.ln() - 2.0 * rstep,
-            rate_l.ln() + 2.0 * rstep,
-        )
-        .exp();
-    }
-    let j_l = cost(&cases, tau_l, rate_l);
-    let lag_rate = |tau: f64| {
-        if tau > 0.0 {
-            largest_step / tau
-        } else {
-            f64::INFINITY
-        }
-    };
-    let limited = |tau: f64, r: f64| {
-        steps
-            .iter()
-            .filter(|c| (c.target - c.phi0).abs() > r * tau)
-            .count()
-    };
-    // A limit that is not needed once a dead time is allowed for stands in for that delay.
-    let delayed = fit_dead_time(&cases, n);
-    let delayed_limit =
-        delayed.rate_max_rad_s > 0.0 && limited(delayed.tau_s, delayed.rate_max_rad_s) > 0;
-    // And one step alone is no evidence of a limit (one late command looks the same).
-    let use_limit = j_l < (1.0 - LIMIT_GAIN) * j_u && limited(tau_l, rate_l) >= 2 && delayed_limit;
-    let (tau, rate, j) = if use_limit {
-        (tau_l, rate_l, j_l)
-    } else {
-        (tau_u, 0.0, j_u)
-    };
+    let model = best_model(&cases, &steps, n, true);
+    let without_delay = best_model(&cases, &steps, n, false);
     Some(RollFit {
-        tau_s: tau,
-        rate_max_rad_s: rate,
-        rms_rad: (j / n).sqrt(),
-        rms_unlimited_rad: (j_u / n).sqrt(),
+        model,
+        without_delay,
         holds: cases.len(),
         steps: steps.len(),
         samples,
         largest_step_rad: largest_step,
-        largest_lag_rate_rad_s: lag_rate(tau),
-        limited_steps: if use_limit { limited(tau, rate) } else { 0 },
-        with_dead_time: delayed,
+        largest_lag_rate_rad_s: if model.tau_s > 0.0 {
+            largest_step / model.tau_s
+        } else {
+            f64::INFINITY
+        },
     })
-}
-
-/// Best point of `f` over a log grid, refined by golden-section between its neighbours.
-fn refine_1d(grid: &[f64], f: impl Fn(f64) -> f64) -> f64 {
-    let mut i_best = 0;
-    let mut j_best = f64::INFINITY;
-    for (i, &x) in grid.iter().enumerate() {
-        let j = f(x);
-        if j < j_best {
-            (i_best, j_best) = (i, j);
-        }
-    }
-    let lo = grid[i_best.saturating_sub(1)].ln();
-    let hi = grid[(i_best + 1).min(grid.len() - 1)].ln();
-    golden(|l| f(l.exp()), lo, hi).exp()
 }
 
 #[cfg(test)]
@@ -288,11 +246,22 @@ mod tests {
                 );
             }
         }
+        // The dead time, as the model holds roll through it.
+        let p = AircraftParams {
+            roll_delay_s: 0.2,
+            ..p
+        };
+        let s = State::new(22.0, 0.0, 0.0, 0.0).with_roll(0.1);
+        for t in [0.1, 0.25, 0.6, 1.5] {
+            let want = Flight::new(&p, &s, &Control::new(4.0, 0.6)).at(t).roll_rad;
+            let got = response_delayed(0.1, 0.6, 0.2, 0.4, 1.2, t);
+            assert!((got - want).abs() < 1e-9, "{t}: {got} {want}");
+        }
         assert_eq!(response(0.0, 0.5, 0.0, 0.0, 0.1), 0.5);
         assert!((response(0.0, 0.5, 0.0, 1.0, 0.1) - 0.1).abs() < 1e-12);
     }
 
-    fn steps(tau: f64, rate: f64) -> (Vec<(f64, f64)>, Vec<Hold>) {
+    fn steps(delay: f64, tau: f64, rate: f64) -> (Vec<(f64, f64)>, Vec<Hold>) {
         let cmds = [0.0, 0.6, -0.6, 0.1, 0.4, 0.0];
         let mut holds = Vec::new();
         let mut roll = Vec::new();
@@ -306,9 +275,9 @@ mod tests {
             });
             for i in 1..=75 {
                 let t = i as f64 * 0.04;
-                roll.push((t0 + t, response(phi, c, tau, rate, t)));
+                roll.push((t0 + t, response_delayed(phi, c, delay, tau, rate, t)));
             }
-            phi = response(phi, c, tau, rate, 3.0);
+            phi = response_delayed(phi, c, delay, tau, rate, 3.0);
         }
         roll.insert(0, (0.0, 0.0));
         (roll, holds)
@@ -316,15 +285,26 @@ mod tests {
 
     #[test]
     fn recovers_lag_and_limit() {
-        let (roll, holds) = steps(0.4, 1.2);
+        let (roll, holds) = steps(0.0, 0.4, 1.2);
+        let m = fit(&roll, &holds).expect("fits").model;
+        assert!((m.tau_s - 0.4).abs() < 1e-3, "{m:?}");
+        assert!((m.rate_max_rad_s - 1.2).abs() < 1e-2, "{m:?}");
+        assert!(
+            m.limited_steps >= 2 && m.rms_rad < 1e-4 && m.delay_s < 1e-3,
+            "{m:?}"
+        );
+        // Behind a dead time.
+        let (roll, holds) = steps(0.15, 0.4, 1.2);
         let f = fit(&roll, &holds).expect("fits");
-        assert!((f.tau_s - 0.4).abs() < 1e-3, "{f:?}");
-        assert!((f.rate_max_rad_s - 1.2).abs() < 1e-2, "{f:?}");
-        assert!(f.limited_steps >= 2 && f.rms_rad < 1e-4, "{f:?}");
+        let m = f.model;
+        assert!((m.delay_s - 0.15).abs() < 2e-3, "{m:?}");
+        assert!((m.tau_s - 0.4).abs() < 2e-3, "{m:?}");
+        assert!((m.rate_max_rad_s - 1.2).abs() < 1e-2, "{m:?}");
+        assert!(f.without_delay.rms_rad > 10.0 * m.rms_rad, "{f:?}");
         // The lag alone: no limit reported.
-        let (roll, holds) = steps(0.5, 0.0);
-        let f = fit(&roll, &holds).expect("fits");
-        assert!((f.tau_s - 0.5).abs() < 1e-3, "{f:?}");
-        assert_eq!(f.rate_max_rad_s, 0.0, "{f:?}");
+        let (roll, holds) = steps(0.0, 0.5, 0.0);
+        let m = fit(&roll, &holds).expect("fits").model;
+        assert!((m.tau_s - 0.5).abs() < 1e-3, "{m:?}");
+        assert_eq!(m.rate_max_rad_s, 0.0, "{m:?}");
     }
 }

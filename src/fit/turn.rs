@@ -1,4 +1,6 @@
-//! Turn law: the measured course rate against `g tan(phi) / v` and `g sin(phi) / v`.
+//! Turn law and gain: the measured course rate against `k g tan(phi) / v` and `k g sin(phi) / v`,
+//! `k` (`turn_gain`) fitted by least squares for each law; the law with the smaller residual
+//! wins.
 
 use super::series::window;
 use crate::model::{wrap_pi, TurnLaw};
@@ -9,10 +11,13 @@ const MIN_TURN_ROLL_RAD: f64 = 0.1;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TurnFit {
     pub law: TurnLaw,
-    pub rms_tan: f64,
-    pub rms_sin: f64,
-    /// Least-squares ratio of the measured course rate to `g tan(phi) / v` (1: coordinated).
+    /// The winning law's gain.
+    pub gain: f64,
+    /// Each law's gain and RMS residual with it, rad/s.
     pub gain_tan: f64,
+    pub rms_tan: f64,
+    pub gain_sin: f64,
+    pub rms_sin: f64,
     /// Spans in a steady bank of at least [`MIN_TURN_ROLL_RAD`].
     pub samples: usize,
 }
@@ -23,8 +28,9 @@ const BASELINE_S: f64 = 0.5;
 
 /// Course rates from ground velocities [`BASELINE_S`] apart, against the mean roll between.
 pub fn fit(velocity: &[(f64, f64, f64)], roll: &[(f64, f64)], g: f64) -> Result<TurnFit, String> {
-    let (mut jt, mut js, mut n) = (0.0, 0.0, 0usize);
-    let (mut rp, mut pp) = (0.0, 0.0);
+    // Sums for the least squares of rate = k p: rate^2, rate p, p^2 for each law.
+    let (mut rr, mut n) = (0.0, 0usize);
+    let (mut rt, mut tt, mut rs, mut ss) = (0.0, 0.0, 0.0, 0.0);
     for (i, &(t0, n0, e0)) in velocity.iter().enumerate() {
         let Some(&(t1, n1, e1)) = velocity[i..].iter().find(|p| p.0 >= t0 + BASELINE_S) else {
             break;
@@ -45,11 +51,12 @@ pub fn fit(velocity: &[(f64, f64, f64)], roll: &[(f64, f64)], g: f64) -> Result<
         }
         let rate = wrap_pi(e1.atan2(n1) - e0.atan2(n0)) / dt;
         let v = 0.5 * (v0 + v1);
-        let pred = g * phi.tan() / v;
-        rp += rate * pred;
-        pp += pred * pred;
-        jt += (rate - pred).powi(2);
-        js += (rate - g * phi.sin() / v).powi(2);
+        let (pt, ps) = (g * phi.tan() / v, g * phi.sin() / v);
+        rr += rate * rate;
+        rt += rate * pt;
+        tt += pt * pt;
+        rs += rate * ps;
+        ss += ps * ps;
         n += 1;
     }
     if n < 10 {
@@ -57,16 +64,18 @@ pub fn fit(velocity: &[(f64, f64, f64)], roll: &[(f64, f64)], g: f64) -> Result<
             "needs steady turns: {n} half-second spans of ground velocity in a bank of {MIN_TURN_ROLL_RAD} rad or more"
         ));
     }
-    let (rms_tan, rms_sin) = ((jt / n as f64).sqrt(), (js / n as f64).sqrt());
+    let (gain_tan, gain_sin) = (rt / tt, rs / ss);
+    // Residual of the least squares through the origin: sum rate^2 - (sum rate p)^2 / sum p^2.
+    let rms = |rp: f64, pp: f64| ((rr - rp * rp / pp).max(0.0) / n as f64).sqrt();
+    let (rms_tan, rms_sin) = (rms(rt, tt), rms(rs, ss));
+    let tan = rms_tan <= rms_sin;
     Ok(TurnFit {
-        law: if rms_tan <= rms_sin {
-            TurnLaw::Tan
-        } else {
-            TurnLaw::Sin
-        },
+        law: if tan { TurnLaw::Tan } else { TurnLaw::Sin },
+        gain: if tan { gain_tan } else { gain_sin },
+        gain_tan,
         rms_tan,
+        gain_sin,
         rms_sin,
-        gain_tan: rp / pp,
         samples: n,
     })
 }
