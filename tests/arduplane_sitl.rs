@@ -361,7 +361,7 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
         .into_iter()
         .flatten()
         .filter_map(|r| Some((r[0].as_f64()?, r[1].as_f64()?)))
-        .any(|(t, e)| t >= 200.0 && t <= 230.0 && e <= cfg.tolerance.tolerance_m);
+        .any(|(t, e)| (200.0..=230.0).contains(&t) && e <= cfg.tolerance.tolerance_m);
     assert!(
         echelon_reached,
         "the echelon was not reached within 30 s of the change"
