@@ -187,6 +187,8 @@ fn start_plane(ap: &Path, run: &Path, i: usize, n: usize, speedup: f64) -> (Chil
     (child, ports.0, ports.1)
 }
 
+/// Metrics of the flight in `tlog` over [from, to] s, the wingmen in any order of the slots
+/// (the mission assigns them itself); the whole series is in the result.
 fn metrics(
     tlog: &Path,
     leader: u8,
@@ -194,11 +196,14 @@ fn metrics(
     from: f64,
     to: f64,
 ) -> serde_json::Value {
+    let json = tlog.with_extension(format!("{from}-{to}.json"));
     let mut cmd = Command::new("python3");
     cmd.arg(common::root().join("tests/py/formation_metrics.py"))
         .arg(tlog)
-        .args(["--leader", &leader.to_string()])
-        .args(["--from-s", &from.to_string(), "--to-s", &to.to_string()]);
+        .args(["--leader", &leader.to_string(), "--any-assignment"])
+        .args(["--from-s", &from.to_string(), "--to-s", &to.to_string()])
+        .arg("--json")
+        .arg(&json);
     for (s, slot) in slots {
         cmd.args(["--slot", &format!("{s}:{}:{}", slot[2], slot[3])]);
     }
@@ -208,7 +213,8 @@ fn metrics(
         "formation_metrics.py: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    serde_json::from_slice(&out.stdout).expect("metrics JSON")
+    let text = std::fs::read_to_string(&json).expect("metrics JSON written");
+    serde_json::from_str(&text).expect("metrics JSON")
 }
 
 #[test]
@@ -315,7 +321,7 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
         .zip(cfg.slots().expect("slots"))
         .collect();
     let all = metrics(&tlog, cfg.formation.leader, &slots, 0.0, 200.0);
-    eprintln!("V phase: {all}");
+    eprintln!("V phase: closest pair {} m", all["closest_pair_all_m"]);
     let series = all["series"].as_array().cloned().unwrap_or_default();
     let reached = series
         .iter()
@@ -330,7 +336,14 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
         reached,
         reached + 120.0,
     );
-    eprintln!("V reached at {reached:.1} s; hold: {hold}");
+    eprintln!(
+        "V reached at {reached:.1} s; hold: p50 {} m, p95 {} m, max {} m, closest pair {} m, slowest {} m/s",
+        hold["slot_error_p50_m"],
+        hold["slot_error_p95_m"],
+        hold["slot_error_max_m"],
+        hold["closest_pair_m"],
+        hold["slowest_ground_speed_mps"]
+    );
     let p95 = hold["slot_error_p95_m"].as_f64().expect("p95");
     let closest = all["closest_pair_all_m"].as_f64().expect("closest");
     let slowest = hold["slowest_ground_speed_mps"].as_f64().expect("slowest");
@@ -343,7 +356,14 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
         .zip(echelon_cfg.slots().expect("echelon slots"))
         .collect();
     let after = metrics(&tlog, cfg.formation.leader, &echelon, 200.0, 240.0);
-    eprintln!("echelon phase: {after}");
+    let first_in = after["series"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|r| Some((r[0].as_f64()?, r[1].as_f64()?)))
+        .find(|&(t, e)| t >= 200.0 && e <= cfg.tolerance.tolerance_m)
+        .map(|(t, _)| t);
+    eprintln!("echelon within tolerance from {first_in:?} s (change at 200 s)");
     assert!(reached <= 60.0, "V reached only after {reached:.1} s");
     assert!(p95 <= 5.0, "slot error p95 {p95:.2} m over the hold");
     assert!(

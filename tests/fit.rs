@@ -66,7 +66,6 @@ fn plane() -> AircraftParams {
         turn_gain: 0.8,
         speed_min_mps: 8.0,
         turn_law: TurnLaw::Tan,
-        ..AircraftParams::default()
     }
 }
 

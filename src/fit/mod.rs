@@ -174,7 +174,6 @@ impl Fit {
             turn_gain: self.turn.as_ref().map(|t| t.gain).unwrap_or(1.0),
             speed_min_mps: self.speed_min_mps.unwrap_or(1.0).max(0.1),
             turn_law: self.turn.as_ref().map(|t| t.law).unwrap_or(TurnLaw::Tan),
-            ..AircraftParams::default()
         })
     }
 

@@ -4,6 +4,7 @@ with pymavlink (independent of wingman's own telemetry code).
 
 usage: formation_metrics.py FLIGHT.tlog --leader SYSID --slot SYSID:FORWARD:RIGHT ...
                             [--from-s T0] [--to-s T1] [--step-s 0.1] [--json OUT]
+                            [--any-assignment]
 
 Every vehicle's fixes are put on one time base (time_boot_ms plus the smallest arrival offset
 seen for that vehicle in the tlog), interpolated linearly onto a common grid, projected onto a
@@ -11,9 +12,12 @@ tangent plane at the leader's first fix, and compared with the slots: offsets FO
 RIGHT (m) of the leader along and across its course (from its velocity). Prints one JSON
 object: per-sample series (t_s, largest slot error, closest pair) and summaries over
 [from_s, to_s] (seconds from the first common sample): p50/p95/max slot error, the closest
-pair and the lowest ground speed.
+pair and the lowest ground speed. With --any-assignment the wingmen may hold the slots in any
+order (for a companion that assigns slots itself): the largest slot error is that of the best
+matching of wingmen to the wingmen's slots (the leader keeps its own).
 """
 import argparse
+import itertools
 import json
 import math
 import os
@@ -83,7 +87,8 @@ def main():
     ap.add_argument("--from-s", type=float, default=0.0)
     ap.add_argument("--to-s", type=float, default=float("inf"))
     ap.add_argument("--step-s", type=float, default=0.1)
-    ap.add_argument("--json", help="also write the result here")
+    ap.add_argument("--json", help="also write the result, with the series, here")
+    ap.add_argument("--any-assignment", action="store_true")
     a = ap.parse_args()
     slots = {}
     for s in a.slot:
@@ -111,10 +116,16 @@ def main():
             course = math.atan2(lv[3], lv[2])
             c, sn = math.cos(course), math.sin(course)
             lx, ly = pos[a.leader]
-            worst = 0.0
-            for s, (f, r) in slots.items():
+            def err(s, slot):
+                f, r = slot
                 want = (lx + f * c - r * sn, ly + f * sn + r * c)
-                worst = max(worst, math.hypot(pos[s][0] - want[0], pos[s][1] - want[1]))
+                return math.hypot(pos[s][0] - want[0], pos[s][1] - want[1])
+            if a.any_assignment:
+                wing = [s for s in slots if s != a.leader]
+                worst = min(max(err(s, slots[t]) for s, t in zip(wing, perm))
+                            for perm in itertools.permutations(wing))
+            else:
+                worst = max(err(s, slot) for s, slot in slots.items())
             ids = sorted(pos)
             closest = min(math.hypot(pos[p][0] - pos[q][0], pos[p][1] - pos[q][1])
                           for i, p in enumerate(ids) for q in ids[i + 1:])
