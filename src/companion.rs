@@ -6,6 +6,7 @@
 //! are the driver's; staleness and the setpoint flown are the link's ([`crate::live`]).
 
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 
 use tracing::{info, warn};
 
@@ -62,10 +63,10 @@ pub async fn run(
 ) -> Result<RunRecord, RunError> {
     let driver = driver_for(&cfg)?;
     let fleet = open_fleet(&cfg, &opts, &driver).await?;
-    let mut driver = Some(driver);
+    let slot: DriverSlot = Arc::new(Mutex::new(Some(driver)));
     let mut stopped = false;
     let outcome = tokio::select! {
-        r = fly(&cfg, &fleet, &mut driver, &mut opts) => r,
+        r = fly(&cfg, &fleet, &slot, &mut opts) => r,
         _ = shutdown => {
             info!("stop requested: handing the vehicles back");
             stopped = true;
@@ -76,7 +77,17 @@ pub async fn run(
     fleet.hand_back(cfg.link.setpoint_rate_hz, handback).await;
     let recorder = fleet.close().await?;
     outcome?;
-    let driver = driver.ok_or_else(|| RunError::Config("the driver was lost".into()))?;
+    // A stop during a solve: the solver thread hands the driver back when it ends (at the
+    // horizon's apply time at the latest).
+    let mut driver = lock(&slot).take();
+    for _ in 0..10_000 {
+        if driver.is_some() {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+        driver = lock(&slot).take();
+    }
+    let driver = driver.ok_or_else(|| RunError::Config("the solver did not end".into()))?;
     let mut header = run_record(&cfg, &driver, Vec::new(), Vec::new());
     header.stopped = stopped;
     Ok(recorder.finish(header)?)
@@ -140,7 +151,7 @@ async fn open_fleet(
 async fn fly(
     cfg: &MissionConfig,
     fleet: &LiveFleet,
-    driver: &mut Option<Driver>,
+    driver: &DriverSlot,
     opts: &mut RunOptions,
 ) -> Result<(), RunError> {
     start_up(cfg, fleet, opts).await?;
@@ -195,13 +206,9 @@ async fn fly(
 }
 
 /// A new formation from the change file, if it changed and is valid (else a warning).
-fn change_formation(
-    w: &mut crate::reform::ChangeFile,
-    cfg: &MissionConfig,
-    driver: &mut Option<Driver>,
-) {
+fn change_formation(w: &mut crate::reform::ChangeFile, cfg: &MissionConfig, driver: &DriverSlot) {
     match w.poll(cfg) {
-        Some(Ok(next)) => match (next.slots(), driver.as_mut()) {
+        Some(Ok(next)) => match (next.slots(), lock(driver).as_mut()) {
             (Ok(slots), Some(d)) => {
                 warn!(
                     shape = ?next.formation.shape,
@@ -256,23 +263,32 @@ async fn start_up(
 /// One driver step on a blocking thread (never on the runtime's workers), stopped when the
 /// mission clock reaches the horizon's apply time `at`. On a lock-step runtime simulated time
 /// stands still while the solve runs, so it always runs to its generations.
+/// The solver thread puts the driver back itself, so a stop while it solves loses nothing.
 async fn step_blocking(
-    slot: &mut Option<Driver>,
+    slot: &DriverSlot,
     at: f64,
     views: Vec<VehicleView>,
     clock: MissionClock,
 ) -> Result<StepOut, RunError> {
-    let mut driver = slot
+    let mut driver = lock(slot)
         .take()
         .ok_or_else(|| RunError::Config("the driver was lost".into()))?;
-    let (driver, out) = tokio::task::spawn_blocking(move || {
+    let back = Arc::clone(slot);
+    let out = tokio::task::spawn_blocking(move || {
         let out = driver.step(at, &views, &mut || clock.now_s() >= at);
-        (driver, out)
+        *lock(&back) = Some(driver);
+        out
     })
     .await
     .map_err(|e| RunError::Config(format!("solver thread failed: {e}")))?;
-    *slot = Some(driver);
     Ok(out?)
+}
+
+/// The driver, shared with the solver thread while it solves.
+type DriverSlot = Arc<Mutex<Option<Driver>>>;
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 fn log_horizon(r: &HorizonRecord, fleet: &LiveFleet) {

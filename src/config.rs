@@ -532,6 +532,18 @@ pub struct FleetSection {
     pub initial_states: Vec<[f64; 4]>,
     /// Target slot `[v, psi, x, y]` of each UAV relative to the leader, in the earth frame.
     pub slots: Vec<[f64; 4]>,
+    /// End the plan at the first horizon that ends in formation (default true); false flies
+    /// all `tolerance.max_horizons`, to see the formation held.
+    #[serde(default = "yes")]
+    pub stop_when_reached: bool,
+    /// `"fixed"` (default: slot i for UAV i) or `"optimal"`: the wingmen take the slots nearest
+    /// to them all together at the start.
+    #[serde(default)]
+    pub assignment: crate::formation::Assignment,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl FleetSection {

@@ -41,10 +41,10 @@ pub fn run(
             leader_order: vec![leader],
             tolerances: cc.tolerance.tolerances(),
             max_horizons: cc.tolerance.max_horizons,
-            stop_when_reached: true,
+            stop_when_reached: cfg.fleet.stop_when_reached,
             frame: cc.controller.slot_frame,
             leader: cc.leader.clone(),
-            assignment: crate::formation::Assignment::Fixed,
+            assignment: cfg.fleet.assignment,
         },
         n,
     );

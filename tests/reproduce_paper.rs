@@ -98,3 +98,90 @@ fn experiment_2_reaches_the_v_in_five_horizons() {
 fn fast_config_beats_the_paper_on_experiment_1() {
     check("configs/v_shape_fast.toml", 4, 1.5, 2.0);
 }
+
+/// Beyond the paper: experiment 1 with the leader commanded to 2 m/s and speed bounds, flown for
+/// all 20 horizons. Once in formation every aircraft stays within 10 % of the reference speed,
+/// and none turns faster than the roll limit allows at the configured speed floor (the paper's
+/// cost alone ends at the 0.5 m/s model floor, spinning at three times that rate).
+#[test]
+fn a_speed_reference_keeps_the_formation_at_speed() {
+    let mut cfg = PlanConfig::load(std::path::Path::new("configs/paper_exp1_speed_ref.toml"))
+        .expect("shipped config loads");
+    let a = cfg.aircraft;
+    let floor = cfg.controller.speed_floor_mps.expect("a speed floor");
+    for seed in 1..=5 {
+        cfg.solver.seed = seed;
+        let r = plan::run(&cfg, &mut |_| {}).expect("plan runs");
+        assert_eq!(r.horizons.len(), 20, "seed {seed}: all 20 horizons flown");
+        let first = r
+            .horizons
+            .iter()
+            .find(|h| h.within_tolerance)
+            .unwrap_or_else(|| panic!("seed {seed}: never in formation"));
+        let from_s = first.t_start_s + r.horizon_s;
+        let mut worst_speed: f64 = 0.0;
+        let mut worst_turn: f64 = 0.0;
+        for pair in r.samples.windows(2) {
+            let dt = pair[1].t_s - pair[0].t_s;
+            for (s0, s1) in pair[0].states.iter().zip(&pair[1].states) {
+                let (Some(s0), Some(s1)) = (s0, s1) else {
+                    continue;
+                };
+                if pair[0].t_s >= from_s {
+                    worst_speed = worst_speed.max((s1.v_mps - 2.0).abs() / 2.0);
+                }
+                // The turn rate the roll limit allows at the speed floor.
+                let limit = a.turn_numerator(a.roll_max_rad) / floor;
+                if dt > 0.0 {
+                    worst_turn = worst_turn.max((s1.psi_rad - s0.psi_rad).abs() / dt / limit);
+                }
+            }
+        }
+        eprintln!(
+            "seed {seed}: in formation after horizon {}, then speed within {:.1} % of 2 m/s; turn rate at most {:.2} of the limit",
+            first.k,
+            100.0 * worst_speed,
+            worst_turn
+        );
+        assert!(
+            worst_speed <= 0.10,
+            "seed {seed}: speed off by {:.1} %",
+            100.0 * worst_speed
+        );
+        assert!(
+            worst_turn <= 1.0 + 1e-9,
+            "seed {seed}: turn rate {worst_turn} of the limit"
+        );
+    }
+}
+
+/// Optimal slot assignment: experiment 1's line abreast told to form a V whose slots are listed
+/// mirrored (every wingman's slot on the other side of the leader). In config order the wingmen
+/// must cross the formation; assigned optimally they take the slots on their own side and the V
+/// is reached in fewer horizons.
+#[test]
+fn optimal_assignment_needs_fewer_horizons_than_fixed() {
+    let mut cfg = PlanConfig::load(std::path::Path::new("configs/paper_exp1.toml"))
+        .expect("shipped config loads");
+    cfg.fleet.slots.reverse();
+    cfg.tolerance.max_horizons = 30;
+    let horizons = |cfg: &PlanConfig| {
+        let r = plan::run(cfg, &mut |_| {}).expect("plan runs");
+        (
+            r.horizons_to_reach,
+            r.horizons
+                .iter()
+                .map(|h| h.min_pair_m)
+                .fold(f64::INFINITY, f64::min),
+        )
+    };
+    let (fixed, fixed_pair) = horizons(&cfg);
+    cfg.fleet.assignment = wingman::formation::Assignment::Optimal;
+    let (optimal, optimal_pair) = horizons(&cfg);
+    eprintln!("mirrored V: fixed {fixed:?} horizons (closest pair {fixed_pair:.2} m), optimal {optimal:?} (closest {optimal_pair:.2} m)");
+    let optimal = optimal.expect("the optimal assignment reaches the V");
+    assert!(
+        fixed.is_none_or(|f| optimal < f),
+        "optimal {optimal} vs fixed {fixed:?}"
+    );
+}

@@ -5,8 +5,8 @@
 //!
 //! The tlog is read record by record ([`read`]; frames decoded by
 //! [`crate::link::framing::Decoder`]). For the chosen vehicle (`--sys-id`, or the only system
-//! that sent ATTITUDE) it takes ATTITUDE.roll, VFR_HUD.airspeed (else the ground speed from
-//! GLOBAL_POSITION_INT vx, vy), GLOBAL_POSITION_INT's velocity, and the SET_ATTITUDE_TARGET
+//! that sent ATTITUDE) it takes ATTITUDE.roll, the ground speed from GLOBAL_POSITION_INT vx, vy
+//! (what the companion's model flies; else VFR_HUD.airspeed), and the SET_ATTITUDE_TARGET
 //! frames addressed to it: roll from the quaternion (ZYX), throttle = thrust (the companion sends
 //! `thrust = T / thrust_max_n` for generic and PX4, the throttle itself for ArduPlane, so it is
 //! the throttle either way; VFR_HUD.throttle when no command carries one). Everything is put on

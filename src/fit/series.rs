@@ -32,7 +32,8 @@ pub struct Series {
     pub sys_id: u8,
     /// ATTITUDE.roll, rad.
     pub roll: Vec<(f64, f64)>,
-    /// Speed, m/s: VFR_HUD.airspeed if the vehicle reports one, else the ground speed.
+    /// Speed, m/s: the ground speed from GLOBAL_POSITION_INT if the vehicle reports it (what
+    /// the companion's model flies), else VFR_HUD.airspeed.
     pub speed: Vec<(f64, f64)>,
     /// Where `speed` came from.
     pub speed_source: &'static str,
@@ -259,16 +260,18 @@ pub fn extract(records: &[Record], sys_id: u8) -> Result<Series, FitError> {
     let by_time = |a: &(f64, f64), b: &(f64, f64)| a.0.total_cmp(&b.0);
     s.roll.sort_by(by_time);
     s.velocity.sort_by(|a, b| a.0.total_cmp(&b.0));
-    if airspeed.iter().any(|&(_, v)| v > 0.5) {
-        s.speed = airspeed;
-        s.speed_source = "VFR_HUD.airspeed";
-    } else {
+    // The companion's model flies the speed its telemetry gives: GLOBAL_POSITION_INT's ground
+    // velocity (ArduPlane SITL reports 1.067 times the HUD airspeed over ground in still air).
+    if s.velocity.iter().any(|&(_, n, e)| n.hypot(e) > 0.5) {
         s.speed = s
             .velocity
             .iter()
             .map(|&(t, n, e)| (t, n.hypot(e)))
             .collect();
         s.speed_source = "ground speed from GLOBAL_POSITION_INT vx, vy";
+    } else {
+        s.speed = airspeed;
+        s.speed_source = "VFR_HUD.airspeed";
     }
     s.speed.sort_by(by_time);
     roll_cmd.sort_by(by_time);

@@ -1,0 +1,173 @@
+//! The ArduPlane scenario against the bundled fleet's `ardupilot-plane` personality, in CI: five
+//! fake ArduPlanes (LOITER, ArduPlane's mode numbers and type_mask, throttle as thrust, the 3 s
+//! GUIDED fallback, a plant fitted to ArduPlane SITL) flown by `configs/mission_ardupilot_5.toml`
+//! over loopback UDP: a leader-frame V, a straight leg and a 90 degree turn, then a change to an
+//! echelon through the change file. Judged on the simulator's ground truth, in lock-step
+//! simulated time. The same scenario against real ArduPlane SITL is `tests/arduplane_sitl.rs`.
+
+mod common;
+use common::root;
+
+use std::time::Duration;
+
+use wingman::companion::{self, RunOptions};
+use wingman::formation::Shape;
+use wingman::mission::MissionConfig;
+use wingman_sitl::{Fleet, FleetConfig};
+
+const SPEEDUP: f64 = 20.0;
+/// When the formation change is written, and when the flight ends, simulated s after start.
+const CHANGE_AT_S: f64 = 200.0;
+const END_AT_S: f64 = 240.0;
+
+/// One ground-truth sample: time, largest slot error (wingmen in their best order), closest
+/// pair, slowest aircraft.
+type Row = (f64, f64, f64, f64);
+
+/// Largest slot error of the best matching of wingmen to `slots` (fleet order, leader frame,
+/// the leader's slot first in `order`), closest pair, slowest speed.
+fn judge(fleet: &Fleet, m: &MissionConfig, slots: &[[f64; 4]]) -> (f64, f64, f64) {
+    let truth: Vec<_> = m
+        .vehicles
+        .iter()
+        .map(|v| fleet.true_state(v.sys_id).expect("state"))
+        .collect();
+    let leader = m.index_of(m.formation.leader).expect("leader");
+    let l = truth[leader];
+    let (sn, cs) = l.psi_rad.sin_cos();
+    let err = |i: usize, s: &[f64; 4]| {
+        let want = (l.x_m + s[2] * cs - s[3] * sn, l.y_m + s[2] * sn + s[3] * cs);
+        (truth[i].x_m - want.0).hypot(truth[i].y_m - want.1)
+    };
+    let wing: Vec<usize> = (0..truth.len()).filter(|&i| i != leader).collect();
+    let cost: Vec<Vec<f64>> = wing
+        .iter()
+        .map(|&i| wing.iter().map(|&j| err(i, &slots[j]).powi(2)).collect())
+        .collect();
+    let pick = wingman::formation::hungarian(&cost);
+    let worst = wing
+        .iter()
+        .enumerate()
+        .map(|(r, &i)| err(i, &slots[wing[pick[r]]]))
+        .fold(0.0, f64::max);
+    let mut closest = f64::INFINITY;
+    for a in 0..truth.len() {
+        for b in a + 1..truth.len() {
+            closest = closest.min((truth[a].x_m - truth[b].x_m).hypot(truth[a].y_m - truth[b].y_m));
+        }
+    }
+    let slowest = truth.iter().map(|t| t.v_mps).fold(f64::INFINITY, f64::min);
+    (worst, closest, slowest)
+}
+
+fn p95(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[((0.95 * xs.len() as f64).ceil() as usize).saturating_sub(1)]
+}
+
+#[tokio::test(start_paused = true)]
+async fn five_fake_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
+    let mut fc = FleetConfig::from_file(root().join("configs/fleet_ardupilot_plane.toml"))
+        .expect("fleet config");
+    fc.speedup = SPEEDUP;
+    tokio::spawn(wingman_common::pace(
+        wingman_common::ScaledClock::starting_now(1.0),
+        wingman::demo::LOCKSTEP_STEP_S,
+    ));
+    let fleet = wingman_sitl::spawn(fc).await.expect("fleet starts");
+    let mut m =
+        MissionConfig::load(&root().join("configs/mission_ardupilot_5.toml")).expect("mission");
+    m.mission.time_scale = SPEEDUP;
+    m.mission.handback_mode = None;
+    let dir = std::env::temp_dir().join(format!("wingman-ap-personality-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let change = dir.join("formation.toml");
+    let _ = std::fs::remove_file(&change);
+    m.formation.change_file = Some(change.clone());
+    for (sys, addr) in fleet.endpoints() {
+        if let Some(v) = m.vehicles.iter_mut().find(|v| v.sys_id == sys) {
+            v.connection = format!("udpout:{addr}");
+        }
+    }
+    let v_slots = m.slots().expect("V slots");
+    let mut echelon = m.clone();
+    echelon.formation.shape = Shape::EchelonRight;
+    let e_slots = echelon.slots().expect("echelon slots");
+
+    let mut rows: Vec<Row> = Vec::new();
+    let watch = async {
+        let start = fleet.sim_time_s();
+        let mut changed = false;
+        loop {
+            let t = fleet.sim_time_s() - start;
+            if t >= END_AT_S {
+                break;
+            }
+            if !changed && t >= CHANGE_AT_S {
+                std::fs::write(&change, "shape = \"echelon_right\"\nspacing_m = 35.0\n")
+                    .expect("change file");
+                changed = true;
+            }
+            let slots = if changed { &e_slots } else { &v_slots };
+            let (e, c, s) = judge(&fleet, &m, slots);
+            rows.push((t, e, c, s));
+            tokio::time::sleep(Duration::from_secs_f64(0.1 / SPEEDUP)).await;
+        }
+    };
+    let run = companion::run(m.clone(), RunOptions::default(), std::future::pending());
+    tokio::select! {
+        r = run => panic!("the companion stopped early: {:?}", r.map(|r| r.verdict)),
+        () = watch => {}
+    }
+    fleet.shutdown().await;
+    let _ = std::fs::remove_dir_all(&dir);
+
+    let tol = m.tolerance.tolerance_m;
+    let reached = rows
+        .iter()
+        .find(|r| r.1 <= tol)
+        .map(|r| r.0)
+        .expect("the V was never reached");
+    let hold: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.0 >= reached && r.0 <= reached + 120.0)
+        .map(|r| r.1)
+        .collect();
+    let (closest, closest_at) = rows
+        .iter()
+        .map(|r| (r.2, r.0))
+        .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+    let slowest = rows
+        .iter()
+        .filter(|r| r.0 >= reached)
+        .map(|r| r.3)
+        .fold(f64::INFINITY, f64::min);
+    let echelon_at = rows
+        .iter()
+        .find(|r| r.0 >= CHANGE_AT_S && r.1 <= tol)
+        .map(|r| r.0 - CHANGE_AT_S);
+    let hold_p95 = p95(hold.clone());
+    eprintln!(
+        "V reached at {reached:.1} s; hold p95 {hold_p95:.2} m, max {:.2} m; closest pair {closest:.2} m at {closest_at:.1} s; slowest {slowest:.1} m/s; echelon {echelon_at:?} s after the change",
+        hold.iter().copied().fold(0.0, f64::max)
+    );
+    assert!(reached <= 60.0, "V reached only after {reached:.1} s");
+    assert!(
+        hold_p95 <= 5.0,
+        "slot error p95 {hold_p95:.2} m over the hold"
+    );
+    assert!(
+        closest >= m.controller.d_safe_m,
+        "closest true pair {closest:.2} m < Dsafe {}",
+        m.controller.d_safe_m
+    );
+    let floor = m.controller.speed_floor_mps.unwrap_or(0.0);
+    assert!(
+        slowest >= floor,
+        "speed {slowest:.1} m/s below the floor {floor}"
+    );
+    assert!(
+        echelon_at.is_some_and(|t| t <= 30.0),
+        "echelon not within tolerance 30 s after the change: {echelon_at:?}"
+    );
+}
