@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use crate::companion::{self, HorizonCallback, RunError, RunOptions};
 use crate::mission::MissionConfig;
+use crate::model::State;
 use crate::progress::ProgressCallback;
 use crate::record::RunRecord;
 
@@ -59,19 +60,7 @@ pub async fn run(
     on_progress: Option<ProgressCallback>,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<DemoOutcome, Box<dyn std::error::Error>> {
-    let mut fleet_cfg = wingman_sitl::FleetConfig::from_file(&setup.fleet)?;
-    let mut mission = MissionConfig::load(&setup.mission)?;
-    if let Some(s) = setup.speedup {
-        fleet_cfg.speedup = s;
-        mission.mission.time_scale = s;
-    }
-    if (fleet_cfg.speedup - mission.mission.time_scale).abs() > 1e-9 {
-        return Err(format!(
-            "the fleet runs at speedup {} but the mission at time_scale {}: they must match",
-            fleet_cfg.speedup, mission.mission.time_scale
-        )
-        .into());
-    }
+    let (fleet_cfg, mut mission) = load(setup)?;
     let pacer = setup.lockstep.then(|| {
         tokio::spawn(wingman_common::pace(
             wingman_common::ScaledClock::starting_now(1.0),
@@ -87,26 +76,12 @@ pub async fn run(
             ),
         }
     }
-    let slots: Vec<(u8, [f64; 4])> = mission
-        .vehicles
-        .iter()
-        .map(|v| (v.sys_id, v.slot))
-        .collect();
-    let leader = mission.formation.leader;
+    let truth_of = mission.clone();
     // Watch the ground truth while flying (both futures run on this task, so a Cell will do).
     let min_pair = std::cell::Cell::new(f64::INFINITY);
-    let pair_min = |truth: &[(u8, wingman_sitl::TrueState)]| {
-        let mut m = f64::INFINITY;
-        for (i, (_, a)) in truth.iter().enumerate() {
-            for (_, b) in &truth[i + 1..] {
-                m = m.min((a.x_m - b.x_m).hypot(a.y_m - b.y_m));
-            }
-        }
-        m
-    };
     let watch = async {
         loop {
-            min_pair.set(min_pair.get().min(pair_min(&fleet.true_states())));
+            min_pair.set(min_pair.get().min(true_min_pair(&fleet.true_states())));
             tokio::time::sleep(std::time::Duration::from_millis(2)).await;
         }
     };
@@ -121,27 +96,8 @@ pub async fn run(
         _ = watch => unreachable!("the watch loop never ends"),
     };
     let truth = fleet.true_states();
-    let min_pair = min_pair.get().min(pair_min(&truth));
-    // The same slot error the controller uses, on the simulator's ground truth.
-    let mut states = Vec::new();
-    let mut own_slots = Vec::new();
-    let mut leader_pos = None;
-    for (sys, slot) in &slots {
-        if let Some((_, t)) = truth.iter().find(|(q, _)| q == sys) {
-            if *sys == leader {
-                leader_pos = Some(states.len());
-            }
-            states.push(crate::model::State::new(t.v_mps, t.psi_rad, t.x_m, t.y_m));
-            own_slots.push(*slot);
-        }
-    }
-    let worst = match leader_pos {
-        Some(lp) => crate::rhc::slot_errors(&states, &own_slots, lp)
-            .iter()
-            .map(|e| e.position_m)
-            .fold(0.0, f64::max),
-        None => f64::NAN,
-    };
+    let min_pair = min_pair.get().min(true_min_pair(&truth));
+    let worst = true_max_slot_error(&truth_of, &truth);
     fleet.shutdown().await;
     if let Some(p) = pacer {
         p.abort();
@@ -151,4 +107,56 @@ pub async fn run(
         true_max_slot_error_m: worst,
         true_min_pair_m: min_pair,
     })
+}
+
+/// The fleet and mission configs, with the speed-up applied to both (they must match).
+fn load(
+    setup: &DemoSetup,
+) -> Result<(wingman_sitl::FleetConfig, MissionConfig), Box<dyn std::error::Error>> {
+    let mut fleet_cfg = wingman_sitl::FleetConfig::from_file(&setup.fleet)?;
+    let mut mission = MissionConfig::load(&setup.mission)?;
+    if let Some(s) = setup.speedup {
+        fleet_cfg.speedup = s;
+        mission.mission.time_scale = s;
+    }
+    if (fleet_cfg.speedup - mission.mission.time_scale).abs() > 1e-9 {
+        return Err(format!(
+            "the fleet runs at speedup {} but the mission at time_scale {}: they must match",
+            fleet_cfg.speedup, mission.mission.time_scale
+        )
+        .into());
+    }
+    Ok((fleet_cfg, mission))
+}
+
+/// Smallest true pair distance, m.
+fn true_min_pair(truth: &[(u8, wingman_sitl::TrueState)]) -> f64 {
+    let states: Vec<State> = truth
+        .iter()
+        .map(|(_, t)| State::new(t.v_mps, t.psi_rad, t.x_m, t.y_m))
+        .collect();
+    crate::closest::pair_range(&states).0
+}
+
+/// The same largest slot error the controller uses, on the simulator's ground truth.
+fn true_max_slot_error(mission: &MissionConfig, truth: &[(u8, wingman_sitl::TrueState)]) -> f64 {
+    let mut states = Vec::new();
+    let mut own_slots = Vec::new();
+    let mut leader_pos = None;
+    for v in &mission.vehicles {
+        if let Some((_, t)) = truth.iter().find(|(q, _)| *q == v.sys_id) {
+            if v.sys_id == mission.formation.leader {
+                leader_pos = Some(states.len());
+            }
+            states.push(State::new(t.v_mps, t.psi_rad, t.x_m, t.y_m));
+            own_slots.push(v.slot);
+        }
+    }
+    match leader_pos {
+        Some(lp) => crate::rhc::slot_errors(&states, &own_slots, lp)
+            .iter()
+            .map(|e| e.position_m)
+            .fold(0.0, f64::max),
+        None => f64::NAN,
+    }
 }

@@ -333,3 +333,7 @@ fn worst(errors: &[SlotError]) -> [f64; 3] {
         ]
     })
 }
+
+#[cfg(test)]
+#[path = "driver_tests.rs"]
+mod tests;

@@ -1,8 +1,8 @@
-//! The fleet as the companion sees it over the links: the latest accepted telemetry of every
-//! vehicle (kept by one task that drains the link's events), the driver's view of each vehicle
-//! (telemetry, the link's staleness, the link's streamed setpoint), the trajectory samples for the
-//! record (into the [`Recorder`]), and flying the driver's commands. Not the loop: that is [`crate::companion`] over
-//! [`crate::driver`]. Staleness and the setpoint flown are the link's; this keeps neither.
+//! The fleet as the companion sees it over the links: the driver's view of each vehicle (its
+//! latest telemetry, staleness and streamed setpoint, all read from the link in one call), the
+//! trajectory samples for the record (into the [`Recorder`]), flying the driver's commands, and a
+//! task that logs the link's events. Not the loop: that is [`crate::companion`] over
+//! [`crate::driver`]. The vehicles' state is the link's; this keeps no copy of it.
 
 use std::sync::{Arc, Mutex};
 
@@ -14,7 +14,7 @@ use crate::link::{LinkError, LinkEvent, Links, MissionClock, ModeRequest};
 use crate::model::Control;
 use crate::record::{HorizonRecord, Sample};
 use crate::recorder::Recorder;
-use crate::vehicle::{SysId, Telemetry};
+use crate::vehicle::SysId;
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
@@ -26,8 +26,6 @@ pub struct LiveFleet {
     clock: MissionClock,
     sys: Vec<SysId>,
     trim: Control,
-    /// Latest telemetry per fleet index; written only by the event task.
-    latest: Arc<Mutex<Vec<Option<Telemetry>>>>,
     /// The run record as it is made (samples from the sampler task, horizons from the loop).
     recorder: Arc<Mutex<Recorder>>,
     tasks: Vec<tokio::task::JoinHandle<()>>,
@@ -45,18 +43,15 @@ impl LiveFleet {
         recorder: Recorder,
     ) -> Self {
         let clock = links.clock();
-        let latest = Arc::new(Mutex::new(vec![None; sys.len()]));
         let mut fleet = Self {
             links,
             clock,
             sys,
             trim,
-            latest,
             recorder: Arc::new(Mutex::new(recorder)),
             tasks: Vec::new(),
         };
-        let drain = drain_events(events, fleet.sys.clone(), Arc::clone(&fleet.latest));
-        fleet.tasks.push(tokio::spawn(drain));
+        fleet.tasks.push(tokio::spawn(log_events(events)));
         fleet
             .tasks
             .push(tokio::spawn(fleet.sampler_task(sample_every_s)));
@@ -74,19 +69,20 @@ impl LiveFleet {
 
     /// How many vehicles have reported at least once.
     pub fn heard(&self) -> usize {
-        lock(&self.latest).iter().filter(|t| t.is_some()).count()
+        self.sys
+            .iter()
+            .filter(|&&s| self.links.health(s).is_some_and(|h| h.telemetry.is_some()))
+            .count()
     }
 
     /// What the driver knows of every vehicle now.
     pub fn views(&self) -> Vec<VehicleView> {
-        let latest = lock(&self.latest).clone();
         self.sys
             .iter()
-            .zip(latest)
-            .map(|(&s, telemetry)| {
+            .map(|&s| {
                 let health = self.links.health(s);
                 VehicleView {
-                    telemetry,
+                    telemetry: health.and_then(|h| h.telemetry),
                     stale: health.is_none_or(|h| h.stale),
                     flying: health.and_then(|h| h.setpoint).unwrap_or(self.trim),
                 }
@@ -164,22 +160,19 @@ impl LiveFleet {
 
     /// Every `every_s`: the fresh vehicles' latest states (the link decides what is fresh).
     fn sampler_task(&self, every_s: f64) -> impl std::future::Future<Output = ()> + Send {
-        let (clock, latest, recorder) = (
-            self.clock,
-            Arc::clone(&self.latest),
-            Arc::clone(&self.recorder),
-        );
-        let (probe, sys) = (self.links.stale_probe(), self.sys.clone());
+        let (clock, recorder) = (self.clock, Arc::clone(&self.recorder));
+        let (probe, sys) = (self.links.health_probe(), self.sys.clone());
         async move {
             let mut t = clock.now_s();
             loop {
                 t += every_s;
                 clock.sleep_until(t).await;
-                let now = lock(&latest).clone();
-                let states = now
+                let states = sys
                     .iter()
-                    .zip(&sys)
-                    .map(|(l, &s)| l.filter(|_| !probe.is_stale(s)).map(|t| t.state))
+                    .map(|&s| {
+                        let h = probe.health(s).filter(|h| !h.stale)?;
+                        h.telemetry.map(|t| t.state)
+                    })
                     .collect();
                 let sample = Sample {
                     t_s: clock.now_s(),
@@ -193,19 +186,11 @@ impl LiveFleet {
     }
 }
 
-/// Keep the latest telemetry per vehicle and log the rest (rejections were logged by the link).
-async fn drain_events(
-    mut events: tokio::sync::mpsc::Receiver<LinkEvent>,
-    sys: Vec<SysId>,
-    latest: Arc<Mutex<Vec<Option<Telemetry>>>>,
-) {
+/// Log the link's events (rejections were logged by the link itself); the vehicles' state is
+/// read from the link, not from here.
+async fn log_events(mut events: tokio::sync::mpsc::Receiver<LinkEvent>) {
     while let Some(ev) = events.recv().await {
         match ev {
-            LinkEvent::Telemetry(t) => {
-                if let Some(i) = sys.iter().position(|&s| s == t.sys_id) {
-                    lock(&latest)[i] = Some(t);
-                }
-            }
             LinkEvent::Connected { sys_id } => info!(sys_id, "vehicle {sys_id} connected"),
             LinkEvent::Stale { sys_id, .. } => warn!(
                 sys_id,
@@ -222,7 +207,7 @@ async fn drain_events(
                 custom_mode,
                 "vehicle {sys_id} mode base {base_mode} custom {custom_mode}"
             ),
-            LinkEvent::Rejected { .. } => {}
+            LinkEvent::Telemetry(_) | LinkEvent::Rejected { .. } => {}
         }
     }
 }

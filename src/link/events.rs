@@ -55,4 +55,6 @@ pub struct VehicleHealth {
     pub setpoints_sent: u64,
     /// The (clamped) setpoint being streamed, if any.
     pub setpoint: Option<Setpoint>,
+    /// The latest accepted telemetry, if any.
+    pub telemetry: Option<Telemetry>,
 }

@@ -129,15 +129,15 @@ impl Inbound for Core {
     }
 }
 
-/// Answers whether a vehicle is stale, by the link's one definition, from any task.
+/// Answers for a vehicle's health (and staleness, by the link's one definition) from any task.
 #[derive(Clone)]
-pub struct StaleProbe(Arc<Inner>);
+pub struct HealthProbe(Arc<Inner>);
 
-impl StaleProbe {
-    /// As [`Links::is_stale`].
-    pub fn is_stale(&self, sys_id: SysId) -> bool {
+impl HealthProbe {
+    /// As [`Links::health`].
+    pub fn health(&self, sys_id: SysId) -> Option<VehicleHealth> {
         let now = self.0.clock.now_s();
-        lock(&self.0.protocol).protocol.is_stale(sys_id, now)
+        lock(&self.0.protocol).protocol.health(sys_id, now)
     }
 }
 
@@ -162,19 +162,7 @@ impl Links {
         tlog: Option<PathBuf>,
     ) -> Result<(Links, mpsc::Receiver<LinkEvent>), LinkError> {
         cfg.validate(vehicles)?;
-        let mut link_names: Vec<String> = Vec::new();
-        let mut routed = Vec::new();
-        for v in vehicles {
-            let key = v.connection.trim().to_string();
-            let idx = match link_names.iter().position(|n| *n == key) {
-                Some(i) => i,
-                None => {
-                    link_names.push(key);
-                    link_names.len() - 1
-                }
-            };
-            routed.push((v.clone(), idx));
-        }
+        let (link_names, routed) = group_by_connection(vehicles);
         let conns = link_names
             .iter()
             .map(|n| n.parse::<Connection>())
@@ -323,7 +311,8 @@ impl Links {
             .map(|(_, p)| *p)
     }
 
-    /// Health and statistics of a vehicle (staleness computed now).
+    /// Health and statistics of a vehicle (staleness computed now), with its latest telemetry
+    /// and the setpoint being streamed: everything the controller needs of it, in one lock.
     pub fn health(&self, sys_id: SysId) -> Option<VehicleHealth> {
         let now = self.inner.clock.now_s();
         lock(&self.inner.protocol).protocol.health(sys_id, now)
@@ -336,9 +325,9 @@ impl Links {
         lock(&self.inner.protocol).protocol.is_stale(sys_id, now)
     }
 
-    /// A handle that answers [`Links::is_stale`] from another task (the same definition).
-    pub fn stale_probe(&self) -> StaleProbe {
-        StaleProbe(Arc::clone(&self.inner))
+    /// A handle that answers [`Links::health`] from another task.
+    pub fn health_probe(&self) -> HealthProbe {
+        HealthProbe(Arc::clone(&self.inner))
     }
 
     /// Stop heartbeats and streaming, send what is queued, close every link and flush the tlog.
@@ -364,6 +353,25 @@ impl Links {
             None => Ok(()),
         }
     }
+}
+
+/// One link per distinct connection string (names in first-seen order), and each vehicle with
+/// the index of its link.
+fn group_by_connection(vehicles: &[VehicleLink]) -> (Vec<String>, Vec<(VehicleLink, usize)>) {
+    let mut names: Vec<String> = Vec::new();
+    let mut routed = Vec::new();
+    for v in vehicles {
+        let key = v.connection.trim().to_string();
+        let idx = match names.iter().position(|n| *n == key) {
+            Some(i) => i,
+            None => {
+                names.push(key);
+                names.len() - 1
+            }
+        };
+        routed.push((v.clone(), idx));
+    }
+    (names, routed)
 }
 
 /// A task running `f` on the protocol every `period_s` mission seconds.

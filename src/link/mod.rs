@@ -29,5 +29,5 @@ pub use config::{LinkConfig, Origin, Profile, SigningSettings, TelemetryRates, V
 pub use conn::Connection;
 pub use error::LinkError;
 pub use events::{LinkEvent, VehicleHealth};
-pub use links::{Links, StaleProbe, COMPANION_COMPONENT_ID};
+pub use links::{HealthProbe, Links, COMPANION_COMPONENT_ID};
 pub use mode::{is_guided, ModeRequest, ModeSpec};

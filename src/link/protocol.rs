@@ -515,6 +515,7 @@ impl Protocol {
         {
             Ok((tel, rebooted)) => {
                 let h = &mut st.health;
+                h.telemetry = Some(tel);
                 h.last_telemetry_s = Some(tel.time_s);
                 h.last_arrival_s = Some(now);
                 h.telemetry_accepted += 1;
