@@ -12,7 +12,7 @@ use crate::progress::ProgressCallback;
 use crate::record::RunRecord;
 
 /// Longest jump of simulated time in lock-step, s of tokio time.
-pub const LOCKSTEP_STEP_S: f64 = 0.001;
+pub const LOCKSTEP_STEP_S: f64 = wingman_common::PACE_STEP_S;
 
 /// Which fleet and mission to fly.
 pub struct DemoSetup {

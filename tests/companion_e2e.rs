@@ -28,7 +28,7 @@ async fn start_fleet(file: &str) -> Fleet {
     cfg.speedup = SPEEDUP;
     tokio::spawn(wingman_common::pace(
         wingman_common::ScaledClock::starting_now(1.0),
-        wingman::demo::LOCKSTEP_STEP_S,
+        wingman_common::PACE_STEP_S,
     ));
     wingman_sitl::spawn(cfg).await.expect("fleet starts")
 }

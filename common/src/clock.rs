@@ -91,6 +91,10 @@ pub fn lockstep_runtime() -> std::io::Result<tokio::runtime::Runtime> {
         .build()
 }
 
+/// The pacer's step for lock-step runs, s of tokio time: loopback I/O is read within 1 ms of
+/// simulated time.
+pub const PACE_STEP_S: f64 = 0.001;
+
 /// Keep simulated time from jumping further than `step_s` at once (while `clock` runs): a
 /// datagram sent over loopback is read at most that much simulated time after it was sent, so
 /// I/O latency stays bounded and the same for every run. Spawn it on the lock-step runtime.

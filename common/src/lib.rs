@@ -10,5 +10,5 @@ pub mod mavframe;
 pub mod quat;
 
 pub use angle::{unwrap_near, wrap_pi};
-pub use clock::{lockstep_runtime, pace, Clock, ScaledClock};
+pub use clock::{lockstep_runtime, pace, Clock, ScaledClock, PACE_STEP_S};
 pub use geo::TangentPlane;
