@@ -86,6 +86,10 @@ pub struct RhcSection {
     /// Weight of each squared change of roll command, per rad^2 (default 0): from the roll
     /// flown now to the first step's, then step to step.
     pub roll_change_weight: f64,
+    /// The solver keeps pairs this much farther apart than `d_safe_m`, m (default 0): room
+    /// for what the prediction gets wrong on a real airframe. Dsafe itself is what the
+    /// formation is checked against.
+    pub d_safe_margin_m: f64,
 }
 
 impl RhcSection {
@@ -252,6 +256,7 @@ impl Default for RhcSection {
             speed_floor_mps: None,
             speed_ceiling_mps: None,
             roll_change_weight: 0.0,
+            d_safe_margin_m: 0.0,
         }
     }
 }
@@ -444,6 +449,15 @@ impl ControllerConfig {
                 positive(key, v)?;
             }
         }
+        if !(c.d_safe_margin_m.is_finite() && c.d_safe_margin_m >= 0.0)
+            || c.d_safe_m + c.d_safe_margin_m >= c.d_com_m
+        {
+            return Err(Invalid::new(
+                "controller.d_safe_margin_m",
+                c.d_safe_margin_m,
+                "must be >= 0 and keep d_safe_m + d_safe_margin_m below d_com_m",
+            ));
+        }
         if !(c.roll_change_weight.is_finite() && c.roll_change_weight >= 0.0) {
             return Err(Invalid::new(
                 "controller.roll_change_weight",
@@ -511,7 +525,7 @@ impl ControllerConfig {
                     c.samples_per_horizon,
                     c.q_diag,
                     c.omega,
-                    c.d_safe_m,
+                    c.d_safe_m + c.d_safe_margin_m,
                     c.d_com_m,
                 )
             },
