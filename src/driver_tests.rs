@@ -112,3 +112,38 @@ fn a_stale_vehicle_is_left_out_and_never_commanded() {
     assert_eq!(out.step, Step::Idle { k: 2 });
     assert!(out.closed.is_some_and(|r| !r.within_tolerance));
 }
+
+#[test]
+fn an_autonomous_leader_is_never_commanded_and_new_slots_are_flown() {
+    let mut s = setup(5, false);
+    s.leader.mode = crate::config::LeaderMode::Autonomous;
+    let mut d = Driver::new(s, 2);
+    assert_eq!(d.autonomous_leader(), Some(0));
+    let out = d
+        .step(0.0, &views(0.0, 0.0, false), &mut stop())
+        .expect("solves");
+    let Step::Fly(c) = out.step else {
+        panic!("expected commands, got {:?}", out.step)
+    };
+    assert!(c.controls[0][0].is_none(), "the leader is left alone");
+    assert!(c.controls[0][1].is_some(), "the wingman is commanded");
+    // New slots (the wingman 10 m East of the leader instead of West): from the next
+    // boundary on the fleet is judged against them and the wingman is flown to them.
+    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, 10.0]]);
+    let out = d
+        .step(1.0, &views(1.0, 0.0, false), &mut stop())
+        .expect("steps");
+    let r = out.closed.expect("horizon 0 closed");
+    assert!(
+        (r.max_slot_error_m - 20.0).abs() < 1e-9,
+        "judged against the new slots: {r:?}"
+    );
+    let Step::Fly(c) = out.step else {
+        panic!("expected commands, got {:?}", out.step)
+    };
+    let roll = c.controls[0][1].expect("the wingman is commanded").roll_rad;
+    assert!(
+        roll > 0.0,
+        "the wingman turns right, towards its new slot: {roll}"
+    );
+}
