@@ -291,8 +291,8 @@ impl FormationCost {
                 xs[0][l] = start[l].x_m;
                 ys[0][l] = start[l].y_m;
             }
-            if !self.aircraft.is_paper_model() {
-                let end = lagged::sample_lanes(
+            let end = if self.aircraft.is_paper_model() {
+                let (mut end, series) = sample_lanes(
                     &self.aircraft,
                     &start,
                     &u,
@@ -302,32 +302,31 @@ impl FormationCost {
                     &mut ys[1..],
                 );
                 for l in 0..LANES {
-                    self.vmax[i][l] = start[l].v_mps.max(end[l].v_mps);
+                    if series[l] {
+                        end[l] = resample_lane(
+                            &self.aircraft,
+                            &start[l],
+                            &u[l],
+                            dt,
+                            l,
+                            &mut xs[1..],
+                            &mut ys[1..],
+                        );
+                    }
                 }
-                self.states[i] = end;
-                continue;
-            }
-            let (mut end, series) = sample_lanes(
-                &self.aircraft,
-                &start,
-                &u,
-                dt,
-                s_count,
-                &mut xs[1..],
-                &mut ys[1..],
-            );
+                end
+            } else {
+                lagged::sample_lanes(
+                    &self.aircraft,
+                    &start,
+                    &u,
+                    dt,
+                    s_count,
+                    &mut xs[1..],
+                    &mut ys[1..],
+                )
+            };
             for l in 0..LANES {
-                if series[l] {
-                    end[l] = resample_lane(
-                        &self.aircraft,
-                        &start[l],
-                        &u[l],
-                        dt,
-                        l,
-                        &mut xs[1..],
-                        &mut ys[1..],
-                    );
-                }
                 self.vmax[i][l] = start[l].v_mps.max(end[l].v_mps);
             }
             self.states[i] = end;

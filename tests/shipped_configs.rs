@@ -100,7 +100,7 @@ fn formation_and_leader_errors_name_the_key() {
             "speed_floor_mps",
         ),
         (
-            "roll_delay_s = 0.21",
+            "roll_delay_s = 0.1814",
             "roll_delay_s = -0.21",
             "aircraft.roll_delay_s",
         ),

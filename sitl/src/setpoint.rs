@@ -35,23 +35,16 @@ impl std::fmt::Display for SetpointError {
     }
 }
 
-/// Roll (rad) of `q = [w, x, y, z]` by ZYX Euler decomposition.
+/// Roll (rad) of `q = [w, x, y, z]` by ZYX Euler decomposition: the convention the companion
+/// encodes with, from `wingman_common::quat` (0 for a quaternion that is no rotation; those are
+/// refused by [`check_quaternion`] first).
 pub fn roll_from_quaternion(q: [f32; 4]) -> f64 {
-    let [w, x, y, z] = q.map(f64::from);
-    (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y))
+    wingman_common::quat::to_euler(q.map(f64::from)).map_or(0.0, |(roll, _, _)| roll)
 }
 
 /// Quaternion `[w, x, y, z]` from ZYX Euler angles (a helper for clients and tests).
 pub fn quaternion_from_euler(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
-    let (sr, cr) = (roll / 2.0).sin_cos();
-    let (sp, cp) = (pitch / 2.0).sin_cos();
-    let (sy, cy) = (yaw / 2.0).sin_cos();
-    [
-        (cr * cp * cy + sr * sp * sy) as f32,
-        (sr * cp * cy - cr * sp * sy) as f32,
-        (cr * sp * cy + sr * cp * sy) as f32,
-        (cr * cp * sy - sr * sp * cy) as f32,
-    ]
+    wingman_common::quat::from_euler(roll, pitch, yaw).map(|c| c as f32)
 }
 
 /// Refuses a quaternion with a non-finite component or a norm off 1 by more than the tolerance.
