@@ -390,12 +390,13 @@ impl FormationCost {
             let t_end = (step + 1) as f64 * p.horizon_s;
             let mut lead_sc = [(0.0, 1.0); LANES];
             if p.slot_frame == SlotFrame::Leader {
-                for l in 0..LANES {
-                    let course = match p.leader_reference {
-                        Some(r) => r.course_at(t_end),
-                        None => lead[l].psi_rad,
-                    };
-                    lead_sc[l] = sin_cos(course);
+                match p.leader_reference {
+                    Some(r) => lead_sc = [sin_cos(r.course_at(t_end)); LANES],
+                    None => {
+                        for l in 0..LANES {
+                            lead_sc[l] = sin_cos(lead[l].psi_rad);
+                        }
+                    }
                 }
             }
             for (s, slot) in self.states.iter().zip(&self.slots) {

@@ -420,7 +420,7 @@ impl Driver {
             if let Some(v) = views.get_mut(i) {
                 if let Some(t) = v.telemetry.filter(|_| !v.stale) {
                     let roll = t.roll_rad.unwrap_or(0.0);
-                    let thrust = self.aircraft().thrust_for_speed_n(t.state.v_mps);
+                    let thrust = self.aircraft().drag_at(t.state.v_mps);
                     v.flying = Control::new(thrust, roll);
                     fixed = Some(v.flying);
                 }

@@ -85,10 +85,8 @@ impl ChangeFile {
         self.seen = Some(text.clone());
         let p = self.path.display().to_string();
         Some(
-            parse_toml(&text, &p, |c: &FormationChange| {
-                c.apply(mission).map(|_| ())
-            })
-            .and_then(|c: FormationChange| c.apply(mission).map_err(|e| e.at(&p))),
+            parse_toml(&text, &p, |_: &FormationChange| Ok(()))
+                .and_then(|c: FormationChange| c.apply(mission).map_err(|e| e.at(&p))),
         )
     }
 }

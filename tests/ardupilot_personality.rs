@@ -24,8 +24,8 @@ const END_AT_S: f64 = 240.0;
 /// pair, slowest aircraft.
 type Row = (f64, f64, f64, f64);
 
-/// Largest slot error of the best matching of wingmen to `slots` (fleet order, leader frame,
-/// the leader's slot first in `order`), closest pair, slowest speed.
+/// Largest slot error of the best matching of wingmen to `slots` (fleet order, leader frame;
+/// the leader keeps its own), closest pair, slowest speed.
 fn judge(fleet: &Fleet, m: &MissionConfig, slots: &[[f64; 4]]) -> (f64, f64, f64) {
     let truth: Vec<_> = m
         .vehicles

@@ -378,7 +378,7 @@ mod tests {
         // 9 N trims at 22 sqrt(9 / 4) = 33 m/s.
         let e = Flight::new(&p, &s, &Control::new(9.0, 0.0)).at(120.0);
         assert!((e.v_mps - 33.0).abs() < 1e-3, "{e:?}");
-        assert!((p.thrust_for_speed_n(33.0) - 9.0).abs() < 1e-12);
+        assert!((p.drag_at(33.0) - 9.0).abs() < 1e-12);
         // No thrust: it slows to the floor and stays there.
         let e = Flight::new(&p, &s, &Control::new(0.0, 0.0)).at(60.0);
         assert_eq!(e.v_mps, p.speed_min_mps);

@@ -212,11 +212,6 @@ impl AircraftParams {
         }
     }
 
-    /// Thrust that trims at speed `v` (T = D(v)), N.
-    pub fn thrust_for_speed_n(&self, v_mps: f64) -> f64 {
-        self.drag_at(v_mps)
-    }
-
     /// Longitudinal acceleration for thrust `t`, m/s^2 (constant drag).
     #[inline]
     pub fn accel(&self, thrust_n: f64) -> f64 {
