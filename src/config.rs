@@ -277,6 +277,17 @@ pub struct SolverSection {
     pub seed: u64,
     /// Stop a solve early once the best fitness is at or below this.
     pub target_fitness: Option<f64>,
+    /// DE variant: `"paper"` (default: DE/rand/1/bin with `f` and `cr`), `"jde"` (F and CR
+    /// self-adapting per member, starting from `f` and `cr`) or `"shade"` (success-history
+    /// adaptation, current-to-pbest/1 with an archive).
+    pub algorithm: crate::de::Algorithm,
+    /// Rounds of the per-vehicle decomposition after the whole-fleet DE (default 0: none):
+    /// each aircraft's controls in turn against the others' plan (see [`crate::sweep`]).
+    pub sweeps: usize,
+    /// Population of each aircraft's DE in a sweep (default 16).
+    pub sweep_population: usize,
+    /// Generations of each aircraft's DE in a sweep (default 20).
+    pub sweep_generations: usize,
 }
 
 impl Default for SolverSection {
@@ -288,6 +299,10 @@ impl Default for SolverSection {
             cr: 0.5,
             seed: 1,
             target_fitness: None,
+            algorithm: crate::de::Algorithm::Paper,
+            sweeps: 0,
+            sweep_population: 16,
+            sweep_generations: 20,
         }
     }
 }
@@ -484,6 +499,15 @@ impl ControllerConfig {
             };
             Invalid::new(key, value, &e.to_string())
         })?;
+        if s.sweeps > 0 {
+            DeParams::new(s.sweep_population, s.f, s.cr, s.sweep_generations).map_err(|e| {
+                Invalid::new(
+                    "solver.sweep_population",
+                    s.sweep_population,
+                    &e.to_string(),
+                )
+            })?;
+        }
         let t = &self.tolerance;
         positive("tolerance.tolerance_m", t.tolerance_m)?;
         if t.speed_tolerance_mps.is_nan() || t.speed_tolerance_mps <= 0.0 {
@@ -510,7 +534,23 @@ impl ControllerConfig {
         let s = &self.solver;
         let de = DeParams::new(s.population, s.f, s.cr, s.generations)
             .map_err(|e| Invalid::new("solver", s.population, &e.to_string()))?
-            .with_target(s.target_fitness);
+            .with_target(s.target_fitness)
+            .with_algorithm(s.algorithm);
+        let sweep = match s.sweeps {
+            0 => None,
+            sweeps => Some(crate::sweep::SweepParams {
+                sweeps,
+                de: DeParams::new(s.sweep_population, s.f, s.cr, s.sweep_generations)
+                    .map_err(|e| {
+                        Invalid::new(
+                            "solver.sweep_population",
+                            s.sweep_population,
+                            &e.to_string(),
+                        )
+                    })?
+                    .with_algorithm(s.algorithm),
+            }),
+        };
         Ok(PlannerParams {
             aircraft: self.aircraft,
             cost: CostParams {
@@ -531,6 +571,7 @@ impl ControllerConfig {
             },
             apply_steps: c.apply_steps,
             de,
+            sweep,
             seed: s.seed,
         })
     }

@@ -17,6 +17,24 @@
 use rand::Rng;
 use thiserror::Error;
 
+mod jde;
+mod shade;
+
+/// Which DE variant [`minimize`] runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    /// DE/rand/1/bin with the configured F and CR (the paper; default).
+    #[default]
+    Paper,
+    /// jDE (Brest et al. 2006): DE/rand/1/bin, each member carrying its own F and CR,
+    /// re-drawn with probability 0.1 per trial and kept when the trial wins.
+    Jde,
+    /// SHADE (Tanabe & Fukunaga 2013): current-to-pbest/1/bin with an archive, F and CR drawn
+    /// around a success-history memory.
+    Shade,
+}
+
 /// A box-bounded minimization problem.
 pub trait Problem {
     /// Lower and upper bound of every coordinate (equal lengths: the dimension).
@@ -85,6 +103,7 @@ pub struct DeParams {
     cr: f64,
     generations: usize,
     target_cost: Option<f64>,
+    algorithm: Algorithm,
 }
 
 impl DeParams {
@@ -105,6 +124,7 @@ impl DeParams {
             cr,
             generations,
             target_cost: None,
+            algorithm: Algorithm::Paper,
         })
     }
 
@@ -112,6 +132,17 @@ impl DeParams {
     pub fn with_target(mut self, target: Option<f64>) -> Self {
         self.target_cost = target;
         self
+    }
+
+    /// Run this variant (default [`Algorithm::Paper`]; `f` and `cr` are then only the
+    /// adaptive variants' starting values where they have one).
+    pub fn with_algorithm(mut self, algorithm: Algorithm) -> Self {
+        self.algorithm = algorithm;
+        self
+    }
+
+    pub fn algorithm(&self) -> Algorithm {
+        self.algorithm
     }
 
     pub fn np(&self) -> usize {
@@ -188,7 +219,48 @@ pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
     }
     let mut cost = vec![0.0; np];
     problem.cost_population(&pop, &mut cost);
-    let mut evaluations = np;
+    let start = Start {
+        lo,
+        hi,
+        dim,
+        pop,
+        cost,
+        evaluations: np,
+    };
+    match params.algorithm {
+        Algorithm::Paper => Ok(rand1bin(params, problem, rng, start, should_stop)),
+        Algorithm::Jde => Ok(jde::run(params, problem, rng, start, should_stop)),
+        Algorithm::Shade => Ok(shade::run(params, problem, rng, start, should_stop)),
+    }
+}
+
+/// The checked bounds and the evaluated initial population.
+struct Start {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    dim: usize,
+    pop: Vec<f64>,
+    cost: Vec<f64>,
+    evaluations: usize,
+}
+
+/// The paper's DE/rand/1/bin from the initial population.
+fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
+    params: &DeParams,
+    problem: &mut P,
+    rng: &mut R,
+    start: Start,
+    should_stop: &mut dyn FnMut() -> bool,
+) -> DeResult {
+    let Start {
+        lo,
+        hi,
+        dim,
+        mut pop,
+        mut cost,
+        mut evaluations,
+    } = start;
+    let np = params.np;
     let mut best = argmin(&cost);
     let mut history = Vec::with_capacity(params.generations + 1);
     history.push(cost[best]);
@@ -241,13 +313,13 @@ pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
     if stop == StopReason::Generations && params.target_cost.is_some_and(|t| cost[best] <= t) {
         stop = StopReason::Target;
     }
-    Ok(DeResult {
+    DeResult {
         best: pop[best * dim..(best + 1) * dim].to_vec(),
         best_cost: cost[best],
         history,
         stop,
         evaluations,
-    })
+    }
 }
 
 /// Index of the smallest cost, NaN treated as worst.

@@ -30,6 +30,7 @@ pub mod record;
 pub mod recorder;
 pub mod reform;
 pub mod rhc;
+pub mod sweep;
 pub mod table;
 pub mod vehicle;
 pub mod verdict;

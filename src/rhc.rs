@@ -21,6 +21,8 @@ pub struct PlannerParams {
     /// Steps applied per horizon, m (0 < m <= p).
     pub apply_steps: usize,
     pub de: DeParams,
+    /// Per-vehicle refinement after the whole-fleet DE (default none: the paper).
+    pub sweep: Option<crate::sweep::SweepParams>,
     /// Seed of the planner's RNG: the same seed and inputs give bit-identical plans.
     pub seed: u64,
 }
@@ -106,6 +108,27 @@ impl Planner {
             &seeds,
             should_stop,
         )?;
+        let mut result = result;
+        if let Some(sp) = self.params.sweep.filter(|sp| sp.sweeps > 0) {
+            let r = crate::sweep::refine(
+                self.params.aircraft,
+                self.params.cost,
+                states,
+                slots,
+                leader,
+                &result.best,
+                result.best_cost,
+                &sp,
+                &mut self.rng,
+                should_stop,
+            )?;
+            result.best = r.best;
+            result.best_cost = r.best_cost;
+            result.evaluations += r.evaluations;
+            if r.stopped {
+                result.stop = StopReason::Deadline;
+            }
+        }
         let controls = problem.decode(&result.best);
         let breakdown = problem.breakdown(&result.best);
         for (col, &id) in ids.iter().enumerate() {

@@ -1,0 +1,192 @@
+//! Per-vehicle decomposition of one horizon's problem (block-coordinate descent, Gauss-Seidel
+//! order): after the whole-fleet DE, each aircraft's own `2 p` controls are optimized in turn
+//! by a small DE against the others' current plan, the leader first, for `sweeps` rounds.
+//!
+//! Each block is solved on a [`FormationCost`] of only the aircraft whose terms can change
+//! with that aircraft's controls: itself, the leader (every slot is relative to it), and every
+//! aircraft that could come within the solver's Dsafe of it or farther than Dcom from it during
+//! the prediction (start distance against both aircraft's largest travel, with the largest
+//! acceleration `g thrust_max / weight`). The other aircraft's terms do not depend on the
+//! block, so the block's cost differs from the whole cost by a constant: a block step that
+//! lowers one lowers the other. The leader's block is the whole fleet. The result is checked
+//! with the whole cost and kept only if it is no worse.
+//!
+//! It is not a different cost, and not used unless configured (`[solver] sweeps`, default 0).
+//! Its evaluations are of smaller problems than the whole fleet's (reported separately).
+
+use rand::Rng;
+
+use crate::cost::{CostParams, FormationCost};
+use crate::de::{self, DeError, DeParams, Problem};
+use crate::model::{AircraftParams, State};
+
+/// How the decomposition runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SweepParams {
+    /// Rounds over every aircraft.
+    pub sweeps: usize,
+    /// The DE of one aircraft's block (its population, generations and variant).
+    pub de: DeParams,
+}
+
+/// What [`refine`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refined {
+    pub best: Vec<f64>,
+    pub best_cost: f64,
+    /// Evaluations of block problems (each of at most the whole fleet).
+    pub evaluations: usize,
+    /// `should_stop` said stop before every block was done.
+    pub stopped: bool,
+}
+
+/// One aircraft's controls free, every other coordinate of the subset fixed at `base`.
+struct Block {
+    inner: FormationCost,
+    base: Vec<f64>,
+    /// Positions in the subset's candidate of the free coordinates.
+    free: Vec<usize>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    rows: Vec<f64>,
+}
+
+impl Problem for Block {
+    fn bounds(&self) -> (&[f64], &[f64]) {
+        (&self.lo, &self.hi)
+    }
+    fn cost(&mut self, x: &[f64]) -> f64 {
+        let mut out = [0.0];
+        self.cost_population(x, &mut out);
+        out[0]
+    }
+    fn cost_population(&mut self, population: &[f64], out: &mut [f64]) {
+        let k = self.free.len();
+        let dim = self.base.len();
+        self.rows.clear();
+        for row in population.chunks_exact(k) {
+            let at = self.rows.len();
+            self.rows.extend_from_slice(&self.base);
+            for (&f, &v) in self.free.iter().zip(row) {
+                self.rows[at + f] = v;
+            }
+        }
+        debug_assert_eq!(self.rows.len(), out.len() * dim);
+        self.inner.cost_population(&self.rows, out);
+    }
+}
+
+/// Largest distance an aircraft starting at `s` can fly in `t_s`, m.
+fn reach(a: &AircraftParams, s: &State, t_s: f64) -> f64 {
+    let acc = a.g_mps2 * a.thrust_max_n / a.weight_n;
+    s.v_mps.max(a.speed_min_mps) * t_s + 0.5 * acc * t_s * t_s
+}
+
+/// Refine the whole-fleet candidate `x` (cost `x_cost`) aircraft by aircraft.
+#[allow(clippy::too_many_arguments)]
+pub fn refine<R: Rng + ?Sized>(
+    aircraft: AircraftParams,
+    cost: CostParams,
+    states: &[State],
+    slots: &[[f64; 4]],
+    leader: usize,
+    x: &[f64],
+    x_cost: f64,
+    params: &SweepParams,
+    rng: &mut R,
+    should_stop: &mut dyn FnMut() -> bool,
+) -> Result<Refined, DeError> {
+    let n = states.len();
+    let p = cost.prediction_steps;
+    let t = p as f64 * cost.horizon_s;
+    let reaches: Vec<f64> = states.iter().map(|s| reach(&aircraft, s, t)).collect();
+    let mut cur = x.to_vec();
+    let mut evaluations = 0;
+    let mut stopped = false;
+    let order: Vec<usize> = std::iter::once(leader)
+        .chain((0..n).filter(|&i| i != leader))
+        .collect();
+    'sweeps: for _ in 0..params.sweeps {
+        for &v in &order {
+            if should_stop() {
+                stopped = true;
+                break 'sweeps;
+            }
+            let subset: Vec<usize> = if v == leader {
+                (0..n).collect()
+            } else {
+                (0..n)
+                    .filter(|&j| {
+                        if j == v || j == leader {
+                            return true;
+                        }
+                        let d =
+                            (states[j].x_m - states[v].x_m).hypot(states[j].y_m - states[v].y_m);
+                        let r = reaches[j] + reaches[v];
+                        d - r < cost.d_safe_m || d + r > cost.d_com_m
+                    })
+                    .collect()
+            };
+            let m = subset.len();
+            let at = |i: usize| subset.iter().position(|&j| j == i).unwrap_or(0);
+            let sub_leader = at(leader);
+            let vi = at(v);
+            let mut base = vec![0.0; 2 * m * p];
+            for j in 0..p {
+                for (k, &i) in subset.iter().enumerate() {
+                    base[2 * (j * m + k)] = cur[2 * (j * n + i)];
+                    base[2 * (j * m + k) + 1] = cur[2 * (j * n + i) + 1];
+                }
+            }
+            let inner = FormationCost::new(
+                aircraft,
+                cost,
+                subset.iter().map(|&i| states[i]).collect(),
+                subset.iter().map(|&i| slots[i]).collect(),
+                sub_leader,
+            );
+            let free: Vec<usize> = (0..p)
+                .flat_map(|j| [2 * (j * m + vi), 2 * (j * m + vi) + 1])
+                .collect();
+            let (blo, bhi) = inner.bounds();
+            let lo: Vec<f64> = free.iter().map(|&f| blo[f]).collect();
+            let hi: Vec<f64> = free.iter().map(|&f| bhi[f]).collect();
+            if lo.iter().zip(&hi).all(|(l, h)| l == h) {
+                continue; // nothing to choose (a leader that flies on its own)
+            }
+            let seed: Vec<f64> = free.iter().map(|&f| base[f]).collect();
+            let mut block = Block {
+                inner,
+                base,
+                free,
+                lo,
+                hi,
+                rows: Vec::new(),
+            };
+            let r = de::minimize(&params.de, &mut block, rng, &[seed], &mut || false)?;
+            evaluations += r.evaluations;
+            for j in 0..p {
+                cur[2 * (j * n + v)] = r.best[2 * j];
+                cur[2 * (j * n + v) + 1] = r.best[2 * j + 1];
+            }
+        }
+    }
+    let mut whole = FormationCost::new(aircraft, cost, states.to_vec(), slots.to_vec(), leader);
+    let c = whole.cost(&cur);
+    evaluations += 1;
+    Ok(if c <= x_cost {
+        Refined {
+            best: cur,
+            best_cost: c,
+            evaluations,
+            stopped,
+        }
+    } else {
+        Refined {
+            best: x.to_vec(),
+            best_cost: x_cost,
+            evaluations,
+            stopped,
+        }
+    })
+}
