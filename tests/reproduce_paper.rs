@@ -185,3 +185,85 @@ fn optimal_assignment_needs_fewer_horizons_than_fixed() {
         "optimal {optimal} vs fixed {fixed:?}"
     );
 }
+
+/// Largest slot error (m), heading error (degrees) and speed error (m/s) after `horizons`
+/// horizons of `path`, for seeds 1 to 20, and the longest solve seen (ms).
+fn quality_after(path: &str, horizons: usize) -> (Vec<[f64; 3]>, f64) {
+    let mut cfg = PlanConfig::load(std::path::Path::new(path)).expect("shipped config loads");
+    cfg.tolerance.tolerance_m = 1e-9; // run exactly `horizons` horizons
+    cfg.tolerance.max_horizons = horizons;
+    let mut rows = Vec::new();
+    let mut slowest = 0.0f64;
+    for seed in 1..=SEEDS {
+        cfg.solver.seed = seed;
+        let r = plan::run(&cfg, &mut |_| {}).expect("plan runs");
+        assert_eq!(r.horizons.len(), horizons);
+        let h = &r.horizons[horizons - 1];
+        rows.push([
+            h.max_slot_error_m,
+            h.max_heading_error_rad.to_degrees(),
+            h.max_speed_error_mps,
+        ]);
+        let (lo, _) = plan_extremes(&r);
+        assert!(
+            lo >= 5.0,
+            "{path} seed {seed}: a pair at {lo:.3} m, below Dsafe"
+        );
+        for h in &r.horizons {
+            slowest = slowest.max(h.solve_ms);
+        }
+    }
+    (rows, slowest)
+}
+
+/// The 95th percentile of 20 (the 19th smallest).
+fn p95_of(sorted: &[f64]) -> f64 {
+    sorted[((0.95 * sorted.len() as f64).ceil() as usize).saturating_sub(1)]
+}
+
+/// Beyond the paper: `configs/paper_exp1_tight.toml` and `paper_exp2_tight.toml` (p = 2, heading
+/// weight 15, SHADE, per-vehicle sweeps) put every slot within 1.0 m, heading within 5 degrees
+/// and speed within 0.5 m/s of the leader's after 4 horizons (experiment 1) and 5 (experiment
+/// 2), for 20 of 20 seeds. Prints the quality table (median, p95, worst over the seeds) for
+/// these and for the paper's configs: `cargo test --release --test reproduce_paper tight --
+/// --nocapture`. Solve times are printed, not asserted.
+#[test]
+fn tight_configs_reach_a_tight_v() {
+    let cases = [
+        ("configs/paper_exp1.toml", 4, false),
+        ("configs/paper_exp1_tight.toml", 4, true),
+        ("configs/paper_exp2.toml", 5, false),
+        ("configs/paper_exp2_tight.toml", 5, true),
+    ];
+    eprintln!("config                          after  | slot error m (median p95 worst) | heading deg (median p95 worst) | speed m/s (median p95 worst) | in 1 m/5 deg/0.5 m/s | longest solve ms");
+    let mut failures = Vec::new();
+    for (path, horizons, tight) in cases {
+        let (rows, slowest) = quality_after(path, horizons);
+        let ok = rows
+            .iter()
+            .filter(|r| r[0] <= 1.0 && r[1] <= 5.0 && r[2] <= 0.5)
+            .count();
+        let col = |k: usize| {
+            let mut xs: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+            xs.sort_by(f64::total_cmp);
+            format!(
+                "{:7.3} {:7.3} {:7.3}",
+                median(&xs),
+                p95_of(&xs),
+                xs[xs.len() - 1]
+            )
+        };
+        eprintln!(
+            "{path:31} {horizons:>5}  | {}         | {}        | {}      | {ok:>2}/{SEEDS}                | {slowest:.1}",
+            col(0),
+            col(1),
+            col(2)
+        );
+        if tight && ok != rows.len() {
+            failures.push(format!(
+                "{path}: {ok}/{SEEDS} seeds in 1 m, 5 deg, 0.5 m/s: {rows:.3?}"
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
