@@ -745,6 +745,15 @@ slots = [[0.0, 0.0, -10.0, 10.0], [0.0, 0.0, 0.0, 0.0]]
         assert_eq!(c.controller.d_safe_m, 5.0);
         assert_eq!(c.controller.d_com_m, 50.0);
         assert_eq!(c.aircraft.thrust_max_n, 6000.0);
+        assert_eq!(c.solver.algorithm, crate::de::Algorithm::Paper);
+        assert_eq!(c.solver.sweeps, 0);
+        let p = c.controller_config().planner_params().expect("valid");
+        assert_eq!(p.de.algorithm(), crate::de::Algorithm::Paper);
+        assert!(p.sweep.is_none());
+        let c = load("[solver]\nalgorithm = \"shade\"\nsweeps = 2").expect("loads");
+        let p = c.controller_config().planner_params().expect("valid");
+        assert_eq!(p.de.algorithm(), crate::de::Algorithm::Shade);
+        assert_eq!(p.sweep.map(|s| (s.sweeps, s.de.np())), Some((2, 16)));
     }
 
     #[test]
@@ -771,6 +780,11 @@ slots = [[0.0, 0.0, -10.0, 10.0], [0.0, 0.0, 0.0, 0.0]]
             ),
             ("[controller]\napply_steps = 2", &["apply_steps", "2"]),
             ("[aircraft]\nturn_law = \"cos\"", &["turn_law", "cos"]),
+            ("[solver]\nalgorithm = \"pso\"", &["algorithm", "pso"]),
+            (
+                "[solver]\nsweeps = 1\nsweep_population = 2",
+                &["solver.sweep_population", "2"],
+            ),
         ];
         for (extra, needles) in cases {
             let e = err(extra);

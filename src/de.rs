@@ -528,4 +528,67 @@ mod tests {
             })
         ));
     }
+
+    /// jDE and SHADE find the sphere's and Rosenbrock's optima, stop on target and deadline
+    /// like the paper's variant, and give the same bits for the same seed.
+    #[test]
+    fn adaptive_variants_converge_and_are_deterministic() {
+        for alg in [Algorithm::Jde, Algorithm::Shade] {
+            let mut p = Sphere {
+                lo: vec![-5.0; 10],
+                hi: vec![5.0; 10],
+                centre: (0..10).map(|i| 0.4 * i as f64 - 2.0).collect(),
+            };
+            let params = DeParams::new(40, 0.5, 0.5, 400)
+                .unwrap()
+                .with_algorithm(alg);
+            let mut rng = ChaCha8Rng::seed_from_u64(1);
+            let r = minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap();
+            assert!(r.best_cost < 1e-10, "{alg:?}: {}", r.best_cost);
+            assert!(r.history.windows(2).all(|w| w[1] <= w[0]), "{alg:?}");
+            assert_eq!(r.evaluations, 40 * 401);
+
+            let mut rb = Rosenbrock {
+                lo: vec![-2.0; 4],
+                hi: vec![2.0; 4],
+            };
+            let params = DeParams::new(60, 0.5, 0.5, 1500)
+                .unwrap()
+                .with_algorithm(alg);
+            let mut run = |seed| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                minimize(&params, &mut rb, &mut rng, &[], &mut never()).unwrap()
+            };
+            let (a, b) = (run(3), run(3));
+            assert!(a.best_cost < 1e-6, "{alg:?}: {a:?}");
+            assert_eq!(
+                a.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                b.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+            );
+            assert_eq!(a.history, b.history);
+
+            let params = DeParams::new(20, 0.5, 0.5, 10_000)
+                .unwrap()
+                .with_algorithm(alg)
+                .with_target(Some(1e-3));
+            let mut rng = ChaCha8Rng::seed_from_u64(1);
+            let r = minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap();
+            assert_eq!(r.stop, StopReason::Target, "{alg:?}");
+            let params = DeParams::new(20, 0.5, 0.5, 10_000)
+                .unwrap()
+                .with_algorithm(alg);
+            let mut calls = 0;
+            let mut stop_after_5 = || {
+                calls += 1;
+                calls > 5
+            };
+            let r = minimize(&params, &mut p, &mut rng, &[], &mut stop_after_5).unwrap();
+            assert_eq!(r.stop, StopReason::Deadline, "{alg:?}");
+            assert_eq!(r.history.len(), 6);
+        }
+        assert_eq!(
+            DeParams::new(10, 0.9, 0.5, 1).unwrap().algorithm(),
+            Algorithm::Paper
+        );
+    }
 }

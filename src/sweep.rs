@@ -51,6 +51,73 @@ struct Block {
     rows: Vec<f64>,
 }
 
+impl Block {
+    /// Aircraft `v`'s block of the whole-fleet candidate `cur`, `None` if its controls are all
+    /// fixed by the bounds.
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        aircraft: &AircraftParams,
+        cost: &CostParams,
+        states: &[State],
+        slots: &[[f64; 4]],
+        leader: usize,
+        reaches: &[f64],
+        cur: &[f64],
+        v: usize,
+    ) -> Option<Self> {
+        let n = states.len();
+        let p = cost.prediction_steps;
+        let subset: Vec<usize> = if v == leader {
+            (0..n).collect()
+        } else {
+            (0..n)
+                .filter(|&j| {
+                    if j == v || j == leader {
+                        return true;
+                    }
+                    let d = (states[j].x_m - states[v].x_m).hypot(states[j].y_m - states[v].y_m);
+                    let r = reaches[j] + reaches[v];
+                    d - r < cost.d_safe_m || d + r > cost.d_com_m
+                })
+                .collect()
+        };
+        let m = subset.len();
+        let at = |i: usize| subset.iter().position(|&j| j == i).unwrap_or(0);
+        let (sub_leader, vi) = (at(leader), at(v));
+        let mut base = vec![0.0; 2 * m * p];
+        for j in 0..p {
+            for (k, &i) in subset.iter().enumerate() {
+                base[2 * (j * m + k)] = cur[2 * (j * n + i)];
+                base[2 * (j * m + k) + 1] = cur[2 * (j * n + i) + 1];
+            }
+        }
+        let inner = FormationCost::new(
+            *aircraft,
+            *cost,
+            subset.iter().map(|&i| states[i]).collect(),
+            subset.iter().map(|&i| slots[i]).collect(),
+            sub_leader,
+        );
+        let free: Vec<usize> = (0..p)
+            .flat_map(|j| [2 * (j * m + vi), 2 * (j * m + vi) + 1])
+            .collect();
+        let (blo, bhi) = inner.bounds();
+        let lo: Vec<f64> = free.iter().map(|&f| blo[f]).collect();
+        let hi: Vec<f64> = free.iter().map(|&f| bhi[f]).collect();
+        if lo.iter().zip(&hi).all(|(l, h)| l == h) {
+            return None;
+        }
+        Some(Self {
+            inner,
+            base,
+            free,
+            lo,
+            hi,
+            rows: Vec::new(),
+        })
+    }
+}
+
 impl Problem for Block {
     fn bounds(&self) -> (&[f64], &[f64]) {
         (&self.lo, &self.hi)
@@ -112,57 +179,12 @@ pub fn refine<R: Rng + ?Sized>(
                 stopped = true;
                 break 'sweeps;
             }
-            let subset: Vec<usize> = if v == leader {
-                (0..n).collect()
-            } else {
-                (0..n)
-                    .filter(|&j| {
-                        if j == v || j == leader {
-                            return true;
-                        }
-                        let d =
-                            (states[j].x_m - states[v].x_m).hypot(states[j].y_m - states[v].y_m);
-                        let r = reaches[j] + reaches[v];
-                        d - r < cost.d_safe_m || d + r > cost.d_com_m
-                    })
-                    .collect()
-            };
-            let m = subset.len();
-            let at = |i: usize| subset.iter().position(|&j| j == i).unwrap_or(0);
-            let sub_leader = at(leader);
-            let vi = at(v);
-            let mut base = vec![0.0; 2 * m * p];
-            for j in 0..p {
-                for (k, &i) in subset.iter().enumerate() {
-                    base[2 * (j * m + k)] = cur[2 * (j * n + i)];
-                    base[2 * (j * m + k) + 1] = cur[2 * (j * n + i) + 1];
-                }
-            }
-            let inner = FormationCost::new(
-                aircraft,
-                cost,
-                subset.iter().map(|&i| states[i]).collect(),
-                subset.iter().map(|&i| slots[i]).collect(),
-                sub_leader,
-            );
-            let free: Vec<usize> = (0..p)
-                .flat_map(|j| [2 * (j * m + vi), 2 * (j * m + vi) + 1])
-                .collect();
-            let (blo, bhi) = inner.bounds();
-            let lo: Vec<f64> = free.iter().map(|&f| blo[f]).collect();
-            let hi: Vec<f64> = free.iter().map(|&f| bhi[f]).collect();
-            if lo.iter().zip(&hi).all(|(l, h)| l == h) {
+            let Some(mut block) =
+                Block::new(&aircraft, &cost, states, slots, leader, &reaches, &cur, v)
+            else {
                 continue; // nothing to choose (a leader that flies on its own)
-            }
-            let seed: Vec<f64> = free.iter().map(|&f| base[f]).collect();
-            let mut block = Block {
-                inner,
-                base,
-                free,
-                lo,
-                hi,
-                rows: Vec::new(),
             };
+            let seed: Vec<f64> = block.free.iter().map(|&f| block.base[f]).collect();
             let r = de::minimize(&params.de, &mut block, rng, &[seed], &mut || false)?;
             evaluations += r.evaluations;
             for j in 0..p {
@@ -189,4 +211,138 @@ pub fn refine<R: Rng + ?Sized>(
             stopped,
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Prediction steps of the tests' problem.
+    const P: usize = 1;
+
+    /// Seven aircraft in a line 8 m apart (so neighbours interact), Dcom tight enough that the
+    /// ends can break it, random slots and controls.
+    fn setup(rng: &mut ChaCha8Rng) -> (CostParams, Vec<State>, Vec<[f64; 4]>, Vec<f64>) {
+        let cost = CostParams::paper(1.0, P, 10, [1.0; 4], 1e3, 5.0, 55.0);
+        let states: Vec<State> = (0..7)
+            .map(|i| State::new(3.0, 0.1 * i as f64, 0.0, 8.0 * i as f64))
+            .collect();
+        let slots: Vec<[f64; 4]> = (0..7)
+            .map(|i| [0.0, 0.0, -3.0 * i as f64, 8.0 * i as f64 - 24.0])
+            .collect();
+        let x: Vec<f64> = (0..2 * 7 * P)
+            .map(|d| {
+                if d % 2 == 0 {
+                    rng.random_range(0.0..6000.0)
+                } else {
+                    rng.random_range(-1.0..1.0)
+                }
+            })
+            .collect();
+        (cost, states, slots, x)
+    }
+
+    /// A block's cost differs from the whole fleet's by the same constant for every choice of
+    /// that aircraft's controls: the aircraft left out cannot be affected by it.
+    #[test]
+    fn a_block_is_the_whole_cost_up_to_a_constant() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let a = AircraftParams::default();
+        let (cost, states, slots, x) = setup(&mut rng);
+        let leader = 3;
+        let reaches: Vec<f64> = states.iter().map(|s| reach(&a, s, P as f64)).collect();
+        let mut whole = FormationCost::new(a, cost, states.clone(), slots.clone(), leader);
+        for v in 0..7 {
+            let mut block = Block::new(&a, &cost, &states, &slots, leader, &reaches, &x, v)
+                .expect("free controls");
+            if v != leader {
+                assert!(block.base.len() < x.len(), "aircraft {v}: some left out");
+            }
+            let mut offset = None;
+            for _ in 0..20 {
+                let u: Vec<f64> = (0..2 * P)
+                    .map(|d| {
+                        if d % 2 == 0 {
+                            rng.random_range(0.0..6000.0)
+                        } else {
+                            rng.random_range(-1.0..1.0)
+                        }
+                    })
+                    .collect();
+                let mut full = x.clone();
+                for j in 0..P {
+                    full[2 * (j * 7 + v)] = u[2 * j];
+                    full[2 * (j * 7 + v) + 1] = u[2 * j + 1];
+                }
+                let d = whole.cost(&full) - block.cost(&u);
+                let o = *offset.get_or_insert(d);
+                assert!(
+                    (d - o).abs() <= 1e-7 * whole.cost(&full).abs().max(1.0),
+                    "aircraft {v}: offset {d} vs {o}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn refine_is_never_worse_and_improves_a_random_plan() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let a = AircraftParams::default();
+        let (cost, states, slots, x) = setup(&mut rng);
+        let mut whole = FormationCost::new(a, cost, states.clone(), slots.clone(), 3);
+        let c0 = whole.cost(&x);
+        let params = SweepParams {
+            sweeps: 2,
+            de: DeParams::new(12, 0.9, 0.5, 20).expect("params"),
+        };
+        let r = refine(
+            a,
+            cost,
+            &states,
+            &slots,
+            3,
+            &x,
+            c0,
+            &params,
+            &mut rng,
+            &mut || false,
+        )
+        .expect("refines");
+        assert!(r.best_cost < 0.5 * c0, "{} vs {c0}", r.best_cost);
+        assert_eq!(whole.cost(&r.best), r.best_cost);
+        assert!(!r.stopped && r.evaluations > 0);
+        // Claimed cost far below anything reachable: the candidate comes back unchanged.
+        let r = refine(
+            a,
+            cost,
+            &states,
+            &slots,
+            3,
+            &x,
+            -1.0,
+            &params,
+            &mut rng,
+            &mut || false,
+        )
+        .expect("refines");
+        assert_eq!((r.best, r.best_cost), (x.clone(), -1.0));
+        // A stop before the first block keeps the candidate.
+        let r = refine(
+            a,
+            cost,
+            &states,
+            &slots,
+            3,
+            &x,
+            c0,
+            &params,
+            &mut rng,
+            &mut || true,
+        )
+        .expect("refines");
+        assert!(r.stopped);
+        assert_eq!(r.best, x);
+    }
 }

@@ -1,0 +1,169 @@
+//! Fifty aircraft closed loop, against the bundled fake autopilot fleet: the companion flies
+//! `configs/mission_formation_50.toml` (the controller of `configs/formation_50_line_to_v.toml`:
+//! line abreast at 10 m to a V at 10 m, Dcom 600 m so the paper's all-pairs constraint holds)
+//! over 50 loopback UDP links to `configs/fleet_formation_50.toml`, in lock-step simulated time
+//! at speed-up. Judged on the simulator's ground truth every 0.1 s: no true pair below Dsafe,
+//! and every slot within 3.5 m, from when on (printed, with the horizons it took and the longest
+//! solve, which is printed and never asserted). `SCALE_50_FLIGHT_S` lengthens the flight
+//! (default 40 simulated s).
+//!
+//! `cargo test --release --test scale_50 -- --nocapture`
+
+mod common;
+use common::root;
+
+use std::time::Duration;
+
+use wingman::companion::{self, RunOptions};
+use wingman::mission::MissionConfig;
+use wingman_sitl::{Fleet, FleetConfig};
+
+const SPEEDUP: f64 = 5.0;
+const TOLERANCE_M: f64 = 3.5;
+
+/// Largest true slot error (fleet order, earth-frame slots relative to the true leader) and
+/// the closest true pair.
+fn judge(fleet: &Fleet, m: &MissionConfig, slots: &[[f64; 4]], leader: usize) -> (f64, f64) {
+    let truth: Vec<_> = m
+        .vehicles
+        .iter()
+        .map(|v| fleet.true_state(v.sys_id).expect("state"))
+        .collect();
+    let l = truth[leader];
+    let worst = truth
+        .iter()
+        .zip(slots)
+        .map(|(t, s)| (l.x_m + s[2] - t.x_m).hypot(l.y_m + s[3] - t.y_m))
+        .fold(0.0, f64::max);
+    let mut closest = f64::INFINITY;
+    for a in 0..truth.len() {
+        for b in a + 1..truth.len() {
+            closest = closest.min((truth[a].x_m - truth[b].x_m).hypot(truth[a].y_m - truth[b].y_m));
+        }
+    }
+    (worst, closest)
+}
+
+#[tokio::test(start_paused = true)]
+async fn fifty_aircraft_re_form_from_a_line_to_a_v_over_udp() {
+    let flight_s: f64 = std::env::var("SCALE_50_FLIGHT_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(40.0);
+    let mut fc = FleetConfig::from_file(root().join("configs/fleet_formation_50.toml"))
+        .expect("fleet config");
+    fc.speedup = SPEEDUP;
+    tokio::spawn(wingman_common::pace(
+        wingman_common::ScaledClock::starting_now(1.0),
+        wingman_common::PACE_STEP_S,
+    ));
+    let fleet = wingman_sitl::spawn(fc).await.expect("fleet starts");
+    let mut m =
+        MissionConfig::load(&root().join("configs/mission_formation_50.toml")).expect("mission");
+    m.mission.time_scale = SPEEDUP;
+    m.mission.handback_mode = None;
+    m.tolerance.max_horizons = (flight_s / m.controller.horizon_s) as usize + 20;
+    for (sys, addr) in fleet.endpoints() {
+        let v = m
+            .vehicles
+            .iter_mut()
+            .find(|v| v.sys_id == sys)
+            .expect("vehicle in mission");
+        v.connection = format!("udpout:{addr}");
+    }
+    assert_eq!(m.vehicles.len(), 50);
+    let slots = m.slots().expect("slots");
+    let leader = m.index_of(m.formation.leader).expect("leader");
+
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let mut rows: Vec<(f64, f64, f64)> = Vec::new();
+    let watch = async {
+        let start = fleet.sim_time_s();
+        loop {
+            let t = fleet.sim_time_s() - start;
+            if t >= flight_s {
+                break;
+            }
+            let (e, c) = judge(&fleet, &m, &slots, leader);
+            rows.push((t, e, c));
+            tokio::time::sleep(Duration::from_secs_f64(0.1 / SPEEDUP)).await;
+        }
+        let _ = stop_tx.send(());
+    };
+    let run = companion::run(
+        m.clone(),
+        RunOptions {
+            keep_in_memory: true,
+            ..RunOptions::default()
+        },
+        async {
+            let _ = stop_rx.await;
+        },
+    );
+    let (record, ()) = tokio::join!(run, watch);
+    let record = record.expect("the companion flies");
+    fleet.shutdown().await;
+
+    let (closest, closest_at) = rows
+        .iter()
+        .map(|r| (r.2, r.0))
+        .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+    // From when on every slot stays within the tolerance to the end of the flight.
+    let settled = rows
+        .iter()
+        .rposition(|r| r.1 > TOLERANCE_M)
+        .map_or(Some(0.0), |i| rows.get(i + 1).map(|r| r.0));
+    let first = rows.iter().find(|r| r.1 <= TOLERANCE_M).map(|r| r.0);
+    let solve: Vec<f64> = record.horizons.iter().map(|h| h.solve_ms).collect();
+    let longest = solve.iter().copied().fold(0.0, f64::max);
+    let h = m.controller.horizon_s;
+    eprintln!(
+        "50 aircraft over UDP: {} horizons flown; every slot within {TOLERANCE_M} m first at {:?} s, and from {:?} s on (horizon {:?}); closest true pair {closest:.2} m at {closest_at:.1} s; largest slot error at the end {:.2} m; longest solve {longest:.1} ms (not asserted)",
+        record.horizons.len(),
+        first,
+        settled,
+        settled.map(|t| (t / h).ceil() as usize),
+        rows.last().map_or(f64::NAN, |r| r.1),
+    );
+    assert!(
+        closest >= m.controller.d_safe_m,
+        "closest true pair {closest:.2} m at {closest_at:.1} s < Dsafe {}",
+        m.controller.d_safe_m
+    );
+    assert!(
+        settled.is_some(),
+        "the slots were not all within {TOLERANCE_M} m at the end of {flight_s} s"
+    );
+}
+
+/// The same re-formation offline (`wingman plan configs/formation_50_line_to_v.toml`), the
+/// exact model as the plant: reached (every slot within 3.5 m, speed and heading within the
+/// config's tolerances) and no pair below Dsafe at any instant (the horizons' true extremes).
+#[test]
+fn fifty_aircraft_re_form_offline() {
+    let cfg =
+        wingman::config::PlanConfig::load(&root().join("configs/formation_50_line_to_v.toml"))
+            .expect("shipped config loads");
+    assert_eq!(cfg.fleet.initial_states.len(), 50);
+    let r = wingman::plan::run(&cfg, &mut |_| {}).expect("plan runs");
+    let closest = r
+        .horizons
+        .iter()
+        .map(|h| h.min_pair_m)
+        .fold(f64::INFINITY, f64::min);
+    let farthest = r.horizons.iter().map(|h| h.max_pair_m).fold(0.0, f64::max);
+    let longest = r.horizons.iter().map(|h| h.solve_ms).fold(0.0, f64::max);
+    eprintln!(
+        "50 aircraft offline: reached after {:?} horizons; pair distances {closest:.2}..{farthest:.2} m; longest solve {longest:.1} ms (not asserted)",
+        r.horizons_to_reach
+    );
+    assert!(r.reached, "not reached in {} horizons", r.horizons.len());
+    assert!(
+        closest >= cfg.controller.d_safe_m,
+        "a pair at {closest:.2} m"
+    );
+    assert!(
+        farthest <= cfg.controller.d_com_m,
+        "a pair at {farthest:.2} m"
+    );
+}
