@@ -267,3 +267,51 @@ fn tight_configs_reach_a_tight_v() {
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }
+
+/// The search compared on the tight experiment 1 (p = 2, heading weight 15, NP = 100, NC =
+/// 200): each DE variant without and with two per-vehicle sweeps, seeds 1 to 20, the quality
+/// after 4 horizons. SHADE with sweeps (the shipped tight config) puts the most seeds within
+/// 1 m, 5 degrees and 0.5 m/s. Slow (about two minutes): `cargo test --release --test
+/// reproduce_paper search_variants -- --ignored --nocapture`.
+#[test]
+#[ignore = "slow: compares six solver set-ups over 20 seeds"]
+fn search_variants_compared_on_the_tight_experiment_1() {
+    use wingman::de::Algorithm;
+    let base = PlanConfig::load(std::path::Path::new("configs/paper_exp1_tight.toml"))
+        .expect("shipped config loads");
+    let dir = std::env::temp_dir().join(format!("wingman-variants-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let mut counts = Vec::new();
+    for algorithm in [Algorithm::Paper, Algorithm::Jde, Algorithm::Shade] {
+        for sweeps in [0, 2] {
+            let mut cfg = base.clone();
+            cfg.solver.algorithm = algorithm;
+            cfg.solver.sweeps = sweeps;
+            let path = dir.join(format!("{algorithm:?}_{sweeps}.toml"));
+            std::fs::write(&path, toml::to_string(&cfg).expect("serializes")).expect("write");
+            let (rows, slowest) = quality_after(path.to_str().expect("utf-8 path"), 4);
+            let ok = rows
+                .iter()
+                .filter(|r| r[0] <= 1.0 && r[1] <= 5.0 && r[2] <= 0.5)
+                .count();
+            let worst = |k: usize| rows.iter().map(|r| r[k]).fold(0.0, f64::max);
+            eprintln!(
+                "{algorithm:?} + {sweeps} sweeps: {ok:>2}/{SEEDS} in 1 m, 5 deg, 0.5 m/s; worst {:.3} m, {:.2} deg, {:.3} m/s; longest solve {slowest:.1} ms",
+                worst(0),
+                worst(1),
+                worst(2)
+            );
+            counts.push(((algorithm, sweeps), ok));
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let best = counts.iter().map(|c| c.1).max().unwrap_or(0);
+    assert_eq!(
+        counts
+            .iter()
+            .find(|c| c.0 == (Algorithm::Shade, 2))
+            .map(|c| c.1),
+        Some(best),
+        "{counts:?}"
+    );
+}
