@@ -145,7 +145,17 @@ fn fifty_aircraft_re_form_offline() {
         wingman::config::PlanConfig::load(&root().join("configs/formation_50_line_to_v.toml"))
             .expect("shipped config loads");
     assert_eq!(cfg.fleet.initial_states.len(), 50);
-    let r = wingman::plan::run(&cfg, &mut |_| {}).expect("plan runs");
+    // CPU time of this thread per horizon (solve, plant and pair extremes): unlike the wall
+    // clock it does not grow when other jobs share the machine.
+    let mut last = thread_cpu_s();
+    let mut cpu_ms = Vec::new();
+    let r = wingman::plan::run(&cfg, &mut |_| {
+        let now = thread_cpu_s();
+        cpu_ms.push((now - last) * 1e3);
+        last = now;
+    })
+    .expect("plan runs");
+    cpu_ms.sort_by(f64::total_cmp);
     let closest = r
         .horizons
         .iter()
@@ -154,8 +164,10 @@ fn fifty_aircraft_re_form_offline() {
     let farthest = r.horizons.iter().map(|h| h.max_pair_m).fold(0.0, f64::max);
     let longest = r.horizons.iter().map(|h| h.solve_ms).fold(0.0, f64::max);
     eprintln!(
-        "50 aircraft offline: reached after {:?} horizons; pair distances {closest:.2}..{farthest:.2} m; longest solve {longest:.1} ms (not asserted)",
-        r.horizons_to_reach
+        "50 aircraft offline: reached after {:?} horizons; pair distances {closest:.2}..{farthest:.2} m; longest solve {longest:.1} ms wall; CPU per horizon (solve + plant + pair extremes) median {:.1} ms, max {:.1} ms (not asserted)",
+        r.horizons_to_reach,
+        cpu_ms[cpu_ms.len() / 2],
+        cpu_ms[cpu_ms.len() - 1],
     );
     assert!(r.reached, "not reached in {} horizons", r.horizons.len());
     assert!(
@@ -166,4 +178,16 @@ fn fifty_aircraft_re_form_offline() {
         farthest <= cfg.controller.d_com_m,
         "a pair at {farthest:.2} m"
     );
+}
+
+/// This thread's CPU time, s.
+fn thread_cpu_s() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid timespec for the call to write.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
 }
