@@ -222,7 +222,7 @@ fn p95_of(sorted: &[f64]) -> f64 {
 }
 
 /// Beyond the paper: `configs/paper_exp1_tight.toml` and `paper_exp2_tight.toml` (p = 2, heading
-/// weight 15, SHADE, per-vehicle sweeps) put every slot within 1.0 m, heading within 5 degrees
+/// weight 12, SHADE, per-vehicle sweeps) put every slot within 1.0 m, heading within 5 degrees
 /// and speed within 0.5 m/s of the leader's after 4 horizons (experiment 1) and 5 (experiment
 /// 2), for 20 of 20 seeds. Prints the quality table (median, p95, worst over the seeds) for
 /// these and for the paper's configs: `cargo test --release --test reproduce_paper tight --
@@ -268,7 +268,7 @@ fn tight_configs_reach_a_tight_v() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-/// The search compared on the tight experiment 1 (p = 2, heading weight 15, NP = 100, NC =
+/// The search compared on the tight experiment 1 (p = 2, heading weight 12, NP = 100, NC =
 /// 200): each DE variant without and with two per-vehicle sweeps, seeds 1 to 20, the quality
 /// after 4 horizons. SHADE with sweeps (the shipped tight config) puts the most seeds within
 /// 1 m, 5 degrees and 0.5 m/s. Slow (about two minutes): `cargo test --release --test

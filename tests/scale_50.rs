@@ -191,3 +191,44 @@ fn thread_cpu_s() -> f64 {
     assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
     t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
 }
+
+/// The search compared on the 50-aircraft re-formation offline, seed 1: each DE variant
+/// (whole fleet, NP = 40, NC = 20) without and with the two per-vehicle sweeps. Prints the
+/// horizons to reach the V and the closest pair; asserts that every variant with sweeps
+/// reaches it with no pair below Dsafe. Slow (about a minute): `cargo test --release --test
+/// scale_50 search_variants -- --ignored --nocapture`.
+#[test]
+#[ignore = "slow: six 50-aircraft plans"]
+fn search_variants_compared_on_fifty_aircraft() {
+    use wingman::de::Algorithm;
+    let base =
+        wingman::config::PlanConfig::load(&root().join("configs/formation_50_line_to_v.toml"))
+            .expect("shipped config loads");
+    let mut failures = Vec::new();
+    for algorithm in [Algorithm::Paper, Algorithm::Jde, Algorithm::Shade] {
+        for sweeps in [0, 2] {
+            let mut cfg = base.clone();
+            cfg.solver.algorithm = algorithm;
+            cfg.solver.sweeps = sweeps;
+            let r = wingman::plan::run(&cfg, &mut |_| {}).expect("plan runs");
+            let closest = r
+                .horizons
+                .iter()
+                .map(|h| h.min_pair_m)
+                .fold(f64::INFINITY, f64::min);
+            let last = r.horizons.last().map_or(f64::NAN, |h| h.max_slot_error_m);
+            eprintln!(
+                "{algorithm:?} + {sweeps} sweeps: reached after {:?} horizons (of {}); closest pair {closest:.2} m; largest slot error at the end {last:.2} m",
+                r.horizons_to_reach,
+                r.horizons.len()
+            );
+            if sweeps > 0 && !(r.reached && closest >= cfg.controller.d_safe_m) {
+                failures.push(format!(
+                    "{algorithm:?} + {sweeps}: reached {}, closest {closest:.2} m",
+                    r.reached
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:?}");
+}
