@@ -1,7 +1,9 @@
 //! The receding-horizon step (paper section 2.3 and step 3 of section 4): build the horizon's
 //! cost from the fleet's current states, warm-start DE from the previous horizon's solution, solve,
 //! and hand back the control sequence. Pure: the caller supplies the states and a stop test, and
-//! applies the first `m` of the `p` optimized steps to the vehicles (or to the model).
+//! applies the first `m` of the `p` optimized steps to the vehicles (or to the model). When
+//! configured, the per-vehicle sweeps of [`crate::sweep`] refine the DE's best before it is
+//! returned.
 //!
 //! The planner keeps the previous solution per UAV (by fleet index), so the warm start still
 //! works when a UAV drops out of a horizon or rejoins: the missing ones start from trim.

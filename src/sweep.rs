@@ -12,7 +12,8 @@
 //! with the whole cost and kept only if it is no worse.
 //!
 //! It is not a different cost, and not used unless configured (`[solver] sweeps`, default 0).
-//! Its evaluations are of smaller problems than the whole fleet's (reported separately).
+//! Its evaluations are added to the plan's count, though each is of a smaller problem than the
+//! whole fleet's (except the leader's block).
 
 use rand::Rng;
 

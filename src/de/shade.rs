@@ -6,8 +6,9 @@
 //! population and r2 from the population and the archive. A mutant coordinate outside the box
 //! is set halfway between the target's coordinate and the bound (the paper's rule). The F and
 //! CR of winning trials, weighted by their improvement, update one memory slot per generation
-//! (weighted Lehmer mean for F, weighted mean for CR). Memory size H = 6 (F 0.5, CR 0.5 at
-//! start, or the configured F and CR); archive size NP. Selection and stop rules are those of
+//! (weighted Lehmer mean for F, weighted mean for CR). Memory size H = 6, every slot starting
+//! at the configured F (at most 1) and CR (the paper's SHADE starts at 0.5 and 0.5); archive
+//! size NP. Selection and stop rules are those of
 //! [`super`]; this module is only the variant's mutation, crossover and adaptation.
 
 use rand::Rng;
