@@ -156,6 +156,27 @@ fn fifty_aircraft_re_form_offline() {
     })
     .expect("plan runs");
     cpu_ms.sort_by(f64::total_cmp);
+    // The solves alone, replayed from the recorded start states with a fresh planner (same
+    // seed, same warm starts): the same controls, bit for bit, each timed in CPU time.
+    let params = cfg.controller_config().planner_params().expect("valid");
+    let mut planner = wingman::rhc::Planner::new(params, 50);
+    let ids: Vec<usize> = (0..50).collect();
+    let mut solve_cpu_ms = Vec::new();
+    for h in &r.horizons {
+        let t0 = thread_cpu_s();
+        let plan = planner
+            .solve(
+                &ids,
+                &h.states,
+                &cfg.fleet.slots,
+                cfg.fleet.leader - 1,
+                &mut || false,
+            )
+            .expect("solves");
+        solve_cpu_ms.push((thread_cpu_s() - t0) * 1e3);
+        assert_eq!(plan.controls[0], h.controls[0], "horizon {}: replayed", h.k);
+    }
+    solve_cpu_ms.sort_by(f64::total_cmp);
     let closest = r
         .horizons
         .iter()
@@ -164,8 +185,10 @@ fn fifty_aircraft_re_form_offline() {
     let farthest = r.horizons.iter().map(|h| h.max_pair_m).fold(0.0, f64::max);
     let longest = r.horizons.iter().map(|h| h.solve_ms).fold(0.0, f64::max);
     eprintln!(
-        "50 aircraft offline: reached after {:?} horizons; pair distances {closest:.2}..{farthest:.2} m; longest solve {longest:.1} ms wall; CPU per horizon (solve + plant + pair extremes) median {:.1} ms, max {:.1} ms (not asserted)",
+        "50 aircraft offline: reached after {:?} horizons; pair distances {closest:.2}..{farthest:.2} m; longest solve {longest:.1} ms wall; solve CPU median {:.1} ms, max {:.1} ms; CPU per horizon (solve + plant + pair extremes) median {:.1} ms, max {:.1} ms (not asserted)",
         r.horizons_to_reach,
+        solve_cpu_ms[solve_cpu_ms.len() / 2],
+        solve_cpu_ms[solve_cpu_ms.len() - 1],
         cpu_ms[cpu_ms.len() / 2],
         cpu_ms[cpu_ms.len() - 1],
     );
