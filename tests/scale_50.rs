@@ -53,6 +53,7 @@ async fn fifty_aircraft_re_form_from_a_line_to_a_v_over_udp() {
     let mut fc = FleetConfig::from_file(root().join("configs/fleet_formation_50.toml"))
         .expect("fleet config");
     fc.speedup = SPEEDUP;
+    let starts: Vec<[f64; 4]> = fc.vehicles.iter().map(|v| v.state).collect();
     tokio::spawn(wingman_common::pace(
         wingman_common::ScaledClock::starting_now(1.0),
         wingman_common::PACE_STEP_S,
@@ -60,6 +61,16 @@ async fn fifty_aircraft_re_form_from_a_line_to_a_v_over_udp() {
     let fleet = wingman_sitl::spawn(fc).await.expect("fleet starts");
     let mut m =
         MissionConfig::load(&root().join("configs/mission_formation_50.toml")).expect("mission");
+    // The mission flies the offline config's controller, and its slots.
+    let plan =
+        wingman::config::PlanConfig::load(&root().join("configs/formation_50_line_to_v.toml"))
+            .expect("plan config");
+    assert_eq!(m.controller_config(), plan.controller_config());
+    assert_eq!(m.slots().expect("slots"), plan.fleet.slots);
+    assert_eq!(
+        starts, plan.fleet.initial_states,
+        "the fleet starts where the plan does"
+    );
     m.mission.time_scale = SPEEDUP;
     m.mission.handback_mode = None;
     m.tolerance.max_horizons = (flight_s / m.controller.horizon_s) as usize + 20;
