@@ -29,6 +29,7 @@
 //! of roll command (from the roll flown now, then step to step). With a non-paper aircraft the
 //! arcs come from the lagged model ([`crate::model::lagged`]) instead of the closed form.
 
+use crate::comm::{comm_pairs, CommMode};
 use crate::de::Problem;
 use crate::fastmath::sin_cos;
 use crate::model::lanes::{resample_lane, sample_lanes, Lanes, LANES};
@@ -122,6 +123,11 @@ pub struct CostParams {
     /// Weight of each squared change of roll command, per rad^2: from the roll flown now to the
     /// first step's command, and from step to step (paper: 0). Damps bang-bang roll.
     pub roll_change_weight: f64,
+    /// Which pairs must stay within Dcom (paper: all pairs).
+    pub comm: CommMode,
+    /// Threads that evaluate a population at once (paper: 1). The results are the same bits
+    /// for any count.
+    pub threads: usize,
 }
 
 impl CostParams {
@@ -149,12 +155,80 @@ impl CostParams {
             speed_bounds: None,
             leader_fixed: None,
             roll_change_weight: 0.0,
+            comm: CommMode::AllPairs,
+            threads: 1,
         }
     }
 }
 
-/// The formation cost of one horizon: the fleet's current states, slots and leader.
-pub struct FormationCost {
+/// Which build of the cost's inner loop runs: the same source compiled for the baseline
+/// x86-64 (SSE2), for AVX2 (256-bit vectors) or for AVX-512 (512-bit, one [`LANES`]-wide
+/// vector per number), the widest the CPU has, chosen at run time. No fused multiply-add and
+/// no reassociation in any of them, so all three give the same bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    Baseline,
+    Avx2,
+    Avx512,
+}
+
+impl Isa {
+    /// The widest build this CPU runs.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") {
+                return Self::Avx512;
+            }
+            if std::is_x86_feature_detected!("avx2") {
+                return Self::Avx2;
+            }
+        }
+        Self::Baseline
+    }
+
+    /// Every build this CPU runs, narrowest first.
+    pub fn available() -> Vec<Self> {
+        let widest = Self::detect();
+        [Self::Baseline, Self::Avx2, Self::Avx512]
+            .into_iter()
+            .filter(|i| *i as u8 <= widest as u8)
+            .collect()
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Baseline => "baseline",
+            Self::Avx2 => "avx2",
+            Self::Avx512 => "avx512f",
+        }
+    }
+}
+
+/// One pair of aircraft the cost looks at, and for which terms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct PairCheck {
+    a: usize,
+    b: usize,
+    /// The pair may come within Dsafe during the prediction.
+    safe: bool,
+    /// The pair is under the communication constraint and may get beyond Dcom.
+    com: bool,
+}
+
+/// Working memory of one evaluation (one per thread), reused by every candidate so that
+/// evaluation allocates nothing.
+#[derive(Debug, Clone)]
+struct Scratch {
+    states: Vec<[State; LANES]>,
+    xs: Vec<Lanes>,
+    ys: Vec<Lanes>,
+    /// Largest speed of each UAV during the current step (speed is monotone over a step).
+    vmax: Vec<Lanes>,
+}
+
+/// Everything about the horizon that candidates share (read-only while evaluating).
+struct Core {
     aircraft: AircraftParams,
     params: CostParams,
     start: Vec<State>,
@@ -162,12 +236,22 @@ pub struct FormationCost {
     leader: usize,
     lo: Vec<f64>,
     hi: Vec<f64>,
-    // Scratch, reused by every candidate so that evaluation allocates nothing.
-    states: Vec<[State; LANES]>,
-    xs: Vec<Lanes>,
-    ys: Vec<Lanes>,
-    /// Largest speed of each UAV during the current step (speed is monotone over a step).
-    vmax: Vec<Lanes>,
+    /// Every pair, Dsafe checked, Dcom where the communication constraint asks it.
+    all_pairs: Vec<PairCheck>,
+    /// Only the pairs for which a term can be non-zero (see [`FormationCost::reach_m`]).
+    pruned: Vec<PairCheck>,
+}
+
+/// The formation cost of one horizon: the fleet's current states, slots and leader.
+pub struct FormationCost {
+    core: Core,
+    /// One per thread of [`CostParams::threads`].
+    scratch: Vec<Scratch>,
+    isa: Isa,
+    /// Skip pairs that cannot contribute (on by default; bit-identical costs either way).
+    prune: bool,
+    /// Workers for the chunks after the first (with `threads` > 1).
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
 }
 
 /// What a control sequence does, for reporting (not used while optimizing).
@@ -189,6 +273,19 @@ impl FormationCost {
         start: Vec<State>,
         slots: Vec<[f64; 4]>,
         leader: usize,
+    ) -> Self {
+        Self::with_neighbours(aircraft, params, start, slots, leader, &[])
+    }
+
+    /// As [`new`](Self::new), with the neighbour pairs (indices into `start`) of
+    /// [`CommMode::Graph`].
+    pub fn with_neighbours(
+        aircraft: AircraftParams,
+        params: CostParams,
+        start: Vec<State>,
+        slots: Vec<[f64; 4]>,
+        leader: usize,
+        neighbours: &[(usize, usize)],
     ) -> Self {
         let n = start.len();
         assert_eq!(slots.len(), n, "one slot per UAV");
@@ -218,30 +315,110 @@ impl FormationCost {
                 (lo[k + 1], hi[k + 1]) = (u.roll_rad, u.roll_rad);
             }
         }
+        let positions: Vec<(f64, f64)> = start.iter().map(|s| (s.x_m, s.y_m)).collect();
+        let comm = comm_pairs(params.comm, &positions, leader, neighbours);
+        let reach: Vec<f64> = start
+            .iter()
+            .map(|s| Self::reach_m(&aircraft, &params, s))
+            .collect();
+        let mut all_pairs = Vec::with_capacity(n * n.saturating_sub(1) / 2);
+        let mut pruned = Vec::new();
+        for a in 0..n {
+            for b in a + 1..n {
+                let com = comm.binary_search(&(a, b)).is_ok();
+                all_pairs.push(PairCheck {
+                    a,
+                    b,
+                    safe: true,
+                    com,
+                });
+                let d0 = (positions[a].0 - positions[b].0).hypot(positions[a].1 - positions[b].1);
+                // Both may close (or open) the distance by at most their reach; a small
+                // allowance covers the rounding of the samples and of this bound.
+                let r = (reach[a] + reach[b]) * (1.0 + 1e-9) + 1e-6;
+                let check = PairCheck {
+                    a,
+                    b,
+                    safe: d0 - r < params.d_safe_m,
+                    com: com && d0 + r > params.d_com_m,
+                };
+                if check.safe || check.com {
+                    pruned.push(check);
+                }
+            }
+        }
         let stride = params.samples_per_step + 1;
-        Self {
-            aircraft,
-            params,
-            start,
-            slots,
-            leader,
-            lo,
-            hi,
+        let scratch = Scratch {
             states: vec![[State::default(); LANES]; n],
             xs: vec![[0.0; LANES]; n * stride],
             ys: vec![[0.0; LANES]; n * stride],
             vmax: vec![[0.0; LANES]; n],
+        };
+        Self {
+            core: Core {
+                aircraft,
+                params,
+                start,
+                slots,
+                leader,
+                lo,
+                hi,
+                all_pairs,
+                pruned,
+            },
+            scratch: vec![scratch; params.threads.max(1)],
+            isa: Isa::detect(),
+            prune: true,
+            pool: if params.threads > 1 {
+                crate::pool::workers(params.threads - 1)
+            } else {
+                None
+            },
         }
     }
 
+    /// The farthest an aircraft starting at `s` can fly over the whole prediction, m: speed
+    /// never above its start (or the speed floor) plus the largest acceleration (full thrust
+    /// against the least drag) times the time.
+    pub fn reach_m(aircraft: &AircraftParams, params: &CostParams, s: &State) -> f64 {
+        let t = params.horizon_s * params.prediction_steps as f64;
+        let least_drag = match aircraft.drag {
+            crate::model::DragLaw::Constant => aircraft.drag_n,
+            crate::model::DragLaw::Quadratic => 0.0,
+        };
+        let a_max =
+            (aircraft.g_mps2 * (aircraft.thrust_max_n - least_drag) / aircraft.weight_n).max(0.0);
+        (s.v_mps.max(aircraft.speed_min_mps) + 0.5 * a_max * t) * t
+    }
+
+    /// Skip (default) or check every pair: the costs are the same bits either way.
+    pub fn set_pruning(&mut self, on: bool) {
+        self.prune = on;
+    }
+
+    /// Pairs checked per sample after pruning, and in all.
+    pub fn pair_counts(&self) -> (usize, usize) {
+        (self.core.pruned.len(), self.core.all_pairs.len())
+    }
+
+    /// Run the inner loop as this build (for tests; [`Isa::detect`] is the default). A build
+    /// the CPU lacks falls back to the widest it has.
+    pub fn set_isa(&mut self, isa: Isa) {
+        self.isa = if isa as u8 <= Isa::detect() as u8 {
+            isa
+        } else {
+            Isa::detect()
+        };
+    }
+
     pub fn fleet_size(&self) -> usize {
-        self.start.len()
+        self.core.start.len()
     }
 
     /// The controls of candidate `x` as `[step][uav]`.
     pub fn decode(&self, x: &[f64]) -> Vec<Vec<Control>> {
         let n = self.fleet_size();
-        (0..self.params.prediction_steps)
+        (0..self.core.params.prediction_steps)
             .map(|j| {
                 (0..n)
                     .map(|i| Control::new(x[2 * (j * n + i)], x[2 * (j * n + i) + 1]))
@@ -259,292 +436,397 @@ impl FormationCost {
             .collect()
     }
 
-    /// Cost and its parts, with distance statistics.
+    /// Cost and its parts, with distance statistics (every pair, no pruning).
     pub fn breakdown(&mut self, x: &[f64]) -> Breakdown {
-        let [tracking, pen, min2, max2] = self.evaluate(&[x; LANES]);
+        let [tracking, pen, min2, max2] = dispatch(
+            self.isa,
+            &self.core,
+            &mut self.scratch[0],
+            &[x; LANES],
+            &self.core.all_pairs,
+            true,
+        );
         let pairs = self.fleet_size() >= 2;
         Breakdown {
             tracking: tracking[0],
             penalty_integral: pen[0],
-            total: tracking[0] + self.params.omega * pen[0],
+            total: tracking[0] + self.core.params.omega * pen[0],
             min_pair_m: if pairs { min2[0].sqrt() } else { f64::NAN },
             max_pair_m: if pairs { max2[0].sqrt() } else { f64::NAN },
         }
     }
+}
 
-    /// Sample every UAV's arc for one step, for all lanes, into `xs`/`ys` (index 0 = step
-    /// start) and advance `states` to the step's end.
-    #[inline(always)]
-    fn sample_step(&mut self, cands: &[&[f64]; LANES], step: usize) {
-        let n = self.fleet_size();
-        let s_count = self.params.samples_per_step;
-        let stride = s_count + 1;
-        let dt = self.params.horizon_s / s_count as f64;
-        for i in 0..n {
-            let k = 2 * (step * n + i);
-            let start = self.states[i];
-            let u: [Control; LANES] =
-                std::array::from_fn(|l| Control::new(cands[l][k], cands[l][k + 1]));
-            let xs = &mut self.xs[i * stride..(i + 1) * stride];
-            let ys = &mut self.ys[i * stride..(i + 1) * stride];
-            for l in 0..LANES {
-                xs[0][l] = start[l].x_m;
-                ys[0][l] = start[l].y_m;
-            }
-            let end = if self.aircraft.is_paper_model() {
-                let (mut end, series) = sample_lanes(
-                    &self.aircraft,
-                    &start,
-                    &u,
-                    dt,
-                    s_count,
-                    &mut xs[1..],
-                    &mut ys[1..],
-                );
-                for l in 0..LANES {
-                    if series[l] {
-                        end[l] = resample_lane(
-                            &self.aircraft,
-                            &start[l],
-                            &u[l],
-                            dt,
-                            l,
-                            &mut xs[1..],
-                            &mut ys[1..],
-                        );
-                    }
-                }
-                end
-            } else {
-                lagged::sample_lanes(
-                    &self.aircraft,
-                    &start,
-                    &u,
-                    dt,
-                    s_count,
-                    &mut xs[1..],
-                    &mut ys[1..],
-                )
-            };
-            for l in 0..LANES {
-                self.vmax[i][l] = start[l].v_mps.max(end[l].v_mps);
-            }
-            self.states[i] = end;
-        }
-    }
-
-    /// Per lane: (tracking, penalty integral, min squared pair distance, max squared). On
-    /// x86-64 CPUs with AVX2 the same code runs compiled for 256-bit vectors (chosen at run
-    /// time; no fused multiply-add, so both give bit-identical results).
-    fn evaluate(&mut self, cands: &[&[f64]; LANES]) -> [[f64; LANES]; 4] {
+/// Per lane: (tracking, penalty integral, min squared pair distance, max squared; the last two
+/// only with `stats`), in the build `isa`.
+#[inline(always)]
+fn dispatch(
+    isa: Isa,
+    core: &Core,
+    s: &mut Scratch,
+    cands: &[&[f64]; LANES],
+    pairs: &[PairCheck],
+    stats: bool,
+) -> [[f64; LANES]; 4] {
+    match isa {
+        // SAFETY: `isa` is only ever a build the CPU supports (Isa::detect, FormationCost::set_isa).
         #[cfg(target_arch = "x86_64")]
-        {
-            if std::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2, checked just above.
-                return unsafe { self.evaluate_avx2(cands) };
-            }
-        }
-        self.evaluate_lanes(cands)
+        Isa::Avx512 => unsafe { evaluate_avx512(core, s, cands, pairs, stats) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { evaluate_avx2(core, s, cands, pairs, stats) },
+        _ => evaluate_either(core, s, cands, pairs, stats),
     }
+}
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn evaluate_avx2(&mut self, cands: &[&[f64]; LANES]) -> [[f64; LANES]; 4] {
-        self.evaluate_lanes(cands)
+#[inline(always)]
+fn evaluate_either(
+    core: &Core,
+    s: &mut Scratch,
+    cands: &[&[f64]; LANES],
+    pairs: &[PairCheck],
+    stats: bool,
+) -> [[f64; LANES]; 4] {
+    if stats {
+        evaluate_lanes::<true>(core, s, cands, pairs)
+    } else {
+        evaluate_lanes::<false>(core, s, cands, pairs)
     }
+}
 
-    #[inline(always)]
-    fn evaluate_lanes(&mut self, cands: &[&[f64]; LANES]) -> [[f64; LANES]; 4] {
-        let n = self.fleet_size();
-        let p = self.params;
-        let stride = p.samples_per_step + 1;
-        let dt = p.horizon_s / p.samples_per_step as f64;
-        let safe2 = p.d_safe_m * p.d_safe_m;
-        let com2 = p.d_com_m * p.d_com_m;
-        for (lanes, s) in self.states.iter_mut().zip(&self.start) {
-            *lanes = [*s; LANES];
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn evaluate_avx2(
+    core: &Core,
+    s: &mut Scratch,
+    cands: &[&[f64]; LANES],
+    pairs: &[PairCheck],
+    stats: bool,
+) -> [[f64; LANES]; 4] {
+    evaluate_either(core, s, cands, pairs, stats)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn evaluate_avx512(
+    core: &Core,
+    s: &mut Scratch,
+    cands: &[&[f64]; LANES],
+    pairs: &[PairCheck],
+    stats: bool,
+) -> [[f64; LANES]; 4] {
+    evaluate_either(core, s, cands, pairs, stats)
+}
+
+/// Costs of the candidates of `population` (rows of `dim`) into `out`, in groups of [`LANES`]
+/// (the last group padded with copies of its first candidate).
+fn evaluate_rows(
+    isa: Isa,
+    core: &Core,
+    s: &mut Scratch,
+    pairs: &[PairCheck],
+    population: &[f64],
+    out: &mut [f64],
+) {
+    let dim = core.lo.len();
+    for (group, costs) in population.chunks(dim * LANES).zip(out.chunks_mut(LANES)) {
+        let first = &group[..dim.min(group.len())];
+        let cands: [&[f64]; LANES] =
+            std::array::from_fn(|l| group.get(l * dim..(l + 1) * dim).unwrap_or(first));
+        let [tracking, penalty, _, _] = dispatch(isa, core, s, &cands, pairs, false);
+        for (l, c) in costs.iter_mut().enumerate() {
+            *c = tracking[l] + core.params.omega * penalty[l];
         }
-        let mut tracking = [0.0; LANES];
-        let mut penalty = [0.0; LANES];
-        let mut min2 = [f64::INFINITY; LANES];
-        let mut max2 = [0.0f64; LANES];
-        for step in 0..p.prediction_steps {
-            if p.roll_change_weight > 0.0 {
-                for i in 0..n {
-                    let k = 2 * (step * n + i) + 1;
-                    for l in 0..LANES {
-                        let before = if step == 0 {
-                            self.start[i].roll_rad
-                        } else {
-                            cands[l][k - 2 * n]
-                        };
-                        let d = cands[l][k] - before;
-                        tracking[l] += p.roll_change_weight * d * d;
-                    }
-                }
-            }
-            self.sample_step(cands, step);
-            let lead = self.states[self.leader];
-            // The formation's frame turns with the leader's course, or with its commanded
-            // course when it has one (then the leader's own weaving does not swing the slots).
-            let t_end = (step + 1) as f64 * p.horizon_s;
-            let mut lead_sc = [(0.0, 1.0); LANES];
-            if p.slot_frame == SlotFrame::Leader {
-                match p.leader_reference {
-                    Some(r) => lead_sc = [sin_cos(r.course_at(t_end)); LANES],
-                    None => {
-                        for l in 0..LANES {
-                            lead_sc[l] = sin_cos(lead[l].psi_rad);
-                        }
-                    }
-                }
-            }
-            for (s, slot) in self.states.iter().zip(&self.slots) {
-                for l in 0..LANES {
-                    let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
-                    let e0 = slot[0] - (s[l].v_mps - lead[l].v_mps);
-                    let e1 = wrap_pi(slot[1] - (s[l].psi_rad - lead[l].psi_rad));
-                    let e2 = dx - (s[l].x_m - lead[l].x_m);
-                    let e3 = dy - (s[l].y_m - lead[l].y_m);
-                    tracking[l] += p.q_diag[0] * e0 * e0
-                        + p.q_diag[1] * e1 * e1
-                        + p.q_diag[2] * e2 * e2
-                        + p.q_diag[3] * e3 * e3;
-                }
-            }
-            if let Some(r) = p.leader_reference {
-                for l in 0..LANES {
-                    let ev = lead[l].v_mps - r.speed_mps;
-                    let ec = wrap_pi(lead[l].psi_rad - r.course_at(t_end));
-                    tracking[l] += r.speed_weight * ev * ev + r.course_weight * ec * ec;
-                }
-            }
-            if let Some(b) = p.speed_bounds {
-                // Speed is monotone over a step: its worst value is at an end, and the start of
-                // this step is the end of the last (or the current state, which no control
-                // changes).
-                for s in &self.states {
-                    for l in 0..LANES {
-                        let v = s[l].v_mps;
-                        let out = (b.floor_mps - v).max(0.0) + (v - b.ceiling_mps).max(0.0);
-                        penalty[l] += out * p.horizon_s;
-                    }
-                }
-            }
-            for a in 0..n {
-                for b in a + 1..n {
-                    let (xa, xb) = (
-                        &self.xs[a * stride..][..stride],
-                        &self.xs[b * stride..][..stride],
-                    );
-                    let (ya, yb) = (
-                        &self.ys[a * stride..][..stride],
-                        &self.ys[b * stride..][..stride],
-                    );
-                    // Squared distances at the sample instants; the start (q = 0) only bounds
-                    // the first interval.
-                    let mut start2 = [0.0; LANES];
-                    for l in 0..LANES {
-                        let (rx, ry) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
-                        start2[l] = rx * rx + ry * ry;
-                    }
-                    let mut lo2 = [f64::INFINITY; LANES];
-                    let mut hi2 = [0.0f64; LANES];
-                    for q in 1..stride {
-                        for l in 0..LANES {
-                            let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
-                            let d2 = rx * rx + ry * ry;
-                            lo2[l] = if d2 < lo2[l] { d2 } else { lo2[l] };
-                            hi2[l] = if d2 > hi2[l] { d2 } else { hi2[l] };
-                        }
-                    }
-                    // Any point of a sample interval's relative segment lies within half its
-                    // length (at most (vmax_a + vmax_b) dt) of an end, so if every end is that
-                    // far beyond Dsafe no closest approach can violate it.
-                    let mut exact = [false; LANES];
-                    let mut far = [false; LANES];
-                    for l in 0..LANES {
-                        let thr = p.d_safe_m + 0.5 * (self.vmax[a][l] + self.vmax[b][l]) * dt;
-                        let lo = if start2[l] < lo2[l] {
-                            start2[l]
-                        } else {
-                            lo2[l]
-                        };
-                        exact[l] = lo < thr * thr;
-                        far[l] = hi2[l] > com2;
-                        max2[l] = if hi2[l] > max2[l] { hi2[l] } else { max2[l] };
-                        min2[l] = if !exact[l] && lo2[l] < min2[l] {
-                            lo2[l]
-                        } else {
-                            min2[l]
-                        };
-                    }
-                    if !exact.contains(&true) && !far.contains(&true) {
-                        continue;
-                    }
-                    for l in 0..LANES {
-                        if far[l] {
-                            for q in 1..stride {
-                                let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
-                                let d2 = rx * rx + ry * ry;
-                                if d2 > com2 {
-                                    penalty[l] += 2.0 * (d2.sqrt() - p.d_com_m) * dt;
-                                }
-                            }
-                        }
-                        if !exact[l] {
-                            continue;
-                        }
-                        let at = |q: usize| (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
-                        let (mut rx0, mut ry0) = at(0);
-                        for q in 1..stride {
-                            let (rx1, ry1) = at(q);
-                            // Closest approach on the segment from r0 to r1.
-                            let (dx, dy) = (rx1 - rx0, ry1 - ry0);
-                            let len2 = dx * dx + dy * dy;
-                            let t = if len2 > 0.0 {
-                                (-(rx0 * dx + ry0 * dy) / len2).clamp(0.0, 1.0)
-                            } else {
-                                1.0
-                            };
-                            let (cx, cy) = (rx0 + t * dx, ry0 + t * dy);
-                            let c2 = cx * cx + cy * cy;
-                            min2[l] = min2[l].min(c2);
-                            if c2 < safe2 {
-                                penalty[l] += 2.0 * (p.d_safe_m - c2.sqrt()) * dt;
-                            }
-                            (rx0, ry0) = (rx1, ry1);
-                        }
-                    }
-                }
-            }
-        }
-        [tracking, penalty, min2, max2]
     }
+}
+
+/// Sample every UAV's arc for one step, for all lanes, into `xs`/`ys` (index 0 = step
+/// start) and advance `states` to the step's end.
+#[inline(always)]
+fn sample_step(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES], step: usize) {
+    let n = core.start.len();
+    let s_count = core.params.samples_per_step;
+    let stride = s_count + 1;
+    let dt = core.params.horizon_s / s_count as f64;
+    let aircraft = &core.aircraft;
+    for i in 0..n {
+        let k = 2 * (step * n + i);
+        let start = sc.states[i];
+        let u: [Control; LANES] =
+            std::array::from_fn(|l| Control::new(cands[l][k], cands[l][k + 1]));
+        let xs = &mut sc.xs[i * stride..(i + 1) * stride];
+        let ys = &mut sc.ys[i * stride..(i + 1) * stride];
+        for l in 0..LANES {
+            xs[0][l] = start[l].x_m;
+            ys[0][l] = start[l].y_m;
+        }
+        let end = if aircraft.is_paper_model() {
+            let (mut end, series) = sample_lanes(
+                aircraft,
+                &start,
+                &u,
+                dt,
+                s_count,
+                &mut xs[1..],
+                &mut ys[1..],
+            );
+            for l in 0..LANES {
+                if series[l] {
+                    end[l] = resample_lane(
+                        aircraft,
+                        &start[l],
+                        &u[l],
+                        dt,
+                        l,
+                        &mut xs[1..],
+                        &mut ys[1..],
+                    );
+                }
+            }
+            end
+        } else {
+            lagged::sample_lanes(
+                aircraft,
+                &start,
+                &u,
+                dt,
+                s_count,
+                &mut xs[1..],
+                &mut ys[1..],
+            )
+        };
+        for l in 0..LANES {
+            sc.vmax[i][l] = start[l].v_mps.max(end[l].v_mps);
+        }
+        sc.states[i] = end;
+    }
+}
+
+/// The cost of [`LANES`] candidates, one per lane. Every lane's arithmetic is its own (no
+/// value crosses lanes), so a candidate's cost does not depend on the others in its group;
+/// pairs in `pairs` only (a pair left out contributes exactly nothing, see
+/// [`FormationCost::reach_m`]). With `STATS` the pair distance statistics are kept.
+#[inline(always)]
+fn evaluate_lanes<const STATS: bool>(
+    core: &Core,
+    sc: &mut Scratch,
+    cands: &[&[f64]; LANES],
+    pairs: &[PairCheck],
+) -> [[f64; LANES]; 4] {
+    let n = core.start.len();
+    let p = core.params;
+    let stride = p.samples_per_step + 1;
+    let dt = p.horizon_s / p.samples_per_step as f64;
+    let safe2 = p.d_safe_m * p.d_safe_m;
+    let com2 = p.d_com_m * p.d_com_m;
+    for (lanes, s) in sc.states.iter_mut().zip(&core.start) {
+        *lanes = [*s; LANES];
+    }
+    let mut tracking = [0.0; LANES];
+    let mut penalty = [0.0; LANES];
+    let mut min2 = [f64::INFINITY; LANES];
+    let mut max2 = [0.0f64; LANES];
+    for step in 0..p.prediction_steps {
+        if p.roll_change_weight > 0.0 {
+            for i in 0..n {
+                let k = 2 * (step * n + i) + 1;
+                for l in 0..LANES {
+                    let before = if step == 0 {
+                        core.start[i].roll_rad
+                    } else {
+                        cands[l][k - 2 * n]
+                    };
+                    let d = cands[l][k] - before;
+                    tracking[l] += p.roll_change_weight * d * d;
+                }
+            }
+        }
+        sample_step(core, sc, cands, step);
+        let lead = sc.states[core.leader];
+        // The formation's frame turns with the leader's course, or with its commanded
+        // course when it has one (then the leader's own weaving does not swing the slots).
+        let t_end = (step + 1) as f64 * p.horizon_s;
+        let mut lead_sc = [(0.0, 1.0); LANES];
+        if p.slot_frame == SlotFrame::Leader {
+            match p.leader_reference {
+                Some(r) => lead_sc = [sin_cos(r.course_at(t_end)); LANES],
+                None => {
+                    for l in 0..LANES {
+                        lead_sc[l] = sin_cos(lead[l].psi_rad);
+                    }
+                }
+            }
+        }
+        for (s, slot) in sc.states.iter().zip(&core.slots) {
+            for l in 0..LANES {
+                let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
+                let e0 = slot[0] - (s[l].v_mps - lead[l].v_mps);
+                let e1 = wrap_pi(slot[1] - (s[l].psi_rad - lead[l].psi_rad));
+                let e2 = dx - (s[l].x_m - lead[l].x_m);
+                let e3 = dy - (s[l].y_m - lead[l].y_m);
+                tracking[l] += p.q_diag[0] * e0 * e0
+                    + p.q_diag[1] * e1 * e1
+                    + p.q_diag[2] * e2 * e2
+                    + p.q_diag[3] * e3 * e3;
+            }
+        }
+        if let Some(r) = p.leader_reference {
+            for l in 0..LANES {
+                let ev = lead[l].v_mps - r.speed_mps;
+                let ec = wrap_pi(lead[l].psi_rad - r.course_at(t_end));
+                tracking[l] += r.speed_weight * ev * ev + r.course_weight * ec * ec;
+            }
+        }
+        if let Some(b) = p.speed_bounds {
+            // Speed is monotone over a step: its worst value is at an end, and the start of
+            // this step is the end of the last (or the current state, which no control
+            // changes).
+            for s in &sc.states {
+                for l in 0..LANES {
+                    let v = s[l].v_mps;
+                    let out = (b.floor_mps - v).max(0.0) + (v - b.ceiling_mps).max(0.0);
+                    penalty[l] += out * p.horizon_s;
+                }
+            }
+        }
+        for pc in pairs {
+            let (a, b) = (pc.a, pc.b);
+            let (xa, xb) = (
+                &sc.xs[a * stride..][..stride],
+                &sc.xs[b * stride..][..stride],
+            );
+            let (ya, yb) = (
+                &sc.ys[a * stride..][..stride],
+                &sc.ys[b * stride..][..stride],
+            );
+            // Squared distances at the sample instants; the start (q = 0) only bounds
+            // the first interval.
+            let mut start2 = [0.0; LANES];
+            for l in 0..LANES {
+                let (rx, ry) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
+                start2[l] = rx * rx + ry * ry;
+            }
+            let mut lo2 = [f64::INFINITY; LANES];
+            let mut hi2 = [0.0f64; LANES];
+            for q in 1..stride {
+                for l in 0..LANES {
+                    let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
+                    let d2 = rx * rx + ry * ry;
+                    lo2[l] = if d2 < lo2[l] { d2 } else { lo2[l] };
+                    hi2[l] = if d2 > hi2[l] { d2 } else { hi2[l] };
+                }
+            }
+            // Any point of a sample interval's relative segment lies within half its
+            // length (at most (vmax_a + vmax_b) dt) of an end, so if every end is that
+            // far beyond Dsafe no closest approach can violate it.
+            let mut exact = [false; LANES];
+            let mut far = [false; LANES];
+            for l in 0..LANES {
+                let thr = p.d_safe_m + 0.5 * (sc.vmax[a][l] + sc.vmax[b][l]) * dt;
+                let lo = if start2[l] < lo2[l] {
+                    start2[l]
+                } else {
+                    lo2[l]
+                };
+                exact[l] = pc.safe && lo < thr * thr;
+                far[l] = pc.com && hi2[l] > com2;
+                if STATS {
+                    max2[l] = if hi2[l] > max2[l] { hi2[l] } else { max2[l] };
+                    min2[l] = if !exact[l] && lo2[l] < min2[l] {
+                        lo2[l]
+                    } else {
+                        min2[l]
+                    };
+                }
+            }
+            let any_far = far.contains(&true);
+            let any_exact = exact.contains(&true);
+            // Terms are added as `+ 0.0` where a lane has none: the penalty is never -0, so
+            // that leaves it unchanged, and every lane's sum keeps the order of a scalar loop.
+            if any_far {
+                for q in 1..stride {
+                    for l in 0..LANES {
+                        let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
+                        let d2 = rx * rx + ry * ry;
+                        let term = 2.0 * (d2.sqrt() - p.d_com_m) * dt;
+                        penalty[l] += if far[l] && d2 > com2 { term } else { 0.0 };
+                    }
+                }
+            }
+            if any_exact {
+                let mut rx0 = [0.0; LANES];
+                let mut ry0 = [0.0; LANES];
+                for l in 0..LANES {
+                    (rx0[l], ry0[l]) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
+                }
+                for q in 1..stride {
+                    for l in 0..LANES {
+                        let (rx1, ry1) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
+                        // Closest approach on the segment from r0 to r1.
+                        let (dx, dy) = (rx1 - rx0[l], ry1 - ry0[l]);
+                        let len2 = dx * dx + dy * dy;
+                        let den = if len2 > 0.0 { len2 } else { 1.0 };
+                        let along = (-(rx0[l] * dx + ry0[l] * dy) / den).clamp(0.0, 1.0);
+                        let t = if len2 > 0.0 { along } else { 1.0 };
+                        let (cx, cy) = (rx0[l] + t * dx, ry0[l] + t * dy);
+                        let c2 = cx * cx + cy * cy;
+                        if STATS {
+                            min2[l] = if exact[l] { min2[l].min(c2) } else { min2[l] };
+                        }
+                        let term = 2.0 * (p.d_safe_m - c2.sqrt()) * dt;
+                        penalty[l] += if exact[l] && c2 < safe2 { term } else { 0.0 };
+                        (rx0[l], ry0[l]) = (rx1, ry1);
+                    }
+                }
+            }
+        }
+    }
+    [tracking, penalty, min2, max2]
 }
 
 impl Problem for FormationCost {
     fn bounds(&self) -> (&[f64], &[f64]) {
-        (&self.lo, &self.hi)
+        (&self.core.lo, &self.core.hi)
     }
 
     fn cost(&mut self, x: &[f64]) -> f64 {
         self.breakdown(x).total
     }
 
-    /// Candidates in groups of [`LANES`], one per SIMD lane (the last group padded with
-    /// copies of its first candidate).
+    /// Candidates in groups of [`LANES`], one per SIMD lane; with [`CostParams::threads`] > 1
+    /// the groups are split into that many contiguous chunks evaluated at once (this thread
+    /// takes the first). A candidate's cost is the same bits whichever chunk or lane has it.
     fn cost_population(&mut self, population: &[f64], out: &mut [f64]) {
-        let dim = self.lo.len();
-        for (group, costs) in population.chunks(dim * LANES).zip(out.chunks_mut(LANES)) {
-            let first = &group[..dim.min(group.len())];
-            let cands: [&[f64]; LANES] =
-                std::array::from_fn(|l| group.get(l * dim..(l + 1) * dim).unwrap_or(first));
-            let [tracking, penalty, _, _] = self.evaluate(&cands);
-            for (l, c) in costs.iter_mut().enumerate() {
-                *c = tracking[l] + self.params.omega * penalty[l];
+        let core = &self.core;
+        let isa = self.isa;
+        let pairs = if self.prune {
+            &core.pruned
+        } else {
+            &core.all_pairs
+        };
+        let dim = core.lo.len();
+        let groups = out.len().div_ceil(LANES);
+        let tasks = self.scratch.len().min(groups).max(1);
+        let pool = self.pool.as_deref().filter(|_| tasks > 1);
+        let Some(pool) = pool else {
+            evaluate_rows(isa, core, &mut self.scratch[0], pairs, population, out);
+            return;
+        };
+        let per = groups.div_ceil(tasks) * LANES;
+        let mut rows = population.chunks(per * dim);
+        let mut costs = out.chunks_mut(per);
+        let mut scratch = self.scratch.iter_mut();
+        let (Some(first_rows), Some(first_out), Some(first_s)) =
+            (rows.next(), costs.next(), scratch.next())
+        else {
+            return;
+        };
+        pool.in_place_scope(|scope| {
+            for ((r, o), s) in rows.zip(costs).zip(scratch) {
+                scope.spawn(move |_| evaluate_rows(isa, core, s, pairs, r, o));
             }
-        }
+            evaluate_rows(isa, core, first_s, pairs, first_rows, first_out);
+        });
     }
 }
 
@@ -682,19 +964,39 @@ mod tests {
     }
 }
 
-#[cfg(all(test, target_arch = "x86_64"))]
+#[cfg(test)]
 mod simd_tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// The AVX2 build of the cost and the baseline build give the same bits (no fused
-    /// multiply-add, no reassociation), so a seed means the same plan on any x86-64 CPU.
+    fn random_candidate(
+        rng: &mut impl Rng,
+        dim: usize,
+        thrust_max: f64,
+        roll_max: f64,
+    ) -> Vec<f64> {
+        (0..dim)
+            .map(|d| {
+                if d % 2 == 0 {
+                    rng.random_range(0.0..thrust_max)
+                } else {
+                    rng.random_range(-roll_max..roll_max)
+                }
+            })
+            .collect()
+    }
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// The baseline, AVX2 and AVX-512 builds of the cost give the same bits (no fused
+    /// multiply-add, no reassociation), so a seed means the same plan on any x86-64 CPU; and
+    /// a candidate's cost does not depend on which lane of a group holds it.
     #[test]
     fn avx2_and_baseline_paths_agree_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx2") {
-            eprintln!("this CPU has no AVX2: only the baseline path exists here");
-            return;
-        }
+        let isas = Isa::available();
+        eprintln!("builds on this CPU: {isas:?}");
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let start: Vec<State> = (0..5)
             .map(|i| State::new(2.0, 0.1 * i as f64, 0.0, 10.0 * i as f64))
@@ -708,32 +1010,171 @@ mod simd_tests {
         ];
         let params = CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 50.0);
         let mut cost = FormationCost::new(AircraftParams::default(), params, start, slots, 2);
-        for _ in 0..200 {
+        for _ in 0..100 {
             let cands: Vec<Vec<f64>> = (0..LANES)
-                .map(|_| {
-                    (0..20)
-                        .map(|d| {
-                            if d % 2 == 0 {
-                                rng.random_range(0.0..6000.0)
-                            } else {
-                                rng.random_range(-1.0..1.0)
-                            }
-                        })
-                        .collect()
-                })
+                .map(|_| random_candidate(&mut rng, 20, 6000.0, 1.0))
                 .collect();
             let refs: [&[f64]; LANES] = std::array::from_fn(|l| cands[l].as_slice());
-            let base = cost.evaluate_lanes(&refs);
-            // SAFETY: AVX2 is available, checked above.
-            let wide = unsafe { cost.evaluate_avx2(&refs) };
-            for k in 0..4 {
-                for l in 0..LANES {
-                    assert_eq!(
-                        base[k][l].to_bits(),
-                        wide[k][l].to_bits(),
-                        "part {k} lane {l}"
+            let mut reversed = refs;
+            reversed.reverse();
+            for stats in [false, true] {
+                let run = |isa, refs: &[&[f64]; LANES], cost: &mut FormationCost| {
+                    dispatch(
+                        isa,
+                        &cost.core,
+                        &mut cost.scratch[0],
+                        refs,
+                        &cost.core.all_pairs,
+                        stats,
+                    )
+                };
+                let base = run(Isa::Baseline, &refs, &mut cost);
+                for &isa in &isas {
+                    let wide = run(isa, &refs, &mut cost);
+                    let back = run(isa, &reversed, &mut cost);
+                    for k in 0..if stats { 4 } else { 2 } {
+                        for l in 0..LANES {
+                            assert_eq!(
+                                base[k][l].to_bits(),
+                                wide[k][l].to_bits(),
+                                "{isa:?} part {k} lane {l}"
+                            );
+                            assert_eq!(
+                                base[k][l].to_bits(),
+                                back[k][LANES - 1 - l].to_bits(),
+                                "{isa:?} part {k} lane {l} reversed"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Fleets for the pruning and threading tests: (start, slots, leader).
+    fn fleets() -> Vec<(Vec<State>, Vec<[f64; 4]>, usize)> {
+        let mut out = Vec::new();
+        // The paper's experiment 1: line abreast, 10 m apart.
+        let line: Vec<State> = (0..5)
+            .map(|i| State::new(2.0, 0.0, 0.0, 20.0 - 10.0 * i as f64))
+            .collect();
+        let v = vec![
+            [0.0, 0.0, -20.0, 20.0],
+            [0.0, 0.0, -10.0, 10.0],
+            [0.0; 4],
+            [0.0, 0.0, -10.0, -10.0],
+            [0.0, 0.0, -20.0, -20.0],
+        ];
+        out.push((line, v, 2));
+        // 20 aircraft spread over a 5 x 4 grid 12 m apart, flying at 8 m/s.
+        let grid: Vec<State> = (0..20)
+            .map(|i| State::new(8.0, 0.3, 12.0 * (i / 4) as f64, 12.0 * (i % 4) as f64))
+            .collect();
+        let slots: Vec<[f64; 4]> = (0..20)
+            .map(|i| [0.0, 0.0, -6.0 * i as f64, 6.0 * i as f64])
+            .collect();
+        out.push((grid, slots, 0));
+        // Two tight groups 300 m apart (most pairs beyond Dcom), head-on.
+        let mut two: Vec<State> = (0..4)
+            .map(|i| State::new(5.0, 0.0, 0.0, 6.0 * i as f64))
+            .collect();
+        two.extend(
+            (0..4).map(|i| State::new(5.0, std::f64::consts::PI, 300.0, 6.0 * i as f64 + 3.0)),
+        );
+        out.push((two, vec![[0.0; 4]; 8], 3));
+        out
+    }
+
+    #[test]
+    fn pruned_and_unpruned_costs_are_equal() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let aircraft = AircraftParams::default();
+        for (f, (start, slots, leader)) in fleets().into_iter().enumerate() {
+            for (p, comm) in [
+                (1, CommMode::AllPairs),
+                (3, CommMode::Leader),
+                (2, CommMode::Graph),
+            ] {
+                let params = CostParams {
+                    comm,
+                    ..CostParams::paper(1.0, p, 10, [1.0; 4], 1e10, 5.0, 50.0)
+                };
+                let mut cost =
+                    FormationCost::new(aircraft, params, start.clone(), slots.clone(), leader);
+                let (kept, all) = cost.pair_counts();
+                eprintln!("fleet {f}, p = {p}, {comm:?}: {kept} of {all} pairs checked");
+                let dim = cost.bounds().0.len();
+                let count = 61;
+                let pop: Vec<f64> = (0..count)
+                    .flat_map(|_| random_candidate(&mut rng, dim, 6000.0, 1.04))
+                    .collect();
+                let (mut pruned, mut full) = (vec![0.0; count], vec![0.0; count]);
+                cost.cost_population(&pop, &mut pruned);
+                cost.set_pruning(false);
+                cost.cost_population(&pop, &mut full);
+                assert_eq!(bits(&pruned), bits(&full), "fleet {f} p {p} {comm:?}");
+                // Candidates that do collide are among them, so the test sees Dsafe terms.
+                if f == 0 {
+                    assert!(
+                        full.iter().any(|c| *c > 1e9),
+                        "fleet {f}: some candidate collides"
                     );
                 }
+            }
+        }
+        // A spread fleet checks few pairs: a 10 x 10 grid 40 m apart can close no pair to
+        // Dsafe within a horizon; with `leader` only the leader's pairs that may get beyond
+        // Dcom remain (all but its two 40 m neighbours), with `graph` none (its tree's edges
+        // are 40 m long and cannot stretch past 50 m in one second).
+        let grid: Vec<State> = (0..100)
+            .map(|i| State::new(2.0, 0.0, 40.0 * (i / 10) as f64, 40.0 * (i % 10) as f64))
+            .collect();
+        for (comm, kept) in [(CommMode::Leader, 97), (CommMode::Graph, 0)] {
+            let params = CostParams {
+                comm,
+                ..CostParams::paper(1.0, 1, 10, [1.0; 4], 1e10, 5.0, 50.0)
+            };
+            let cost = FormationCost::new(aircraft, params, grid.clone(), vec![[0.0; 4]; 100], 0);
+            assert_eq!(cost.pair_counts(), (kept, 4950), "{comm:?}");
+        }
+    }
+
+    #[test]
+    fn one_and_two_threads_give_the_same_costs() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        for (start, slots, leader) in fleets() {
+            let costs = |threads: usize, pop: &[f64], count: usize| {
+                let params = CostParams {
+                    threads,
+                    ..CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 50.0)
+                };
+                let mut cost = FormationCost::new(
+                    AircraftParams::default(),
+                    params,
+                    start.clone(),
+                    slots.clone(),
+                    leader,
+                );
+                let mut out = vec![0.0; count];
+                cost.cost_population(pop, &mut out);
+                out
+            };
+            let dim = 4 * start.len();
+            for count in [1, 7, 8, 9, 100] {
+                let pop: Vec<f64> = (0..count)
+                    .flat_map(|_| random_candidate(&mut rng, dim, 6000.0, 1.04))
+                    .collect();
+                let one = costs(1, &pop, count);
+                assert_eq!(
+                    bits(&one),
+                    bits(&costs(2, &pop, count)),
+                    "{count} candidates"
+                );
+                assert_eq!(
+                    bits(&one),
+                    bits(&costs(3, &pop, count)),
+                    "{count} candidates"
+                );
             }
         }
     }

@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod closest;
+pub mod comm;
 pub mod companion;
 pub mod config;
 pub mod cost;
@@ -25,6 +26,7 @@ pub mod mission;
 pub mod model;
 pub mod plan;
 pub mod plot;
+pub mod pool;
 pub mod progress;
 pub mod record;
 pub mod recorder;

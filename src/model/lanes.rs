@@ -12,7 +12,7 @@ use super::{AircraftParams, ClosedArc, Control, State, TurnLaw, SERIES_EPS};
 use crate::fastmath::{ln, sin_cos};
 
 /// Candidates evaluated together.
-pub const LANES: usize = 4;
+pub const LANES: usize = 8;
 /// One number per lane.
 pub type Lanes = [f64; LANES];
 
