@@ -89,24 +89,78 @@ fn eval(s: &SegLanes, t: &Lanes) -> [Lanes; 4] {
     out
 }
 
-/// Per lane, the constants of `b` where `m` is set, else of `a`.
+/// `b` if `m`, else `a`, by masking bits: a select the compiler cannot turn into a load from
+/// a selected address (which becomes a gather).
 #[inline(always)]
-fn pick(m: &[bool; LANES], a: &SegLanes, b: &SegLanes) -> SegLanes {
-    let mut s = *a;
-    for l in 0..LANES {
-        if m[l] {
-            s.v0[l] = b.v0[l];
-            s.a[l] = b.a[l];
-            s.inv_v0[l] = b.inv_v0[l];
-            s.k[l] = b.k[l];
-            s.psi0[l] = b.psi0[l];
-            s.b_re[l] = b.b_re[l];
-            s.b_im[l] = b.b_im[l];
-            s.i_re[l] = b.i_re[l];
-            s.i_im[l] = b.i_im[l];
+fn blend(m: bool, a: f64, b: f64) -> f64 {
+    let mask = 0u64.wrapping_sub(m as u64);
+    f64::from_bits((a.to_bits() & !mask) | (b.to_bits() & mask))
+}
+
+/// Samples evaluated together: their long dependency chains (logarithm, then sine and
+/// cosine, then position) are independent, so the CPU overlaps them.
+const BLOCK: usize = 4;
+
+/// Evaluate [`eval`] at `t = q dt`, `q = 1..=count`, into `xs[q - 1]`, `ys[q - 1]`, on `first`
+/// or (with `TAIL`, per lane, after `t_floor`) on `tail` at local time `t - t_floor`: the same
+/// arithmetic value for value as [`eval`] on the lane's segment. Returns `(v, psi, x, y)` at
+/// `q = count`.
+#[inline(always)]
+fn sample_blocks<const TAIL: bool>(
+    first: &SegLanes,
+    tail: &SegLanes,
+    t_floor: &Lanes,
+    dt: f64,
+    count: usize,
+    xs: &mut [Lanes],
+    ys: &mut [Lanes],
+) -> [Lanes; 4] {
+    let mut last = [[0.0; LANES]; 4];
+    let mut q0 = 1;
+    while q0 <= count {
+        // A short last block repeats its last sample (computed, not stored).
+        let t: [f64; BLOCK] = std::array::from_fn(|j| (q0 + j).min(count) as f64 * dt);
+        let mut v = [[0.0; LANES]; BLOCK];
+        let mut psi = [[0.0; LANES]; BLOCK];
+        let mut x = [[0.0; LANES]; BLOCK];
+        let mut y = [[0.0; LANES]; BLOCK];
+        for j in 0..BLOCK {
+            for l in 0..LANES {
+                let tl = TAIL && t[j] > t_floor[l];
+                let pick = |a: &Lanes, b: &Lanes| blend(tl, a[l], b[l]);
+                let local = if tl { t[j] - t_floor[l] } else { t[j] };
+                let (v0, acc, k) = (
+                    pick(&first.v0, &tail.v0),
+                    pick(&first.a, &tail.a),
+                    pick(&first.k, &tail.k),
+                );
+                let vq = v0 + acc * local;
+                let logarithmic = k * ln(vq * pick(&first.inv_v0, &tail.inv_v0));
+                let linear = k * local;
+                v[j][l] = vq;
+                psi[j][l] =
+                    pick(&first.psi0, &tail.psi0) + if acc == 0.0 { linear } else { logarithmic };
+            }
         }
+        for j in 0..BLOCK {
+            for l in 0..LANES {
+                let tl = TAIL && t[j] > t_floor[l];
+                let pick = |a: &Lanes, b: &Lanes| blend(tl, a[l], b[l]);
+                let (i_re, i_im) = (pick(&first.i_re, &tail.i_re), pick(&first.i_im, &tail.i_im));
+                let (sn, cs) = sin_cos(psi[j][l]);
+                let v2 = v[j][l] * v[j][l];
+                x[j][l] = pick(&first.b_re, &tail.b_re) + v2 * (cs * i_re - sn * i_im);
+                y[j][l] = pick(&first.b_im, &tail.b_im) + v2 * (cs * i_im + sn * i_re);
+            }
+        }
+        let len = BLOCK.min(count + 1 - q0);
+        xs[q0 - 1..q0 - 1 + len].copy_from_slice(&x[..len]);
+        ys[q0 - 1..q0 - 1 + len].copy_from_slice(&y[..len]);
+        let j = len - 1;
+        last = [v[j], psi[j], x[j], y[j]];
+        q0 += len;
     }
-    s
+    last
 }
 
 /// Fly `LANES` aircraft from `start` under `u` (per lane) and sample each at `t = q dt`,
@@ -159,17 +213,10 @@ pub fn sample_lanes(
     }
     let mut series = [false; LANES];
     let first = segment(&v0, &psi0, &x0, &y0, &a, &c, &mut series);
-    // The tail at the floor speed, from the state where the floor is met (or from the end, for
-    // lanes that never meet it within the samples: those never use the tail).
     let end_t = count as f64 * dt;
-    let mut last = [[0.0; LANES]; 4];
-    if t_floor.iter().all(|&t| t >= end_t) {
+    let last = if t_floor.iter().all(|&t| t >= end_t) {
         // No lane meets the speed floor within the samples: one segment, nothing to select.
-        for q in 1..=count {
-            last = eval(&first, &[q as f64 * dt; LANES]);
-            xs[q - 1] = last[2];
-            ys[q - 1] = last[3];
-        }
+        sample_blocks::<false>(&first, &first, &t_floor, dt, count, xs, ys)
     } else {
         // The tail at the floor speed, from the state where the floor is met (lanes that never
         // meet it get a tail from the end, which they never use).
@@ -193,20 +240,8 @@ pub fn sample_lanes(
         for l in 0..LANES {
             series[l] |= tail_series[l] && t_floor[l] < end_t;
         }
-        for q in 1..=count {
-            let t = q as f64 * dt;
-            let mut on_tail = [false; LANES];
-            let mut local = [t; LANES];
-            for l in 0..LANES {
-                on_tail[l] = t > t_floor[l];
-                local[l] = if on_tail[l] { t - t_floor[l] } else { t };
-            }
-            let seg = pick(&on_tail, &first, &tail);
-            last = eval(&seg, &local);
-            xs[q - 1] = last[2];
-            ys[q - 1] = last[3];
-        }
-    }
+        sample_blocks::<true>(&first, &tail, &t_floor, dt, count, xs, ys)
+    };
     let mut end = [State::default(); LANES];
     for l in 0..LANES {
         end[l] = State::new(last[0][l], last[1][l], last[2][l], last[3][l]);
