@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::comm::CommMode;
 use crate::cost::{CostParams, LeaderReference, SlotFrame, SpeedBounds};
 use crate::de::DeParams;
 use crate::model::AircraftParams;
@@ -90,9 +91,31 @@ pub struct RhcSection {
     /// for what the prediction gets wrong on a real airframe. Dsafe itself is what the
     /// formation is checked against.
     pub d_safe_margin_m: f64,
+    /// Which pairs must stay within `d_com_m`: `"all-pairs"` (default, the paper's eq. 5),
+    /// `"leader"` (each aircraft and the leader) or `"graph"` (the pairs of
+    /// `comm_neighbours`, or without them the minimum spanning tree of the positions at the
+    /// start of each horizon, which holds every aircraft's nearest neighbour).
+    pub comm: CommMode,
+    /// Neighbour pairs for `comm = "graph"`, UAVs numbered from 1 in fleet order (default
+    /// none). A pair whose aircraft is not flying a horizon is left out of it.
+    pub comm_neighbours: Vec<[usize; 2]>,
 }
 
 impl RhcSection {
+    /// Check that `comm_neighbours` name UAVs of a fleet of `n`.
+    pub fn validate_neighbours(&self, n: usize) -> Result<(), Invalid> {
+        for (i, pair) in self.comm_neighbours.iter().enumerate() {
+            if pair.iter().any(|&u| u > n) {
+                return Err(Invalid::new(
+                    &format!("controller.comm_neighbours[{i}]"),
+                    pair,
+                    &format!("names a UAV beyond the fleet of {n}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The speed bounds, if either is set.
     pub fn speed_bounds(&self) -> Option<SpeedBounds> {
         if self.speed_floor_mps.is_none() && self.speed_ceiling_mps.is_none() {
@@ -257,6 +280,8 @@ impl Default for RhcSection {
             speed_ceiling_mps: None,
             roll_change_weight: 0.0,
             d_safe_margin_m: 0.0,
+            comm: CommMode::AllPairs,
+            comm_neighbours: Vec::new(),
         }
     }
 }
@@ -277,6 +302,9 @@ pub struct SolverSection {
     pub seed: u64,
     /// Stop a solve early once the best fitness is at or below this.
     pub target_fitness: Option<f64>,
+    /// Threads that evaluate each generation's trials (default 1; at least 1). Plans are the
+    /// same bits for any count: trials are made on one thread from the seeded RNG.
+    pub threads: usize,
 }
 
 impl Default for SolverSection {
@@ -288,6 +316,7 @@ impl Default for SolverSection {
             cr: 0.5,
             seed: 1,
             target_fitness: None,
+            threads: 1,
         }
     }
 }
@@ -474,8 +503,27 @@ impl ControllerConfig {
                 ));
             }
         }
+        if c.comm != CommMode::Graph && !c.comm_neighbours.is_empty() {
+            return Err(Invalid::new(
+                "controller.comm_neighbours",
+                &c.comm_neighbours,
+                "only apply with comm = \"graph\"",
+            ));
+        }
+        for (i, pair) in c.comm_neighbours.iter().enumerate() {
+            if pair[0] == 0 || pair[1] == 0 || pair[0] == pair[1] {
+                return Err(Invalid::new(
+                    &format!("controller.comm_neighbours[{i}]"),
+                    pair,
+                    "must name two different UAVs, numbered from 1",
+                ));
+            }
+        }
         self.leader.validate()?;
         let s = &self.solver;
+        if s.threads == 0 {
+            return Err(Invalid::new("solver.threads", s.threads, "must be >= 1"));
+        }
         DeParams::new(s.population, s.f, s.cr, s.generations).map_err(|e| {
             let (key, value) = match e {
                 crate::de::DeError::PopulationTooSmall(v) => ("solver.population", v as f64),
@@ -519,6 +567,8 @@ impl ControllerConfig {
                 leader_fixed: None,
                 roll_change_weight: c.roll_change_weight,
                 speed_bounds: c.speed_bounds(),
+                comm: c.comm,
+                threads: s.threads,
                 ..CostParams::paper(
                     c.horizon_s,
                     c.prediction_steps,
@@ -532,6 +582,11 @@ impl ControllerConfig {
             apply_steps: c.apply_steps,
             de,
             seed: s.seed,
+            comm_neighbours: c
+                .comm_neighbours
+                .iter()
+                .map(|&[a, b]| (a - 1, b - 1))
+                .collect(),
         })
     }
 }
@@ -637,7 +692,9 @@ impl PlanConfig {
     pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
         parse_toml(text, path, |c: &Self| {
             c.controller_config().validate()?;
-            c.fleet.validate()
+            c.fleet.validate()?;
+            c.controller
+                .validate_neighbours(c.fleet.initial_states.len())
         })
     }
 
@@ -762,5 +819,60 @@ slots = [[0.0, 0.0, -10.0, 10.0], [0.0, 0.0, 0.0, 0.0]]
             .unwrap_err()
             .to_string();
         assert!(e.contains("initial_states"), "{e}");
+    }
+
+    #[test]
+    fn comm_constraint_and_threads() {
+        let c = load("").expect("loads");
+        assert_eq!(c.controller.comm, CommMode::AllPairs, "the paper's default");
+        assert_eq!(c.solver.threads, 1);
+        let p = c.controller_config().planner_params().expect("params");
+        assert_eq!((p.cost.comm, p.cost.threads), (CommMode::AllPairs, 1));
+
+        for (text, mode) in [
+            ("all-pairs", CommMode::AllPairs),
+            ("leader", CommMode::Leader),
+            ("graph", CommMode::Graph),
+        ] {
+            let c = load(&format!("[controller]\ncomm = \"{text}\"")).expect(text);
+            assert_eq!(c.controller.comm, mode);
+        }
+        let c = load(
+            "[controller]\ncomm = \"graph\"\ncomm_neighbours = [[1, 2]]\n[solver]\nthreads = 2",
+        )
+        .expect("graph with neighbours");
+        let p = c.controller_config().planner_params().expect("params");
+        assert_eq!(
+            p.comm_neighbours,
+            vec![(0, 1)],
+            "numbered from 1 in the file"
+        );
+        assert_eq!((p.cost.comm, p.cost.threads), (CommMode::Graph, 2));
+
+        let cases: &[(&str, &[&str])] = &[
+            ("[controller]\ncomm = \"mesh\"", &["comm", "mesh"]),
+            (
+                "[controller]\ncomm_neighbours = [[1, 2]]",
+                &["controller.comm_neighbours", "graph"],
+            ),
+            (
+                "[controller]\ncomm = \"graph\"\ncomm_neighbours = [[2, 2]]",
+                &["controller.comm_neighbours[0]", "[2, 2]"],
+            ),
+            (
+                "[controller]\ncomm = \"graph\"\ncomm_neighbours = [[1, 3]]",
+                &["controller.comm_neighbours[0]", "fleet of 2"],
+            ),
+            ("[solver]\nthreads = 0", &["solver.threads", "0"]),
+        ];
+        for (extra, needles) in cases {
+            let e = err(extra);
+            for n in *needles {
+                assert!(
+                    e.contains(n),
+                    "error for {extra:?} should mention {n:?}: {e}"
+                );
+            }
+        }
     }
 }

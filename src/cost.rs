@@ -897,6 +897,38 @@ mod tests {
     }
 
     #[test]
+    fn comm_modes_choose_the_pairs_held_within_dcom() {
+        // Three abreast 30 m apart, the leader in the middle: only the outer pair (60 m) is
+        // beyond Dcom = 50 m.
+        let start: Vec<State> = (0..3)
+            .map(|i| State::new(2.0, 0.0, 0.0, 30.0 * i as f64))
+            .collect();
+        let slots = vec![[0.0, 0.0, 0.0, -30.0], [0.0; 4], [0.0, 0.0, 0.0, 30.0]];
+        let x = [2000.0, 0.0, 2000.0, 0.0, 2000.0, 0.0];
+        let penalty = |comm, neighbours: &[(usize, usize)]| {
+            let p = CostParams { comm, ..params() };
+            let mut cost = FormationCost::with_neighbours(
+                AircraftParams::default(),
+                p,
+                start.clone(),
+                slots.clone(),
+                1,
+                neighbours,
+            );
+            cost.breakdown(&x).penalty_integral
+        };
+        // 10 m beyond Dcom for the whole second, both orderings.
+        assert!((penalty(CommMode::AllPairs, &[]) - 20.0).abs() < 1e-6);
+        assert_eq!(penalty(CommMode::Leader, &[]), 0.0);
+        assert_eq!(
+            penalty(CommMode::Graph, &[]),
+            0.0,
+            "the tree is the two 30 m links"
+        );
+        assert!((penalty(CommMode::Graph, &[(0, 2)]) - 20.0).abs() < 1e-6);
+    }
+
+    #[test]
     fn tracking_term_and_heading_wrap() {
         let p = AircraftParams::default();
         let start = vec![
@@ -1176,6 +1208,51 @@ mod simd_tests {
                     "{count} candidates"
                 );
             }
+        }
+    }
+
+    /// Whole horizons planned with 1 and 2 threads (three horizons, warm-started, p = 2 on
+    /// the paper's experiment 1) are the same plans, bit for bit.
+    #[test]
+    fn one_and_two_threads_give_identical_plans() {
+        let text = include_str!("../configs/paper_exp1.toml");
+        let cfg = crate::config::PlanConfig::from_toml(text, "paper_exp1.toml").expect("config");
+        let mut ctl = cfg.controller_config();
+        ctl.controller.prediction_steps = 2;
+        ctl.solver.generations = 30;
+        let run = |threads: usize| {
+            let mut ctl = ctl.clone();
+            ctl.solver.threads = threads;
+            let params = ctl.planner_params().expect("params");
+            let aircraft = params.aircraft;
+            let mut planner = crate::rhc::Planner::new(params, 5);
+            let ids: Vec<usize> = (0..5).collect();
+            let mut states: Vec<State> = cfg
+                .fleet
+                .initial_states
+                .iter()
+                .map(|a| State::from_array(*a))
+                .collect();
+            let mut plans = Vec::new();
+            for _ in 0..3 {
+                let plan = planner
+                    .solve(&ids, &states, &cfg.fleet.slots, 2, &mut || false)
+                    .expect("solve");
+                states = states
+                    .iter()
+                    .zip(&plan.controls[0])
+                    .map(|(s, u)| aircraft.propagate(s, u, 1.0))
+                    .collect();
+                plans.push(plan);
+            }
+            plans
+        };
+        let one = run(1);
+        let two = run(2);
+        for (a, b) in one.iter().zip(&two) {
+            assert_eq!(a.best_fitness.to_bits(), b.best_fitness.to_bits());
+            assert_eq!(bits(&a.history), bits(&b.history));
+            assert_eq!(a.controls, b.controls);
         }
     }
 }

@@ -211,6 +211,7 @@ impl MissionConfig {
 
     pub fn validate(&self) -> Result<(), Invalid> {
         self.controller_config().validate()?;
+        self.controller.validate_neighbours(self.vehicles.len())?;
         if self.vehicles.is_empty() {
             return Err(Invalid::new(
                 "vehicle",

@@ -23,6 +23,8 @@ pub struct PlannerParams {
     pub de: DeParams,
     /// Seed of the planner's RNG: the same seed and inputs give bit-identical plans.
     pub seed: u64,
+    /// Neighbour pairs of the `graph` communication constraint, by fleet index.
+    pub comm_neighbours: Vec<(usize, usize)>,
 }
 
 /// One horizon's solution.
@@ -72,12 +74,21 @@ impl Planner {
         let p = self.params.cost.prediction_steps;
         let m = self.params.apply_steps;
         let trim = Control::new(self.params.aircraft.trim_thrust_n(), 0.0);
-        let mut problem = FormationCost::new(
+        // The neighbour pairs among the UAVs flying this horizon, by position in `ids`.
+        let at = |id: usize| ids.iter().position(|&i| i == id);
+        let neighbours: Vec<(usize, usize)> = self
+            .params
+            .comm_neighbours
+            .iter()
+            .filter_map(|&(a, b)| Some((at(a)?, at(b)?)))
+            .collect();
+        let mut problem = FormationCost::with_neighbours(
             self.params.aircraft,
             self.params.cost,
             states.to_vec(),
             slots.to_vec(),
             leader,
+            &neighbours,
         );
         // Warm start: the previous solution shifted by m, its last step repeated; half of the
         // population are copies of it, the other half uniform (paper, section 4 step 3).
