@@ -89,14 +89,38 @@ enum Command {
         #[arg(long, default_value_t = 20.0)]
         weight_n: f64,
     },
-    /// Time one horizon's solve (experiment 1, paper parameters) and print the median.
+    /// Time one horizon's solve: the table of N x p x threads (each row in a child process,
+    /// for its peak memory), or with --one the config as it is.
     Bench {
-        /// Plan config to take the problem from.
+        /// Plan config to take the problem from (its own fleet is the N = 5 row; larger N are
+        /// line abreast to V with its solver).
         #[arg(default_value = "configs/paper_exp1.toml")]
         config: PathBuf,
-        /// Number of timed solves.
+        /// Timed solves per row, at most (a row also stops after --budget-s, 3 solves at least).
         #[arg(long, default_value_t = 30)]
         runs: usize,
+        /// Seconds of solving per row before it stops early.
+        #[arg(long, default_value_t = 5.0)]
+        budget_s: f64,
+        /// Fleet sizes.
+        #[arg(long, value_delimiter = ',', default_value = "5,10,20,50,100")]
+        n: Vec<usize>,
+        /// Prediction lengths.
+        #[arg(long, value_delimiter = ',', default_value = "1,3")]
+        p: Vec<usize>,
+        /// Thread counts.
+        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        threads: Vec<usize>,
+        /// Print the rows as JSON instead of the text table.
+        #[arg(long)]
+        json: bool,
+        /// Only the config as it is (its solver.threads), one line, in this process.
+        #[arg(long, conflicts_with = "json")]
+        one: bool,
+        /// Measure one row `N,P,THREADS` in this process and print it as JSON (what each
+        /// child process of the table runs).
+        #[arg(long, hide = true, value_delimiter = ',', num_args = 1)]
+        row: Option<Vec<usize>>,
     },
 }
 
@@ -149,7 +173,29 @@ fn main() -> ExitCode {
             plots,
             seed,
         } => cmd_plan(&config, json, plots, seed),
-        Command::Bench { config, runs } => cmd_bench(&config, runs),
+        Command::Bench {
+            config,
+            runs,
+            budget_s,
+            n,
+            p,
+            threads,
+            json,
+            one,
+            row,
+        } => cmd_bench(
+            &config,
+            BenchArgs {
+                runs,
+                budget_s,
+                n,
+                p,
+                threads,
+                json,
+                one,
+                row,
+            },
+        ),
         Command::Fit {
             tlog,
             sys_id,
@@ -230,10 +276,84 @@ fn cmd_plan(
     Ok(ExitCode::from(record.outcome.exit_code()))
 }
 
-fn cmd_bench(config: &std::path::Path, runs: usize) -> AnyResult<ExitCode> {
+struct BenchArgs {
+    runs: usize,
+    budget_s: f64,
+    n: Vec<usize>,
+    p: Vec<usize>,
+    threads: Vec<usize>,
+    json: bool,
+    one: bool,
+    row: Option<Vec<usize>>,
+}
+
+fn cmd_bench(config: &std::path::Path, a: BenchArgs) -> AnyResult<ExitCode> {
     let cfg = PlanConfig::load(config)?;
-    let b = wingman::bench::one_horizon(&cfg, runs.max(1))?;
-    println!("{b}");
+    if a.one {
+        let b = wingman::bench::one_horizon(&cfg, a.runs.max(1))?;
+        println!("{b}");
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(r) = a.row {
+        let [n, p, t] = r[..] else {
+            return Err(format!("--row takes N,P,THREADS, not {r:?}").into());
+        };
+        let row = wingman::bench::row(&cfg, n, p, t, a.runs, a.budget_s)?;
+        println!("{}", serde_json::to_string(&row)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    for (name, v) in [("--n", &a.n), ("--p", &a.p), ("--threads", &a.threads)] {
+        if v.contains(&0) {
+            return Err(format!("{name}: every value must be >= 1, got {v:?}").into());
+        }
+    }
+    let exe = std::env::current_exe()?;
+    let mut rows = Vec::new();
+    for &n in &a.n {
+        for &p in &a.p {
+            for &t in &a.threads {
+                let out = std::process::Command::new(&exe)
+                    .arg("bench")
+                    .arg(config)
+                    .args(["--runs", &a.runs.to_string()])
+                    .args(["--budget-s", &a.budget_s.to_string()])
+                    .args(["--row", &format!("{n},{p},{t}")])
+                    .output()?;
+                if !out.status.success() {
+                    return Err(format!(
+                        "bench row n = {n}, p = {p}, threads = {t} failed: {}",
+                        String::from_utf8_lossy(&out.stderr).trim()
+                    )
+                    .into());
+                }
+                let row: wingman::bench::Row = serde_json::from_slice(&out.stdout)?;
+                if !a.json {
+                    eprintln!(
+                        "n = {n}, p = {p}, threads = {t}: median {:.3} ms",
+                        row.median_ms
+                    );
+                }
+                rows.push(row);
+            }
+        }
+    }
+    if a.json {
+        let doc = serde_json::json!({
+            "cpu": wingman::bench::cpu_model(),
+            "isa": wingman::cost::Isa::detect().name(),
+            "config": config.display().to_string(),
+            "spread": "min_ms / max_ms over the runs",
+            "rows": rows,
+        });
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        println!(
+            "CPU: {}; cost build: {}; spread = min/max over the runs",
+            wingman::bench::cpu_model(),
+            wingman::cost::Isa::detect().name()
+        );
+        print!("{}", wingman::bench::table(&rows));
+    }
     Ok(ExitCode::SUCCESS)
 }
 
