@@ -1,8 +1,11 @@
-//! `cargo bench`: one horizon's DE-RHC solve on the paper's experiment 1 (paper parameters,
-//! single-threaded), and the pieces of one candidate's cost. Prints medians.
+//! `cargo bench`: one horizon's DE-RHC solve on the paper's experiment 1 (paper parameters, one
+//! and two threads), the same DE with a cost that costs nothing (the serial floor: trial
+//! generation and selection), and the pieces of one candidate's cost. Prints medians.
 
 use std::hint::black_box;
 use std::time::Instant;
+
+use rand::SeedableRng;
 
 use wingman::config::PlanConfig;
 use wingman::cost::FormationCost;
@@ -27,6 +30,10 @@ fn median_ns(mut f: impl FnMut(), reps: usize, rounds: usize) -> f64 {
 fn main() {
     let cfg = PlanConfig::load(std::path::Path::new("configs/paper_exp1.toml")).expect("config");
     let b = wingman::bench::one_horizon(&cfg, 31).expect("bench");
+    println!("{b}");
+    let mut two = cfg.clone();
+    two.solver.threads = 2;
+    let b = wingman::bench::one_horizon(&two, 31).expect("bench");
     println!("{b}");
 
     let params = cfg.controller_config().planner_params().expect("params");
@@ -57,6 +64,38 @@ fn main() {
         })
         .collect();
     let population: Vec<f64> = candidates.iter().flatten().copied().collect();
+
+    // DE alone: the same bounds, trials and selection, a cost of (almost) nothing.
+    struct Free(Vec<f64>, Vec<f64>);
+    impl Problem for Free {
+        fn bounds(&self) -> (&[f64], &[f64]) {
+            (&self.0, &self.1)
+        }
+        fn cost(&mut self, x: &[f64]) -> f64 {
+            x[0] * 1e-9
+        }
+    }
+    let (lo, hi) = cost.bounds();
+    let mut free = Free(lo.to_vec(), hi.to_vec());
+    let mut seed = 0;
+    let de_alone = median_ns(
+        || {
+            seed += 1;
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            black_box(
+                wingman::de::minimize(&params.de, &mut free, &mut rng, &[], &mut || false)
+                    .expect("de"),
+            );
+        },
+        5,
+        11,
+    );
+    println!(
+        "DE/rand/1/bin alone (NP = {}, NC = {}, a free cost): median {:.3} ms",
+        params.de.np(),
+        params.de.generations(),
+        de_alone * 1e-6
+    );
     let mut out = vec![0.0; candidates.len()];
     let per_candidate = median_ns(
         || {
