@@ -33,6 +33,9 @@ pub struct BenchResult {
     pub generations: usize,
     pub prediction_steps: usize,
     pub threads: usize,
+    /// Median CPU time of the process per solve (all its threads), ms: on a machine shared
+    /// with other work it shows what the solve itself used.
+    pub median_cpu_ms: f64,
 }
 
 impl std::fmt::Display for BenchResult {
@@ -83,6 +86,7 @@ pub fn one_horizon_for(
         .collect();
     let runs = runs.max(1);
     let mut times = Vec::with_capacity(runs);
+    let mut cpu = Vec::with_capacity(runs);
     let mut evaluations = 0;
     let begin = Instant::now();
     for r in 0..runs {
@@ -90,6 +94,7 @@ pub fn one_horizon_for(
         p.seed = p.seed.wrapping_add(r as u64);
         let mut planner = Planner::new(p, n);
         let start = Instant::now();
+        let cpu_start = process_cpu_s();
         let plan = planner.solve(
             &ids,
             &states,
@@ -98,12 +103,14 @@ pub fn one_horizon_for(
             &mut || false,
         )?;
         times.push(start.elapsed().as_secs_f64() * 1e3);
+        cpu.push((process_cpu_s() - cpu_start) * 1e3);
         evaluations = plan.evaluations;
         if r >= 2 && begin.elapsed().as_secs_f64() > budget_s {
             break;
         }
     }
     times.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
     let k = times.len();
     Ok(BenchResult {
         runs: k,
@@ -116,7 +123,23 @@ pub fn one_horizon_for(
         generations: params.de.generations(),
         prediction_steps: params.cost.prediction_steps,
         threads: params.cost.threads,
+        median_cpu_ms: cpu[k / 2],
     })
+}
+
+/// CPU time of this process (all threads), s.
+fn process_cpu_s() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime only writes the struct it is given.
+    let ok = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut t) } == 0;
+    if ok {
+        t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+    } else {
+        f64::NAN
+    }
 }
 
 /// `cfg` with `n` aircraft: `cfg` itself for its own fleet size, else the line abreast to V
@@ -152,23 +175,41 @@ pub struct Row {
     pub max_ms: f64,
     /// Candidate evaluations per second at the median.
     pub evals_per_s: f64,
+    /// Median CPU time per solve of all the process's threads, ms.
+    pub median_cpu_ms: f64,
     /// Peak resident memory of the process that measured the row, MiB (Linux `ru_maxrss`).
     pub peak_rss_mib: f64,
     /// The cost's vector build.
     pub isa: String,
 }
 
+/// What one row measures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RowSpec {
+    pub n: usize,
+    pub p: usize,
+    pub threads: usize,
+    /// Override the config's NP and NC.
+    pub population: Option<usize>,
+    pub generations: Option<usize>,
+}
+
 /// Measure one row in this process (call it in a process of its own: the peak memory is the
 /// process's). `runs` solves at most, stopping early past `budget_s`.
 pub fn row(
     cfg: &PlanConfig,
-    n: usize,
-    p: usize,
-    threads: usize,
+    spec: RowSpec,
     runs: usize,
     budget_s: f64,
 ) -> Result<Row, Box<dyn std::error::Error>> {
+    let RowSpec { n, p, threads, .. } = spec;
     let mut c = scaled(cfg, n)?;
+    if let Some(np) = spec.population {
+        c.solver.population = np;
+    }
+    if let Some(nc) = spec.generations {
+        c.solver.generations = nc;
+    }
     c.controller.prediction_steps = p;
     c.controller.apply_steps = c.controller.apply_steps.min(p);
     c.solver.threads = threads;
@@ -185,6 +226,7 @@ pub fn row(
         min_ms: b.min_ms,
         max_ms: b.max_ms,
         evals_per_s: b.evaluations as f64 / (b.median_ms * 1e-3),
+        median_cpu_ms: b.median_cpu_ms,
         peak_rss_mib: peak_rss_mib(),
         isa: crate::cost::Isa::detect().name().to_string(),
     })
@@ -218,7 +260,7 @@ pub fn cpu_model() -> String {
 /// The whole table as text, one line per row.
 pub fn table(rows: &[Row]) -> String {
     let mut s = format!(
-        "{:>4} {:>2} {:>7} {:>4} {:>4} {:>9} {:>4} {:>11} {:>10} {:>10} {:>12} {:>8}\n",
+        "{:>4} {:>2} {:>7} {:>4} {:>4} {:>9} {:>4} {:>10} {:>9} {:>9} {:>12} {:>8} {:>7}\n",
         "n",
         "p",
         "threads",
@@ -230,6 +272,7 @@ pub fn table(rows: &[Row]) -> String {
         "min_ms",
         "max_ms",
         "evals_per_s",
+        "cpu_ms",
         "rss_MiB"
     );
     for r in rows {
@@ -239,7 +282,7 @@ pub fn table(rows: &[Row]) -> String {
             CommMode::Graph => "graph",
         };
         s += &format!(
-            "{:>4} {:>2} {:>7} {:>4} {:>4} {:>9} {:>4} {:>11.3} {:>10.3} {:>10.3} {:>12.3e} {:>8.1}\n",
+            "{:>4} {:>2} {:>7} {:>4} {:>4} {:>9} {:>4} {:>10.3} {:>9.3} {:>9.3} {:>12.0} {:>8.3} {:>7.1}\n",
             r.n,
             r.p,
             r.threads,
@@ -251,6 +294,7 @@ pub fn table(rows: &[Row]) -> String {
             r.min_ms,
             r.max_ms,
             r.evals_per_s,
+            r.median_cpu_ms,
             r.peak_rss_mib
         );
     }

@@ -111,6 +111,12 @@ enum Command {
         /// Thread counts.
         #[arg(long, value_delimiter = ',', default_value = "1,2")]
         threads: Vec<usize>,
+        /// Population NP of every row (default: the config's).
+        #[arg(long)]
+        population: Option<usize>,
+        /// Generations NC of every row (default: the config's).
+        #[arg(long)]
+        generations: Option<usize>,
         /// Print the rows as JSON instead of the text table.
         #[arg(long)]
         json: bool,
@@ -180,6 +186,8 @@ fn main() -> ExitCode {
             n,
             p,
             threads,
+            population,
+            generations,
             json,
             one,
             row,
@@ -191,6 +199,8 @@ fn main() -> ExitCode {
                 n,
                 p,
                 threads,
+                population,
+                generations,
                 json,
                 one,
                 row,
@@ -282,6 +292,8 @@ struct BenchArgs {
     n: Vec<usize>,
     p: Vec<usize>,
     threads: Vec<usize>,
+    population: Option<usize>,
+    generations: Option<usize>,
     json: bool,
     one: bool,
     row: Option<Vec<usize>>,
@@ -298,7 +310,14 @@ fn cmd_bench(config: &std::path::Path, a: BenchArgs) -> AnyResult<ExitCode> {
         let [n, p, t] = r[..] else {
             return Err(format!("--row takes N,P,THREADS, not {r:?}").into());
         };
-        let row = wingman::bench::row(&cfg, n, p, t, a.runs, a.budget_s)?;
+        let spec = wingman::bench::RowSpec {
+            n,
+            p,
+            threads: t,
+            population: a.population,
+            generations: a.generations,
+        };
+        let row = wingman::bench::row(&cfg, spec, a.runs, a.budget_s)?;
         println!("{}", serde_json::to_string(&row)?);
         return Ok(ExitCode::SUCCESS);
     }
@@ -312,9 +331,15 @@ fn cmd_bench(config: &std::path::Path, a: BenchArgs) -> AnyResult<ExitCode> {
     for &n in &a.n {
         for &p in &a.p {
             for &t in &a.threads {
-                let out = std::process::Command::new(&exe)
-                    .arg("bench")
-                    .arg(config)
+                let mut child = std::process::Command::new(&exe);
+                child.arg("bench").arg(config);
+                if let Some(np) = a.population {
+                    child.args(["--population", &np.to_string()]);
+                }
+                if let Some(nc) = a.generations {
+                    child.args(["--generations", &nc.to_string()]);
+                }
+                let out = child
                     .args(["--runs", &a.runs.to_string()])
                     .args(["--budget-s", &a.budget_s.to_string()])
                     .args(["--row", &format!("{n},{p},{t}")])
