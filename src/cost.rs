@@ -30,6 +30,8 @@
 //! arcs come from the lagged model ([`crate::model::lagged`]) instead of the closed form.
 
 use crate::comm::{comm_pairs, CommMode};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+
 use crate::de::Problem;
 use crate::fastmath::sin_cos;
 use crate::model::lanes::{resample_lane, sample_lanes, Lanes, LANES};
@@ -250,8 +252,10 @@ pub struct FormationCost {
     isa: Isa,
     /// Skip pairs that cannot contribute (on by default; bit-identical costs either way).
     prune: bool,
-    /// Workers for the chunks after the first (with `threads` > 1).
+    /// Workers beside the calling thread (with `threads` > 1).
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+    /// Costs as the threads store them (bits), then copied out.
+    results: Vec<AtomicU64>,
 }
 
 /// What a control sequence does, for reporting (not used while optimizing).
@@ -374,6 +378,7 @@ impl FormationCost {
             } else {
                 None
             },
+            results: Vec::new(),
         }
     }
 
@@ -794,8 +799,9 @@ impl Problem for FormationCost {
     }
 
     /// Candidates in groups of [`LANES`], one per SIMD lane; with [`CostParams::threads`] > 1
-    /// the groups are split into that many contiguous chunks evaluated at once (this thread
-    /// takes the first). A candidate's cost is the same bits whichever chunk or lane has it.
+    /// this thread and the workers take groups in turn from a shared counter until none is
+    /// left (a worker the OS has not scheduled holds up nobody). A candidate's cost is the same
+    /// bits whichever thread or lane computes it.
     fn cost_population(&mut self, population: &[f64], out: &mut [f64]) {
         let core = &self.core;
         let isa = self.isa;
@@ -812,21 +818,39 @@ impl Problem for FormationCost {
             evaluate_rows(isa, core, &mut self.scratch[0], pairs, population, out);
             return;
         };
-        let per = groups.div_ceil(tasks) * LANES;
-        let mut rows = population.chunks(per * dim);
-        let mut costs = out.chunks_mut(per);
-        let mut scratch = self.scratch.iter_mut();
-        let (Some(first_rows), Some(first_out), Some(first_s)) =
-            (rows.next(), costs.next(), scratch.next())
-        else {
+        if self.results.len() < out.len() {
+            self.results.resize_with(out.len(), || AtomicU64::new(0));
+        }
+        let results = &self.results[..out.len()];
+        let next = AtomicUsize::new(0);
+        let work = |s: &mut Scratch| loop {
+            let g = next.fetch_add(1, Ordering::Relaxed);
+            if g >= groups {
+                break;
+            }
+            let rows = &population[(g * LANES * dim).min(population.len())..]
+                [..(LANES * dim).min(population.len().saturating_sub(g * LANES * dim))];
+            let k = LANES.min(out.len() - g * LANES);
+            let mut costs = [0.0; LANES];
+            evaluate_rows(isa, core, s, pairs, rows, &mut costs[..k]);
+            for (r, c) in results[g * LANES..][..k].iter().zip(&costs) {
+                r.store(c.to_bits(), Ordering::Relaxed);
+            }
+        };
+        let work = &work;
+        let Some((first, rest)) = self.scratch.split_first_mut() else {
             return;
         };
         pool.in_place_scope(|scope| {
-            for ((r, o), s) in rows.zip(costs).zip(scratch) {
-                scope.spawn(move |_| evaluate_rows(isa, core, s, pairs, r, o));
+            for s in rest.iter_mut().take(tasks - 1) {
+                scope.spawn(move |_| work(s));
             }
-            evaluate_rows(isa, core, first_s, pairs, first_rows, first_out);
+            work(first);
         });
+        // The scope has waited for every worker: their stores are visible here.
+        for (o, r) in out.iter_mut().zip(results) {
+            *o = f64::from_bits(r.load(Ordering::Relaxed));
+        }
     }
 }
 
