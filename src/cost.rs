@@ -1144,37 +1144,53 @@ mod simd_tests {
     #[test]
     fn pruned_and_unpruned_costs_are_equal() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-        let aircraft = AircraftParams::default();
-        for (f, (start, slots, leader)) in fleets().into_iter().enumerate() {
-            for (p, comm) in [
-                (1, CommMode::AllPairs),
-                (3, CommMode::Leader),
-                (2, CommMode::Graph),
-            ] {
-                let params = CostParams {
-                    comm,
-                    ..CostParams::paper(1.0, p, 10, [1.0; 4], 1e10, 5.0, 50.0)
-                };
-                let mut cost =
-                    FormationCost::new(aircraft, params, start.clone(), slots.clone(), leader);
-                let (kept, all) = cost.pair_counts();
-                eprintln!("fleet {f}, p = {p}, {comm:?}: {kept} of {all} pairs checked");
-                let dim = cost.bounds().0.len();
-                let count = 61;
-                let pop: Vec<f64> = (0..count)
-                    .flat_map(|_| random_candidate(&mut rng, dim, 6000.0, 1.04))
-                    .collect();
-                let (mut pruned, mut full) = (vec![0.0; count], vec![0.0; count]);
-                cost.cost_population(&pop, &mut pruned);
-                cost.set_pruning(false);
-                cost.cost_population(&pop, &mut full);
-                assert_eq!(bits(&pruned), bits(&full), "fleet {f} p {p} {comm:?}");
-                // Candidates that do collide are among them, so the test sees Dsafe terms.
-                if f == 0 {
-                    assert!(
-                        full.iter().any(|c| *c > 1e9),
-                        "fleet {f}: some candidate collides"
+        // The paper's aircraft, and the lagged model with quadratic drag (whose reach assumes
+        // no drag at all).
+        let lagged = AircraftParams {
+            drag: crate::model::DragLaw::Quadratic,
+            drag_ref_speed_mps: 4.0,
+            roll_tau_s: 0.3,
+            roll_rate_max_rad_s: 1.0,
+            turn_law: crate::model::TurnLaw::Tan,
+            ..AircraftParams::default()
+        };
+        for aircraft in [AircraftParams::default(), lagged] {
+            for (f, (start, slots, leader)) in fleets().into_iter().enumerate() {
+                for (p, comm) in [
+                    (1, CommMode::AllPairs),
+                    (3, CommMode::Leader),
+                    (2, CommMode::Graph),
+                ] {
+                    let params = CostParams {
+                        comm,
+                        ..CostParams::paper(1.0, p, 10, [1.0; 4], 1e10, 5.0, 50.0)
+                    };
+                    let mut cost =
+                        FormationCost::new(aircraft, params, start.clone(), slots.clone(), leader);
+                    let (kept, all) = cost.pair_counts();
+                    eprintln!("fleet {f}, p = {p}, {comm:?}: {kept} of {all} pairs checked");
+                    let dim = cost.bounds().0.len();
+                    let count = 61;
+                    let pop: Vec<f64> = (0..count)
+                        .flat_map(|_| random_candidate(&mut rng, dim, 6000.0, 1.04))
+                        .collect();
+                    let (mut pruned, mut full) = (vec![0.0; count], vec![0.0; count]);
+                    cost.cost_population(&pop, &mut pruned);
+                    cost.set_pruning(false);
+                    cost.cost_population(&pop, &mut full);
+                    assert_eq!(
+                        bits(&pruned),
+                        bits(&full),
+                        "fleet {f} p {p} {comm:?} {:?}",
+                        aircraft.drag
                     );
+                    // Candidates that do collide are among them, so the test sees Dsafe terms.
+                    if f == 0 && aircraft.is_paper_model() {
+                        assert!(
+                            full.iter().any(|c| *c > 1e9),
+                            "fleet {f}: some candidate collides"
+                        );
+                    }
                 }
             }
         }
@@ -1190,7 +1206,13 @@ mod simd_tests {
                 comm,
                 ..CostParams::paper(1.0, 1, 10, [1.0; 4], 1e10, 5.0, 50.0)
             };
-            let cost = FormationCost::new(aircraft, params, grid.clone(), vec![[0.0; 4]; 100], 0);
+            let cost = FormationCost::new(
+                AircraftParams::default(),
+                params,
+                grid.clone(),
+                vec![[0.0; 4]; 100],
+                0,
+            );
             assert_eq!(cost.pair_counts(), (kept, 4950), "{comm:?}");
         }
     }
