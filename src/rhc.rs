@@ -129,6 +129,7 @@ impl Planner {
                 states,
                 slots,
                 leader,
+                &neighbours,
                 &result.best,
                 result.best_cost,
                 &sp,

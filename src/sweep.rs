@@ -17,6 +17,7 @@
 
 use rand::Rng;
 
+use crate::comm::CommMode;
 use crate::cost::{CostParams, FormationCost};
 use crate::de::{self, DeError, DeParams, Problem};
 use crate::model::{AircraftParams, State};
@@ -62,13 +63,16 @@ impl Block {
         states: &[State],
         slots: &[[f64; 4]],
         leader: usize,
+        neighbours: &[(usize, usize)],
         reaches: &[f64],
         cur: &[f64],
         v: usize,
     ) -> Option<Self> {
         let n = states.len();
         let p = cost.prediction_steps;
-        let subset: Vec<usize> = if v == leader {
+        // With the graph constraint the pairs held within Dcom depend on the whole fleet's
+        // positions, so every aircraft's block is the whole fleet.
+        let subset: Vec<usize> = if v == leader || cost.comm == CommMode::Graph {
             (0..n).collect()
         } else {
             (0..n)
@@ -92,13 +96,24 @@ impl Block {
                 base[2 * (j * m + k) + 1] = cur[2 * (j * n + i) + 1];
             }
         }
-        let inner = FormationCost::new(
-            *aircraft,
-            *cost,
-            subset.iter().map(|&i| states[i]).collect(),
-            subset.iter().map(|&i| slots[i]).collect(),
-            sub_leader,
-        );
+        let inner = if m == n {
+            FormationCost::with_neighbours(
+                *aircraft,
+                *cost,
+                states.to_vec(),
+                slots.to_vec(),
+                leader,
+                neighbours,
+            )
+        } else {
+            FormationCost::new(
+                *aircraft,
+                *cost,
+                subset.iter().map(|&i| states[i]).collect(),
+                subset.iter().map(|&i| slots[i]).collect(),
+                sub_leader,
+            )
+        };
         let free: Vec<usize> = (0..p)
             .flat_map(|j| [2 * (j * m + vi), 2 * (j * m + vi) + 1])
             .collect();
@@ -144,12 +159,6 @@ impl Problem for Block {
     }
 }
 
-/// Largest distance an aircraft starting at `s` can fly in `t_s`, m.
-fn reach(a: &AircraftParams, s: &State, t_s: f64) -> f64 {
-    let acc = a.g_mps2 * a.thrust_max_n / a.weight_n;
-    s.v_mps.max(a.speed_min_mps) * t_s + 0.5 * acc * t_s * t_s
-}
-
 /// Refine the whole-fleet candidate `x` (cost `x_cost`) aircraft by aircraft.
 #[allow(clippy::too_many_arguments)]
 pub fn refine<R: Rng + ?Sized>(
@@ -158,6 +167,7 @@ pub fn refine<R: Rng + ?Sized>(
     states: &[State],
     slots: &[[f64; 4]],
     leader: usize,
+    neighbours: &[(usize, usize)],
     x: &[f64],
     x_cost: f64,
     params: &SweepParams,
@@ -166,8 +176,10 @@ pub fn refine<R: Rng + ?Sized>(
 ) -> Result<Refined, DeError> {
     let n = states.len();
     let p = cost.prediction_steps;
-    let t = p as f64 * cost.horizon_s;
-    let reaches: Vec<f64> = states.iter().map(|s| reach(&aircraft, s, t)).collect();
+    let reaches: Vec<f64> = states
+        .iter()
+        .map(|s| FormationCost::reach_m(&aircraft, &cost, s))
+        .collect();
     let mut cur = x.to_vec();
     let mut evaluations = 0;
     let mut stopped = false;
@@ -180,9 +192,9 @@ pub fn refine<R: Rng + ?Sized>(
                 stopped = true;
                 break 'sweeps;
             }
-            let Some(mut block) =
-                Block::new(&aircraft, &cost, states, slots, leader, &reaches, &cur, v)
-            else {
+            let Some(mut block) = Block::new(
+                &aircraft, &cost, states, slots, leader, neighbours, &reaches, &cur, v,
+            ) else {
                 continue; // nothing to choose (a leader that flies on its own)
             };
             let seed: Vec<f64> = block.free.iter().map(|&f| block.base[f]).collect();
@@ -194,7 +206,14 @@ pub fn refine<R: Rng + ?Sized>(
             }
         }
     }
-    let mut whole = FormationCost::new(aircraft, cost, states.to_vec(), slots.to_vec(), leader);
+    let mut whole = FormationCost::with_neighbours(
+        aircraft,
+        cost,
+        states.to_vec(),
+        slots.to_vec(),
+        leader,
+        neighbours,
+    );
     let c = whole.cost(&cur);
     evaluations += 1;
     Ok(if c <= x_cost {
@@ -245,6 +264,25 @@ mod tests {
         (cost, states, slots, x)
     }
 
+    /// With the graph constraint the Dcom pairs depend on every position, so no aircraft is
+    /// left out of a block (a smaller block would build a different spanning tree).
+    #[test]
+    fn graph_comm_blocks_are_the_whole_fleet() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let a = AircraftParams::default();
+        let (mut cost, states, slots, x) = setup(&mut rng);
+        cost.comm = CommMode::Graph;
+        let reaches: Vec<f64> = states
+            .iter()
+            .map(|s| FormationCost::reach_m(&a, &cost, s))
+            .collect();
+        for v in 0..states.len() {
+            let block = Block::new(&a, &cost, &states, &slots, 3, &[], &reaches, &x, v)
+                .expect("free controls");
+            assert_eq!(block.base.len(), x.len(), "aircraft {v}");
+        }
+    }
+
     /// A block's cost differs from the whole fleet's by the same constant for every choice of
     /// that aircraft's controls: the aircraft left out cannot be affected by it.
     #[test]
@@ -253,10 +291,13 @@ mod tests {
         let a = AircraftParams::default();
         let (cost, states, slots, x) = setup(&mut rng);
         let leader = 3;
-        let reaches: Vec<f64> = states.iter().map(|s| reach(&a, s, P as f64)).collect();
+        let reaches: Vec<f64> = states
+            .iter()
+            .map(|s| FormationCost::reach_m(&a, &cost, s))
+            .collect();
         let mut whole = FormationCost::new(a, cost, states.clone(), slots.clone(), leader);
         for v in 0..7 {
-            let mut block = Block::new(&a, &cost, &states, &slots, leader, &reaches, &x, v)
+            let mut block = Block::new(&a, &cost, &states, &slots, leader, &[], &reaches, &x, v)
                 .expect("free controls");
             if v != leader {
                 assert!(block.base.len() < x.len(), "aircraft {v}: some left out");
@@ -304,6 +345,7 @@ mod tests {
             &states,
             &slots,
             3,
+            &[],
             &x,
             c0,
             &params,
@@ -321,6 +363,7 @@ mod tests {
             &states,
             &slots,
             3,
+            &[],
             &x,
             -1.0,
             &params,
@@ -336,6 +379,7 @@ mod tests {
             &states,
             &slots,
             3,
+            &[],
             &x,
             c0,
             &params,
