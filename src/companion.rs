@@ -116,7 +116,15 @@ fn driver_for(cfg: &MissionConfig) -> Result<Driver, RunError> {
         leader: cfg.leader.clone(),
         assignment: cfg.formation.assignment,
     };
-    Ok(Driver::new(setup, cfg.vehicles.len()))
+    let mut driver = Driver::new(setup, cfg.vehicles.len());
+    driver.set_obstacle_prediction_s(cfg.mission.obstacle_prediction_s);
+    driver.set_names(
+        cfg.vehicles
+            .iter()
+            .map(|v| format!("sys {}", v.sys_id))
+            .collect(),
+    );
+    Ok(driver)
 }
 
 /// Open the links (the shared frame centred on the leader's first fix unless an origin is
@@ -254,8 +262,14 @@ async fn start_up(
     }
     fleet.stream_trim()?;
     clock.sleep(cfg.mission.pre_stream_s).await;
+    // From here on a vehicle is commanded only while it is in guided mode because we put it
+    // there (see `crate::link::ownership`).
+    let reacquire = cfg.mission.reacquire;
     if cfg.mission.set_guided {
-        fleet.set_modes(ModeRequest::Guided).await;
+        let accepted = fleet.set_modes(ModeRequest::Guided).await;
+        fleet.claim(Some(&accepted), reacquire);
+    } else {
+        fleet.claim(None, reacquire);
     }
     Ok(())
 }

@@ -160,6 +160,9 @@ pub struct FormationCost {
     start: Vec<State>,
     slots: Vec<[f64; 4]>,
     leader: usize,
+    /// UAVs `0..members` fly the formation; the rest are obstacles (see
+    /// [`FormationCost::with_obstacles`]).
+    members: usize,
     lo: Vec<f64>,
     hi: Vec<f64>,
     // Scratch, reused by every candidate so that evaluation allocates nothing.
@@ -225,6 +228,7 @@ impl FormationCost {
             start,
             slots,
             leader,
+            members: n,
             lo,
             hi,
             states: vec![[State::default(); LANES]; n],
@@ -236,6 +240,24 @@ impl FormationCost {
 
     pub fn fleet_size(&self) -> usize {
         self.start.len()
+    }
+
+    /// Make the last UAVs, from index `members` on, obstacles flying `controls` (one each):
+    /// vehicles nobody commands (out of guided mode, or lost), predicted on their own. They
+    /// have no freedom, no slot and no Dcom or speed terms; the others keep Dsafe from them.
+    pub fn with_obstacles(mut self, members: usize, controls: &[Control]) -> Self {
+        let n = self.fleet_size();
+        assert!(members >= 1 && members + controls.len() == n && self.leader < members);
+        for j in 0..self.params.prediction_steps {
+            for (o, u) in controls.iter().enumerate() {
+                let u = self.aircraft.clamp(*u);
+                let k = 2 * (j * n + members + o);
+                (self.lo[k], self.hi[k]) = (u.thrust_n, u.thrust_n);
+                (self.lo[k + 1], self.hi[k + 1]) = (u.roll_rad, u.roll_rad);
+            }
+        }
+        self.members = members;
+        self
     }
 
     /// The controls of candidate `x` as `[step][uav]`.
@@ -399,7 +421,8 @@ impl FormationCost {
                     }
                 }
             }
-            for (s, slot) in self.states.iter().zip(&self.slots) {
+            let members = self.members;
+            for (s, slot) in self.states[..members].iter().zip(&self.slots) {
                 for l in 0..LANES {
                     let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
                     let e0 = slot[0] - (s[l].v_mps - lead[l].v_mps);
@@ -423,7 +446,7 @@ impl FormationCost {
                 // Speed is monotone over a step: its worst value is at an end, and the start of
                 // this step is the end of the last (or the current state, which no control
                 // changes).
-                for s in &self.states {
+                for s in &self.states[..members] {
                     for l in 0..LANES {
                         let v = s[l].v_mps;
                         let out = (b.floor_mps - v).max(0.0) + (v - b.ceiling_mps).max(0.0);
@@ -431,8 +454,11 @@ impl FormationCost {
                     }
                 }
             }
-            for a in 0..n {
+            for a in 0..members {
                 for b in a + 1..n {
+                    // A pair with an obstacle keeps only Dsafe (Dcom must not pull anyone
+                    // towards a vehicle nobody commands).
+                    let obstacle = b >= members;
                     let (xa, xb) = (
                         &self.xs[a * stride..][..stride],
                         &self.xs[b * stride..][..stride],
@@ -471,7 +497,7 @@ impl FormationCost {
                             lo2[l]
                         };
                         exact[l] = lo < thr * thr;
-                        far[l] = hi2[l] > com2;
+                        far[l] = hi2[l] > com2 && !obstacle;
                         max2[l] = if hi2[l] > max2[l] { hi2[l] } else { max2[l] };
                         min2[l] = if !exact[l] && lo2[l] < min2[l] {
                             lo2[l]

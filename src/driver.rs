@@ -126,7 +126,18 @@ pub struct Driver {
     t0_s: Option<f64>,
     /// The slots have been dealt (always, with a fixed assignment).
     assigned: bool,
+    /// Keep a stale vehicle as an obstacle this long after its last report, s.
+    obstacle_prediction_s: f64,
+    /// Vehicle names for the verdict line (fleet order).
+    names: Vec<String>,
+    /// Fleet indices left out at the last closed horizon.
+    missing: Vec<usize>,
+    /// Fleet indices of the obstacles of the horizon being flown.
+    obstacles: Vec<usize>,
 }
+
+/// Default of [`Driver::set_obstacle_prediction_s`], s.
+pub const OBSTACLE_PREDICTION_S: f64 = 10.0;
 
 impl Driver {
     pub fn new(setup: DriverSetup, fleet_size: usize) -> Self {
@@ -141,7 +152,27 @@ impl Driver {
             last_errors: None,
             t0_s: None,
             assigned,
+            obstacle_prediction_s: OBSTACLE_PREDICTION_S,
+            names: (0..fleet_size).map(|i| format!("#{i}")).collect(),
+            missing: Vec::new(),
+            obstacles: Vec::new(),
         }
+    }
+
+    /// Keep a stale vehicle in the plan as an obstacle for this long after its last report, s
+    /// (an uncontrolled one with fresh telemetry always is).
+    pub fn set_obstacle_prediction_s(&mut self, s: f64) {
+        self.obstacle_prediction_s = s;
+    }
+
+    /// Name the vehicles (fleet order) in the verdict line.
+    pub fn set_names(&mut self, names: Vec<String>) {
+        self.names = names;
+    }
+
+    /// Fleet indices kept as obstacles in the horizon being flown.
+    pub fn obstacles(&self) -> &[usize] {
+        &self.obstacles
     }
 
     /// The aircraft the driver plans for.
@@ -194,7 +225,7 @@ impl Driver {
         self.k += 1;
         let step = match snap {
             None => Step::Idle { k },
-            Some(snap) => Step::Fly(self.solve(k, now_s, views.len(), &snap, should_stop)?),
+            Some(snap) => Step::Fly(self.solve(k, now_s, &views, &snap, should_stop)?),
         };
         Ok(StepOut { step, closed })
     }
@@ -228,7 +259,17 @@ impl Driver {
         } else {
             String::new()
         };
-        format!("{}{errors}{pairs}", self.verdict())
+        let missing = if self.missing.is_empty() {
+            String::new()
+        } else {
+            let names: Vec<&str> = self
+                .missing
+                .iter()
+                .map(|&i| self.names.get(i).map_or("?", String::as_str))
+                .collect();
+            format!("; left out at the end: {}", names.join(", "))
+        };
+        format!("{}{errors}{pairs}{missing}", self.verdict())
     }
 
     /// Solve horizon `k` for `snap`'s vehicles.
@@ -236,13 +277,23 @@ impl Driver {
         &mut self,
         k: usize,
         now_s: f64,
-        n: usize,
+        views: &[VehicleView],
         snap: &Snapshot,
         should_stop: &mut dyn FnMut() -> bool,
     ) -> Result<Commands, DeError> {
         for &i in &snap.excluded {
             self.planner.forget(i);
         }
+        let obstacles = crate::obstacle::obstacles(
+            self.aircraft(),
+            views,
+            &snap.ids,
+            now_s,
+            self.obstacle_prediction_s,
+        );
+        self.obstacles = obstacles.iter().map(|o| o.id).collect();
+        self.planner
+            .set_obstacles(obstacles.iter().map(|o| (o.state, o.control)).collect());
         let started = Instant::now();
         let plan = self.planner.solve(
             &snap.ids,
@@ -253,6 +304,7 @@ impl Driver {
         )?;
         let solve_ms = started.elapsed().as_secs_f64() * 1e3;
         let m = self.setup.params.apply_steps;
+        let n = views.len();
         let applied: Vec<Vec<Control>> = plan.controls.iter().take(m).cloned().collect();
         let trim = Control::new(self.aircraft().trim_thrust_n(), 0.0);
         let mut controls = vec![vec![None; n]; applied.len()];
@@ -345,7 +397,8 @@ impl Driver {
                 record.max_heading_error_rad,
             ] = worst;
             self.last_errors = Some(worst);
-            within = self.setup.tolerances.reached(&errors) && snap.excluded.is_empty();
+            within = self.setup.tolerances.reached(&errors);
+            self.missing = snap.excluded.clone();
             let (lo, hi) = pair_range(&snap.states);
             if snap.states.len() > 1 {
                 pairs.include(lo);
@@ -355,8 +408,15 @@ impl Driver {
         record.min_pair_m = pairs.min_m;
         record.max_pair_m = pairs.max_m;
         self.pairs.merge(pairs);
-        record.within_tolerance = within;
-        record.verdict = self.judge.judge(record.k, within);
+        let missing = match end {
+            Some(_) => self.missing.len(),
+            None => {
+                within = false;
+                0
+            }
+        };
+        record.within_tolerance = within && missing == 0;
+        record.verdict = self.judge.judge_with_missing(record.k, within, missing);
         Some(record)
     }
 }

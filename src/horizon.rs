@@ -20,6 +20,9 @@ pub struct VehicleView {
     pub stale: bool,
     /// The control it is flying (last commanded, or trim).
     pub flying: Control,
+    /// It flies as we command (in guided mode, ours); else it is left out of the formation
+    /// and kept in the plan as an obstacle ([`crate::obstacle`]).
+    pub controlled: bool,
 }
 
 /// One horizon's problem.
@@ -33,7 +36,7 @@ pub struct Snapshot {
     pub slots: Vec<[f64; 4]>,
     /// Position of the leader in `ids`.
     pub leader_pos: usize,
-    /// Fleet indices left out (stale or never heard).
+    /// Fleet indices left out (stale, never heard, or not under our control).
     pub excluded: Vec<usize>,
 }
 
@@ -56,7 +59,7 @@ pub fn prepare(
     let live = |i: usize| {
         views
             .get(i)
-            .is_some_and(|v| !v.stale && v.telemetry.is_some())
+            .is_some_and(|v| !v.stale && v.controlled && v.telemetry.is_some())
     };
     let ids: Vec<usize> = (0..views.len()).filter(|&i| live(i)).collect();
     let excluded: Vec<usize> = (0..views.len()).filter(|&i| !live(i)).collect();
@@ -108,6 +111,7 @@ mod tests {
             }),
             stale,
             flying: Control::new(2000.0, 0.0),
+            controlled: true,
         }
     }
 
@@ -153,6 +157,7 @@ mod tests {
             telemetry: None,
             stale: true,
             flying: Control::default(),
+            controlled: true,
         }];
         assert!(prepare(&p, &none, &SLOTS[..1], &[0], 0.0).is_none());
     }

@@ -23,6 +23,7 @@ pub mod link;
 pub mod live;
 pub mod mission;
 pub mod model;
+pub mod obstacle;
 pub mod plan;
 pub mod plot;
 pub mod progress;

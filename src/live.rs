@@ -10,7 +10,9 @@ use tracing::{info, warn};
 
 use crate::driver::Commands;
 use crate::horizon::VehicleView;
-use crate::link::{LinkError, LinkEvent, Links, MissionClock, ModeRequest};
+use crate::link::{
+    ControlState, LinkError, LinkEvent, Links, MissionClock, ModeRequest, Reacquire,
+};
 use crate::model::Control;
 use crate::record::{HorizonRecord, Sample};
 use crate::recorder::Recorder;
@@ -88,6 +90,7 @@ impl LiveFleet {
                     telemetry: health.and_then(|h| h.telemetry),
                     stale: health.is_none_or(|h| h.stale),
                     flying: health.and_then(|h| h.setpoint).unwrap_or(self.trim),
+                    controlled: health.is_none_or(|h| h.control.controlled()),
                 }
             })
             .collect()
@@ -112,11 +115,35 @@ impl LiveFleet {
         Ok(())
     }
 
-    /// Ask every vehicle for `mode`, warning about those that refuse.
-    pub async fn set_modes(&self, mode: ModeRequest) {
+    /// Ask every vehicle in `to` for `mode` at once, warning about those that refuse; whether
+    /// each accepted.
+    async fn set_modes_of(&self, to: &[SysId], mode: ModeRequest) -> Vec<(SysId, bool)> {
+        let asks = to.iter().map(|&s| {
+            let mode = mode.clone();
+            async move {
+                let r = self.links.set_mode(s, mode.clone()).await;
+                if let Err(e) = &r {
+                    warn!(sys_id = s, "vehicle {s}: mode {mode:?} not set: {e}");
+                }
+                (s, r.is_ok())
+            }
+        });
+        join_all(asks.collect()).await
+    }
+
+    /// Ask every commanded vehicle for `mode`, warning about those that refuse.
+    pub async fn set_modes(&self, mode: ModeRequest) -> Vec<(SysId, bool)> {
+        let to: Vec<SysId> = self.commanded().collect();
+        self.set_modes_of(&to, mode).await
+    }
+
+    /// The run takes the commanded vehicles: `guided` the results of our request for guided
+    /// mode (`None`: none made); `reacquire` how to ask again after a fallback.
+    pub fn claim(&self, guided: Option<&[(SysId, bool)]>, reacquire: Reacquire) {
         for s in self.commanded() {
-            if let Err(e) = self.links.set_mode(s, mode.clone()).await {
-                warn!(sys_id = s, "vehicle {s}: mode {mode:?} not set: {e}");
+            let ok = guided.map(|g| g.iter().any(|&(x, ok)| x == s && ok));
+            if let Err(e) = self.links.claim(s, ok, reacquire) {
+                warn!(sys_id = s, "vehicle {s}: not claimed: {e}");
             }
         }
     }
@@ -140,18 +167,27 @@ impl LiveFleet {
         }
     }
 
-    /// A last wings-level trim setpoint to every vehicle, flown for one setpoint period, then
-    /// no more streaming (and `handback` mode if given).
+    /// A last wings-level trim setpoint to every vehicle we hold (stale ones too: their link
+    /// may still carry it), flown for one setpoint period, then no more streaming (and
+    /// `handback` mode if given, asked of all of them at once). A vehicle someone else took is
+    /// left alone.
     pub async fn hand_back(&self, setpoint_rate_hz: f64, handback: Option<ModeRequest>) {
-        for s in self.commanded() {
-            if let Err(e) = self.links.set_setpoint(s, self.trim) {
+        let ours: Vec<SysId> = self
+            .commanded()
+            .filter(|&s| {
+                let c = self.links.health(s).map(|h| h.control);
+                !matches!(c, Some(ControlState::Released { .. }))
+            })
+            .collect();
+        for &s in &ours {
+            if let Err(e) = self.links.hand_back_setpoint(s, self.trim) {
                 warn!(sys_id = s, "vehicle {s}: last setpoint not sent: {e}");
             }
         }
         self.clock.sleep(1.0 / setpoint_rate_hz).await;
         self.links.stop_all();
         if let Some(mode) = handback {
-            self.set_modes(mode).await;
+            self.set_modes_of(&ours, mode).await;
         }
     }
 
@@ -224,4 +260,28 @@ async fn log_events(mut events: tokio::sync::mpsc::Receiver<LinkEvent>) {
             LinkEvent::Telemetry(_) | LinkEvent::Rejected { .. } => {}
         }
     }
+}
+
+/// Run `futures` concurrently; their outputs in order.
+async fn join_all<F: std::future::Future>(futures: Vec<F>) -> Vec<F::Output> {
+    let mut futures: Vec<_> = futures.into_iter().map(Box::pin).collect();
+    let mut done: Vec<Option<F::Output>> = futures.iter().map(|_| None).collect();
+    std::future::poll_fn(|cx| {
+        let mut pending = false;
+        for (f, d) in futures.iter_mut().zip(done.iter_mut()) {
+            if d.is_none() {
+                match f.as_mut().poll(cx) {
+                    std::task::Poll::Ready(v) => *d = Some(v),
+                    std::task::Poll::Pending => pending = true,
+                }
+            }
+        }
+        if pending {
+            std::task::Poll::Pending
+        } else {
+            std::task::Poll::Ready(())
+        }
+    })
+    .await;
+    done.into_iter().flatten().collect()
 }

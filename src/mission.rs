@@ -9,7 +9,7 @@ use crate::config::{
     SolverSection, ToleranceSection,
 };
 use crate::formation::{self, Assignment, Shape};
-use crate::link::{LinkConfig, ModeSpec, Profile, VehicleLink};
+use crate::link::{LinkConfig, ModeSpec, Profile, Reacquire, VehicleLink};
 use crate::model::AircraftParams;
 use crate::vehicle::SysId;
 
@@ -112,6 +112,14 @@ pub struct MissionSection {
     pub on_reached: OnReached,
     /// Mode to set when handing the vehicles back (reached, Ctrl-C, or horizons exhausted).
     pub handback_mode: Option<ModeSpec>,
+    /// `[mission.reacquire]`: ask a vehicle for guided mode again when it fell out of it
+    /// because our stream stopped (link loss, autopilot reboot); never when a pilot or another
+    /// ground station changed its mode. Default: on, 1 s backoff doubling to 8 s, 8 requests.
+    pub reacquire: Reacquire,
+    /// A stale vehicle stays in the plan as an obstacle on its predicted track (its last
+    /// reported speed and roll) for this long after its last report, mission s (default 10);
+    /// then it drops out. A vehicle out of our control with fresh telemetry always is one.
+    pub obstacle_prediction_s: f64,
 }
 
 impl Default for MissionSection {
@@ -124,6 +132,8 @@ impl Default for MissionSection {
             startup_timeout_s: 10.0,
             on_reached: OnReached::Hold,
             handback_mode: None,
+            reacquire: Reacquire::default(),
+            obstacle_prediction_s: crate::driver::OBSTACLE_PREDICTION_S,
         }
     }
 }
@@ -320,6 +330,19 @@ impl MissionConfig {
                 m.startup_timeout_s,
                 "must be > 0",
             ));
+        }
+        if !(m.obstacle_prediction_s.is_finite()
+            && m.obstacle_prediction_s >= 0.0
+            && m.obstacle_prediction_s <= 600.0)
+        {
+            return Err(Invalid::new(
+                "mission.obstacle_prediction_s",
+                m.obstacle_prediction_s,
+                "must be in [0, 600]",
+            ));
+        }
+        if let Err((key, value, why)) = m.reacquire.validate() {
+            return Err(Invalid::new(key, value, why));
         }
         self.link
             .validate(&self.vehicle_links())

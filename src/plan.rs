@@ -126,6 +126,7 @@ impl ModelPlant {
                 }),
                 stale: false,
                 flying: *u,
+                controlled: true,
             })
             .collect()
     }

@@ -46,6 +46,9 @@ pub struct Planner {
     rng: ChaCha8Rng,
     /// Previous horizon's full control sequence per fleet index.
     previous: Vec<Option<Vec<Control>>>,
+    /// Vehicles nobody commands, as obstacles: their state and the control they are predicted
+    /// to fly (see [`Planner::set_obstacles`]).
+    obstacles: Vec<(State, Control)>,
 }
 
 impl Planner {
@@ -55,7 +58,14 @@ impl Planner {
             params,
             rng,
             previous: vec![None; fleet_size],
+            obstacles: Vec::new(),
         }
+    }
+
+    /// From the next solve on, keep Dsafe from these vehicles (state at the apply time, and
+    /// the control each is predicted to fly throughout); they are not optimized.
+    pub fn set_obstacles(&mut self, obstacles: Vec<(State, Control)>) {
+        self.obstacles = obstacles;
     }
 
     /// Solve one horizon for the UAVs `ids` (fleet indices) at `states`, with `slots` relative
@@ -72,13 +82,22 @@ impl Planner {
         let p = self.params.cost.prediction_steps;
         let m = self.params.apply_steps;
         let trim = Control::new(self.params.aircraft.trim_thrust_n(), 0.0);
+        let n = ids.len();
+        let mut all_states = states.to_vec();
+        let mut all_slots = slots.to_vec();
+        all_states.extend(self.obstacles.iter().map(|o| o.0));
+        all_slots.extend(self.obstacles.iter().map(|_| [0.0; 4]));
+        let fixed: Vec<Control> = self.obstacles.iter().map(|o| o.1).collect();
         let mut problem = FormationCost::new(
             self.params.aircraft,
             self.params.cost,
-            states.to_vec(),
-            slots.to_vec(),
+            all_states,
+            all_slots,
             leader,
         );
+        if !fixed.is_empty() {
+            problem = problem.with_obstacles(n, &fixed);
+        }
         // Warm start: the previous solution shifted by m, its last step repeated; half of the
         // population are copies of it, the other half uniform (paper, section 4 step 3).
         let mut seeds = Vec::new();
@@ -93,6 +112,7 @@ impl Planner {
                             Some(seq) => seq[(j + m).min(seq.len() - 1)],
                             None => trim,
                         })
+                        .chain(fixed.iter().copied())
                         .collect()
                 })
                 .collect();
@@ -106,8 +126,11 @@ impl Planner {
             &seeds,
             should_stop,
         )?;
-        let controls = problem.decode(&result.best);
+        let mut controls = problem.decode(&result.best);
         let breakdown = problem.breakdown(&result.best);
+        for step in &mut controls {
+            step.truncate(n);
+        }
         for (col, &id) in ids.iter().enumerate() {
             if let Some(slot) = self.previous.get_mut(id) {
                 *slot = Some(controls.iter().map(|step| step[col]).collect());

@@ -5,6 +5,11 @@
 //!
 //! Horizon numbers are the table's `k` (0-based): "reached at horizon 3" means at the end of
 //! horizon 3, after 4 horizons flown.
+//!
+//! A horizon at whose end the vehicles flown were all within tolerance but some vehicle was
+//! left out (lost, out of guided mode, someone else's) is *incomplete*, never "reached": a run
+//! that ends so is [`Verdict::Incomplete`] (exit 3, as for lost), and the final line lists the
+//! vehicles missing (see [`crate::driver::Driver::verdict_line`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -21,6 +26,14 @@ pub enum Verdict {
     /// Reached at `reached_at` (the start of the last streak), out of tolerance again from
     /// `lost_at` to the end.
     Lost { reached_at: usize, lost_at: usize },
+    /// The vehicles flown were within tolerance at the end of every horizon from `since`
+    /// through `through`, but `missing` vehicles were left out at the end (lost, or not
+    /// under our control): not the formation asked for.
+    Incomplete {
+        since: usize,
+        through: usize,
+        missing: usize,
+    },
 }
 
 impl Default for Verdict {
@@ -37,6 +50,7 @@ impl Verdict {
             Verdict::Reached { .. } => "reached",
             Verdict::Held { .. } => "held",
             Verdict::Lost { .. } => "lost",
+            Verdict::Incomplete { .. } => "incomplete",
         }
     }
 
@@ -46,12 +60,12 @@ impl Verdict {
     }
 
     /// The process exit status that says which (see README): 0 reached or held, 1 never
-    /// reached, 3 reached then lost. (2 is an error.)
+    /// reached, 3 reached then lost, or incomplete. (2 is an error.)
     pub fn exit_code(&self) -> u8 {
         match self {
             Verdict::Reached { .. } | Verdict::Held { .. } => 0,
             Verdict::NeverReached { .. } => 1,
-            Verdict::Lost { .. } => 3,
+            Verdict::Lost { .. } | Verdict::Incomplete { .. } => 3,
         }
     }
 }
@@ -78,6 +92,14 @@ impl std::fmt::Display for Verdict {
                 f,
                 "formation LOST: reached at horizon {reached_at}, out of tolerance from horizon {lost_at} to the end"
             ),
+            Verdict::Incomplete {
+                since,
+                through,
+                missing,
+            } => write!(
+                f,
+                "formation INCOMPLETE: the vehicles flown were in tolerance from horizon {since} through horizon {through}, but {missing} vehicle(s) were left out"
+            ),
         }
     }
 }
@@ -92,11 +114,26 @@ pub struct Judge {
     last_streak: Option<(usize, Option<usize>)>,
     last: Option<usize>,
     first: Option<usize>,
+    /// First horizon of the current run in which the vehicles flown were within tolerance
+    /// (whether or not some were left out), and how many were left out at the last.
+    partial: Option<(usize, usize)>,
 }
 
 impl Judge {
     /// Record horizon `k`'s judgement; returns the verdict so far.
     pub fn judge(&mut self, k: usize, within: bool) -> Verdict {
+        self.judge_with_missing(k, within, 0)
+    }
+
+    /// Record horizon `k`: whether the vehicles flown ended it within tolerance, and how many
+    /// vehicles were left out (0: the whole formation was judged).
+    pub fn judge_with_missing(&mut self, k: usize, flown_within: bool, missing: usize) -> Verdict {
+        self.partial = match (flown_within, self.partial) {
+            (true, Some((since, _))) => Some((since, missing)),
+            (true, None) => Some((k, missing)),
+            (false, _) => None,
+        };
+        let within = flown_within && missing == 0;
         self.judged += 1;
         self.last = Some(k);
         if within {
@@ -111,6 +148,15 @@ impl Judge {
 
     /// The verdict so far.
     pub fn verdict(&self) -> Verdict {
+        if let (Some(k), Some((since, missing))) = (self.last, self.partial) {
+            if missing > 0 {
+                return Verdict::Incomplete {
+                    since,
+                    through: k,
+                    missing,
+                };
+            }
+        }
         match (self.last, self.streak, self.last_streak) {
             (Some(k), Some(s), _) if s == k => Verdict::Reached { at: k },
             (Some(k), Some(s), _) => Verdict::Held {
@@ -170,6 +216,36 @@ mod tests {
         assert!(j.verdict().in_formation());
         assert_eq!(j.verdict().exit_code(), 0);
         assert_eq!(Verdict::NeverReached { horizons: 3 }.exit_code(), 1);
+    }
+
+    #[test]
+    fn left_out_vehicles_make_it_incomplete_never_reached() {
+        let mut j = Judge::default();
+        assert_eq!(j.judge_with_missing(0, true, 0), Verdict::Reached { at: 0 });
+        let v = j.judge_with_missing(1, true, 1);
+        assert_eq!(
+            v,
+            Verdict::Incomplete {
+                since: 0,
+                through: 1,
+                missing: 1
+            }
+        );
+        assert!(!v.in_formation() && v.exit_code() == 3 && v.word() == "incomplete");
+        assert!(v.to_string().contains("INCOMPLETE"));
+        // Out of tolerance: lost (it was reached at horizon 0).
+        assert!(matches!(
+            j.judge_with_missing(2, false, 1),
+            Verdict::Lost { .. }
+        ));
+        // Back, all of them: reached again.
+        assert_eq!(j.judge_with_missing(3, true, 0), Verdict::Reached { at: 3 });
+        let mut j = Judge::default();
+        assert!(matches!(
+            j.judge_with_missing(0, true, 2),
+            Verdict::Incomplete { missing: 2, .. }
+        ));
+        assert_eq!(j.first_reached(), None);
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! What the link layer reports to the controller: events on a channel, and a health snapshot
 //! per vehicle that can be polled at any time.
 
+use super::ownership::ControlState;
 use crate::vehicle::{Setpoint, SysId, Telemetry};
 
 /// One report from the link layer.
@@ -57,4 +58,6 @@ pub struct VehicleHealth {
     pub setpoint: Option<Setpoint>,
     /// The latest accepted telemetry, if any.
     pub telemetry: Option<Telemetry>,
+    /// Who controls it ([`super::ownership`]).
+    pub control: ControlState,
 }

@@ -262,6 +262,13 @@ impl Links {
             .with(|o, now, out| o.protocol.set_setpoint(sys_id, sp, now, out))
     }
 
+    /// The hand-back's last setpoint: streamed from now on like [`Links::set_setpoint`], and
+    /// its first frame sent at once even if the vehicle is stale or out of guided mode.
+    pub fn hand_back_setpoint(&self, sys_id: SysId, sp: Setpoint) -> Result<Setpoint, LinkError> {
+        self.inner
+            .with(|o, now, out| o.protocol.hand_back_setpoint(sys_id, sp, now, out))
+    }
+
     /// Stop streaming to the vehicle (it gets no more setpoints until the next `set_setpoint`).
     pub fn stop(&self, sys_id: SysId) {
         lock(&self.inner.protocol).protocol.stop(Some(sys_id));
@@ -301,6 +308,19 @@ impl Links {
             }
         }
         r
+    }
+
+    /// The run takes the vehicle (see [`super::ownership`]): `guided` is the result of our
+    /// request for guided mode (`None`: none was made); `reacquire` how to ask again after a
+    /// fallback.
+    pub fn claim(
+        &self,
+        sys_id: SysId,
+        guided: Option<bool>,
+        reacquire: super::ownership::Reacquire,
+    ) -> Result<(), LinkError> {
+        self.inner
+            .with(|o, now, _| o.protocol.claim(sys_id, guided, reacquire, now))
     }
 
     fn profile(&self, sys_id: SysId) -> Option<Profile> {

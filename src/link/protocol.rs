@@ -19,6 +19,8 @@ use super::config::{LinkConfig, VehicleLink};
 use super::error::LinkError;
 use super::events::{LinkEvent, VehicleHealth};
 use super::framing::{Discard, DiscardKind, Frame};
+use super::mode::{do_set_mode_params, is_guided, ModeRequest};
+use super::ownership::{Ownership, Reacquire};
 use super::setpoint;
 use super::telemetry::{check_position, Reject, Track, TrackLimits};
 use super::transport::Outgoing;
@@ -45,10 +47,11 @@ pub enum Output {
     },
 }
 
-#[derive(Default)]
 struct VehicleState {
     health: VehicleHealth,
     track: Track,
+    /// Who controls it (guided mode, fallbacks, reacquire).
+    own: Ownership,
 }
 
 /// Who started a command: the owner (answered with [`Output::CommandDone`]) or the protocol
@@ -56,7 +59,12 @@ struct VehicleState {
 #[derive(Debug, Clone, Copy)]
 enum Origin {
     Caller,
-    Telemetry { message: &'static str, hz: f64 },
+    Telemetry {
+        message: &'static str,
+        hz: f64,
+    },
+    /// A request for guided mode again ([`Ownership::poll`]).
+    Reacquire,
 }
 
 #[derive(Debug, Clone)]
@@ -100,7 +108,11 @@ impl Protocol {
         let state = order
             .iter()
             .map(|&s| {
-                let mut st = VehicleState::default();
+                let mut st = VehicleState {
+                    health: VehicleHealth::default(),
+                    track: Track::default(),
+                    own: Ownership::new(s),
+                };
                 st.health.stale = true;
                 (s, st)
             })
@@ -145,8 +157,26 @@ impl Protocol {
     pub fn health(&self, sys_id: SysId, now: f64) -> Option<VehicleHealth> {
         self.state.get(&sys_id).map(|st| VehicleHealth {
             stale: self.stale(&st.health, now),
+            control: st.own.state(),
             ..st.health
         })
+    }
+
+    /// The run takes the vehicle ([`Ownership::claim`]): `guided` is the result of our
+    /// request for guided mode (`None`: none was made); `reacquire` how to ask again.
+    pub fn claim(
+        &mut self,
+        sys_id: SysId,
+        guided: Option<bool>,
+        reacquire: Reacquire,
+        now: f64,
+    ) -> Result<(), LinkError> {
+        let st = self
+            .state
+            .get_mut(&sys_id)
+            .ok_or(LinkError::UnknownVehicle(sys_id))?;
+        st.own.claim(guided, reacquire, now);
+        Ok(())
     }
 
     /// Stream `sp` (clamped to the vehicle's limits) from now on; the first frame goes out at
@@ -172,6 +202,22 @@ impl Protocol {
             .ok_or(LinkError::UnknownVehicle(sys_id))?;
         st.health.setpoint = Some(clamped);
         self.setpoint_message(sys_id, now, out);
+        Ok(clamped)
+    }
+
+    /// The hand-back's last setpoint: as [`Protocol::set_setpoint`], and its first frame goes
+    /// out at once even if the vehicle is stale or not ours (its link may still carry it).
+    pub fn hand_back_setpoint(
+        &mut self,
+        sys_id: SysId,
+        sp: Setpoint,
+        now: f64,
+        out: &mut Vec<Output>,
+    ) -> Result<Setpoint, LinkError> {
+        let mut ignored = Vec::new();
+        let clamped = self.set_setpoint(sys_id, sp, now, &mut ignored)?;
+        out.extend(ignored.into_iter().filter(|o| !is_setpoint(o)));
+        self.send_setpoint(sys_id, clamped, now, out);
         Ok(clamped)
     }
 
@@ -264,9 +310,14 @@ impl Protocol {
                     sys_id,
                     last_telemetry_s: last,
                 }));
+                st.own.on_stale(now);
             }
             st.health.stale = stale;
+            let reacquire = st.own.poll(!stale, now);
             self.setpoint_message(sys_id, now, out);
+            if reacquire {
+                self.request_guided(sys_id, now, out);
+            }
         }
         self.retry_overdue(now, out);
     }
@@ -315,7 +366,7 @@ impl Protocol {
                     .map(|st| st.track.on_attitude(att, now));
                 match r {
                     Some(Err(r)) => self.reject(f.sys_id, &r, out),
-                    Some(Ok(true)) => self.on_reboot(f.sys_id, out),
+                    Some(Ok(true)) => self.on_reboot(f.sys_id, now, out),
                     _ => {}
                 }
             }
@@ -398,13 +449,14 @@ impl Protocol {
         }));
     }
 
-    fn on_reboot(&mut self, sys_id: SysId, out: &mut Vec<Output>) {
+    fn on_reboot(&mut self, sys_id: SysId, now: f64, out: &mut Vec<Output>) {
         tracing::warn!(
             sys_id,
             "vehicle {sys_id} rebooted (time_boot_ms went backwards); track reset"
         );
         if let Some(st) = self.state.get_mut(&sys_id) {
             st.health.connected = false;
+            st.own.on_reboot(now);
         }
         out.push(Output::Event(LinkEvent::Rebooted { sys_id }));
     }
@@ -417,9 +469,14 @@ impl Protocol {
         out: &mut Vec<Output>,
     ) {
         let mode = (hb.base_mode.bits(), hb.custom_mode);
+        let Some(profile) = self.vehicles.get(&sys_id).map(|(v, _)| v.profile) else {
+            return;
+        };
         let Some(st) = self.state.get_mut(&sys_id) else {
             return;
         };
+        st.own
+            .on_mode(is_guided(profile, hb.custom_mode), hb.custom_mode, now);
         let first = !st.health.connected;
         st.health.connected = true;
         let changed = st.health.mode != Some(mode);
@@ -524,7 +581,7 @@ impl Protocol {
                 }
                 h.stale = false;
                 if rebooted {
-                    self.on_reboot(sys_id, out);
+                    self.on_reboot(sys_id, now, out);
                 }
                 out.push(Output::Event(LinkEvent::Telemetry(tel)));
             }
@@ -534,15 +591,25 @@ impl Protocol {
 
     /// The SET_ATTITUDE_TARGET for a vehicle, if it has a setpoint and is fresh.
     fn setpoint_message(&mut self, sys_id: SysId, now: f64, out: &mut Vec<Output>) {
-        let Some((v, link)) = self.vehicles.get(&sys_id) else {
-            return;
-        };
         let timeout = self.cfg.telemetry_timeout_s;
         let Some(st) = self.state.get_mut(&sys_id) else {
             return;
         };
         let fresh = st.health.last_arrival_s.is_some_and(|a| now - a <= timeout);
-        let Some(sp) = st.health.setpoint.filter(|_| fresh) else {
+        // Never command a vehicle that is not ours (out of guided mode, or someone else's).
+        let ours = st.own.state().streams();
+        let Some(sp) = st.health.setpoint.filter(|_| fresh && ours) else {
+            return;
+        };
+        self.send_setpoint(sys_id, sp, now, out);
+    }
+
+    /// One SET_ATTITUDE_TARGET to the vehicle, whatever its state.
+    fn send_setpoint(&mut self, sys_id: SysId, sp: Setpoint, now: f64, out: &mut Vec<Output>) {
+        let Some((v, link)) = self.vehicles.get(&sys_id) else {
+            return;
+        };
+        let Some(st) = self.state.get_mut(&sys_id) else {
             return;
         };
         st.health.setpoints_sent += 1;
@@ -555,6 +622,26 @@ impl Protocol {
                 msg: MavMessage::SET_ATTITUDE_TARGET(msg),
             }),
         });
+    }
+
+    /// DO_SET_MODE to the profile's guided mode, on the protocol's own behalf.
+    fn request_guided(&mut self, sys_id: SysId, now: f64, out: &mut Vec<Output>) {
+        let Some(profile) = self.vehicles.get(&sys_id).map(|(v, _)| v.profile) else {
+            return;
+        };
+        match do_set_mode_params(sys_id, profile, &ModeRequest::Guided) {
+            Ok((p1, p2, p3)) => {
+                let params = [p1, p2, p3, 0.0, 0.0, 0.0, 0.0];
+                let cmd = MavCmd::MAV_CMD_DO_SET_MODE;
+                self.start(sys_id, cmd, params, Origin::Reacquire, now, out);
+            }
+            Err(e) => {
+                tracing::warn!(sys_id, error = %e, "vehicle {sys_id}: no guided mode to ask for");
+                if let Some(st) = self.state.get_mut(&sys_id) {
+                    st.own.on_request_done(false, now);
+                }
+            }
+        }
     }
 
     /// Send every command that is not waiting behind another to the same vehicle.
@@ -664,9 +751,21 @@ impl Protocol {
                 tracing::warn!(sys_id = c.sys_id, message, hz, error = %e,
                 "vehicle {}: telemetry request for {message} failed", c.sys_id)
             }
+            (Origin::Reacquire, r) => {
+                if let Err(e) = r {
+                    tracing::info!(sys_id = c.sys_id, error = %e, "vehicle {}: guided mode request failed", c.sys_id);
+                }
+                if let Some(st) = self.state.get_mut(&c.sys_id) {
+                    st.own.on_request_done(r.is_ok(), now);
+                }
+            }
         }
         self.send_waiting(now, out);
     }
+}
+
+fn is_setpoint(o: &Output) -> bool {
+    matches!(o, Output::Send { out, .. } if matches!(out.msg, MavMessage::SET_ATTITUDE_TARGET(_)))
 }
 
 #[cfg(test)]
