@@ -333,6 +333,14 @@ pub struct FaultsConfig {
     pub lost_at_s: Option<f64>,
     /// ... until this simulated time (absent = for good).
     pub resume_at_s: Option<f64>,
+    /// The autopilot reboots at this simulated time (default never); see
+    /// [`crate::faults::Scheduled`].
+    pub reboot_at_s: Option<f64>,
+    /// After the reboot it is silent this long (booting), simulated s (default 0).
+    #[serde(default)]
+    pub reboot_silent_s: f64,
+    /// Another ground station sets a mode at a simulated time (default never).
+    pub mode_change: Option<crate::faults::ModeChange>,
 }
 
 /// A parsed vehicle endpoint.

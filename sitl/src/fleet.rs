@@ -11,7 +11,7 @@ use tokio::task::JoinHandle;
 use crate::clock::SimClock;
 use crate::config::{Endpoint, FleetConfig};
 use crate::error::SitlError;
-use crate::faults::{Faults, LossWindow};
+use crate::faults::{Faults, LossWindow, Scheduled};
 use crate::link::Link;
 use crate::observe::{TrueState, VehicleStats};
 use crate::sim::VehicleSim;
@@ -91,13 +91,14 @@ pub async fn spawn(cfg: FleetConfig) -> Result<Fleet, SitlError> {
             stats: VehicleStats::default(),
             faults,
         }));
-        let task = VehicleTask::new(
+        let mut task = VehicleTask::new(
             sim,
             link,
             clock,
             shared.clone(),
             LossWindow::from_config(&v.faults),
         );
+        task.scheduled = Scheduled::from_config(&v.faults);
         let task = tokio::spawn(task.run(shutdown_rx.clone()));
         vehicles.push(VehicleHandle {
             sys_id: v.sys_id,

@@ -83,4 +83,8 @@ pub struct VehicleStats {
     pub throttle_fallbacks: u64,
     /// Commands (COMMAND_LONG / COMMAND_INT / SET_MODE) handled.
     pub commands: u64,
+    /// Autopilot reboots injected (`faults.reboot_at_s`).
+    pub reboots: u64,
+    /// Mode changes by "another ground station" injected (`faults.mode_change`).
+    pub external_mode_changes: u64,
 }

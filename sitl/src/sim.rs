@@ -47,6 +47,12 @@ pub struct VehicleSim {
     heading_noise: Option<Normal<f64>>,
     pub(crate) rng: ChaCha8Rng,
     pub(crate) stats: VehicleStats,
+    /// Simulated time of the last reboot: `time_boot_ms` counts from it.
+    boot_at_s: f64,
+    /// The mode it starts in (and comes up in after a reboot).
+    boot_mode: Mode,
+    /// The configured stream rates (restored by a reboot).
+    rates: crate::config::RatesConfig,
 }
 
 fn normal(std: f64) -> Option<Normal<f64>> {
@@ -100,6 +106,9 @@ impl VehicleSim {
             heading_noise: normal(heading_noise_std_rad),
             rng: ChaCha8Rng::seed_from_u64(fleet.seed ^ (u64::from(v.sys_id) << 32)),
             stats: VehicleStats::default(),
+            boot_at_s: 0.0,
+            boot_mode: initial_mode,
+            rates: fleet.rates_hz.clone(),
         };
         sim.apply_mode_command();
         if let Some(a) = sim.ardu.as_mut() {
@@ -244,7 +253,7 @@ impl VehicleSim {
         }
         let (lat_deg, lon_deg) = self.plane.to_geodetic(x, y);
         Snapshot {
-            time_s: self.time_s(),
+            time_s: self.time_s() - self.boot_at_s,
             lat_deg,
             lon_deg,
             x_m: x,
@@ -295,6 +304,30 @@ impl VehicleSim {
 
     pub fn stats(&self) -> VehicleStats {
         self.stats
+    }
+
+    /// The autopilot restarts now (fault injection): `time_boot_ms` counts from 0 again, the
+    /// stream rates are the configured ones, it is in its start mode (disarmed if arming is
+    /// required) and has no setpoint; the aircraft flies on where it was.
+    pub fn reboot(&mut self) {
+        tracing::info!(sys_id = self.sys_id, t = self.time_s(), "autopilot reboot");
+        self.boot_at_s = self.time_s();
+        self.streams = Streams::new(&self.rates);
+        self.armed = !self.require_arming;
+        self.stats.reboots += 1;
+        self.set_mode(self.boot_mode);
+    }
+
+    /// Another ground station sets `mode` (fault injection).
+    pub fn mode_from_other_station(&mut self, mode: Mode) {
+        tracing::info!(
+            sys_id = self.sys_id,
+            t = self.time_s(),
+            ?mode,
+            "mode set by another ground station"
+        );
+        self.stats.external_mode_changes += 1;
+        self.set_mode(mode);
     }
 
     /// Whether a message with this target system is for us.
@@ -489,6 +522,35 @@ mod tests {
         assert_eq!(
             cmd(&mut sim, guided.0, 0.0, 2.0),
             MavResult::MAV_RESULT_DENIED
+        );
+    }
+
+    #[test]
+    fn a_reboot_restarts_the_clock_and_the_mode_but_not_the_flight() {
+        let cfg = fleet("");
+        let mut sim = VehicleSim::new(&cfg, &cfg.vehicles[0]);
+        assert_eq!(
+            cmd(&mut sim, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 2.0),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        sim.advance_to(10.0);
+        let before = sim.true_state();
+        assert!(sim
+            .streams
+            .set_interval_us(Stream::GlobalPositionInt, 1e6, 10.0));
+        sim.reboot();
+        assert_eq!(sim.mode, Mode::Cruise);
+        assert_eq!(sim.stats.reboots, 1);
+        assert_eq!(sim.streams.interval_s(Stream::GlobalPositionInt), Some(0.1));
+        match sim.message_now(Stream::GlobalPositionInt) {
+            MavMessage::GLOBAL_POSITION_INT(g) => assert_eq!(g.time_boot_ms, 0),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(sim.true_state().x_m, before.x_m, "the aircraft flies on");
+        sim.mode_from_other_station(Mode::Guided);
+        assert_eq!(
+            (sim.mode, sim.stats.external_mode_changes),
+            (Mode::Guided, 1)
         );
     }
 

@@ -199,6 +199,23 @@ impl FleetConfig {
             if let Some(t) = fl.lost_at_s {
                 check(&f("faults.lost_at_s"), t, |x| x >= 0.0, "must be >= 0")?;
             }
+            if let Some(t) = fl.reboot_at_s {
+                check(&f("faults.reboot_at_s"), t, |x| x >= 0.0, "must be >= 0")?;
+            }
+            check(
+                &f("faults.reboot_silent_s"),
+                fl.reboot_silent_s,
+                |x| (0.0..=600.0).contains(&x),
+                "must be in [0, 600]",
+            )?;
+            if let Some(m) = fl.mode_change {
+                check(
+                    &f("faults.mode_change.at_s"),
+                    m.at_s,
+                    |x| x >= 0.0,
+                    "must be >= 0",
+                )?;
+            }
             if let Some(t) = fl.resume_at_s {
                 check(&f("faults.resume_at_s"), t, |x| x >= 0.0, "must be >= 0")?;
                 match fl.lost_at_s {

@@ -12,7 +12,7 @@ use rand::Rng;
 use tokio::sync::watch;
 
 use crate::clock::SimClock;
-use crate::faults::{Faults, LossWindow};
+use crate::faults::{Event, Faults, LossWindow, Scheduled};
 use crate::frame::{self, Parsed};
 use crate::link::{Link, Peer, Received};
 use crate::observe::{TrueState, VehicleStats};
@@ -41,6 +41,8 @@ pub(crate) struct VehicleTask {
     pub clock: SimClock,
     pub shared: Arc<Mutex<Shared>>,
     pub window: LossWindow,
+    /// Scheduled reboot and mode change.
+    pub scheduled: Scheduled,
     seq: u8,
     faults: Faults,
     inbox: VecDeque<(f64, MavHeader, MavMessage)>,
@@ -62,6 +64,7 @@ impl VehicleTask {
             clock,
             shared,
             window,
+            scheduled: Scheduled::default(),
             seq: 0,
             faults,
             inbox: VecDeque::new(),
@@ -90,7 +93,7 @@ impl VehicleTask {
     }
 
     fn lost(&self, t: f64) -> bool {
-        self.faults.lost || self.window.covers(t)
+        self.faults.lost || self.window.covers(t) || self.scheduled.silent(t)
     }
 
     /// Brings everything up to simulated time `now` and publishes the snapshot.
@@ -104,6 +107,14 @@ impl VehicleTask {
             }
         }
         self.sim.advance_to(now);
+        let mut events = Vec::new();
+        self.scheduled.take_due(now, &mut events);
+        for e in events {
+            match e {
+                Event::Reboot => self.sim.reboot(),
+                Event::SetMode(m) => self.sim.mode_from_other_station(m),
+            }
+        }
         let lost = self.lost(now);
         while self.outbox.front().is_some_and(|(due, ..)| *due <= now) {
             if let Some((_, peer, bytes)) = self.outbox.pop_front() {
@@ -130,6 +141,7 @@ impl VehicleTask {
             self.inbox.front().map(|x| x.0),
             self.outbox.front().map(|x| x.0),
             self.window.next_edge_after(now),
+            self.scheduled.next_edge_after(now),
             Some(now + MAX_SLEEP_S),
         ];
         candidates
