@@ -108,7 +108,7 @@ impl VehicleSim {
             stats: VehicleStats::default(),
             boot_at_s: 0.0,
             boot_mode: initial_mode,
-            rates: fleet.rates_hz.clone(),
+            rates: fleet.rates_hz,
         };
         sim.apply_mode_command();
         if let Some(a) = sim.ardu.as_mut() {
