@@ -124,7 +124,11 @@ fn init_logging(format: LogFormat, verbose: u8) {
     }
 }
 
-/// Resolves on Ctrl-C (SIGINT) or SIGTERM.
+/// Exit status of a second Ctrl-C during the hand-back (128 + SIGINT, as shells report it).
+const EXIT_SECOND_INTERRUPT: i32 = 130;
+
+/// Resolves on Ctrl-C (SIGINT) or SIGTERM. From then on a second Ctrl-C ends the process at
+/// once, without waiting for the hand-back to finish.
 async fn stop_signal() {
     let ctrl_c = tokio::signal::ctrl_c();
     match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
@@ -138,6 +142,14 @@ async fn stop_signal() {
             let _ = ctrl_c.await;
         }
     }
+    tokio::spawn(async {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            eprintln!(
+                "second interrupt: exiting now, before the hand-back finished (vehicles may still be in guided mode)"
+            );
+            std::process::exit(EXIT_SECOND_INTERRUPT);
+        }
+    });
 }
 
 fn main() -> ExitCode {
