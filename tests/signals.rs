@@ -1,5 +1,6 @@
 //! `wingman run` as a process: SIGTERM (and SIGINT) hand the vehicles back with a last
-//! wings-level, trim-thrust setpoint, and the process exits 0.
+//! wings-level, trim-thrust setpoint, and the process exits 0; a second Ctrl-C during the
+//! hand-back exits at once with status 130.
 
 mod common;
 
