@@ -11,6 +11,7 @@ use crate::link::config::{LinkConfig, Origin, Profile, VehicleLink};
 use crate::link::error::LinkError;
 use crate::link::events::LinkEvent;
 use crate::link::framing::Frame;
+use crate::link::ownership::{ControlState, Reacquire};
 use crate::model::Control;
 
 const LAT: f64 = 47.397742;
@@ -243,4 +244,136 @@ fn strangers_and_other_components_are_not_believed() {
     // A frame from a configured vehicle on another link is ignored too.
     p.on_frame(3, "other", &frame(1, position(100)), 0.0, &mut out);
     assert!(out.is_empty());
+}
+
+fn heartbeat_in(custom_mode: u32) -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        ..HEARTBEAT_DATA::default()
+    })
+}
+
+/// DO_SET_MODEs among `out`: their custom mode (param2).
+fn mode_requests(out: &[Output]) -> Vec<f32> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Send { out, .. } => match &out.msg {
+                MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => {
+                    Some(c.param2)
+                }
+                _ => None,
+            },
+            _ => None,
+        })
+        .collect()
+}
+
+/// Vehicle `s` in GUIDED (generic: 2), fresh, claimed after our accepted request, streaming.
+fn owned(p: &mut Protocol, s: u8, now: f64) {
+    let mut out = Vec::new();
+    p.on_frame(0, "l", &frame(s, heartbeat_in(2)), now, &mut out);
+    p.on_frame(0, "l", &frame(s, position(100)), now, &mut out);
+    p.claim(s, Some(true), Reacquire::default(), now)
+        .expect("known");
+    p.set_setpoint(s, Control::new(2000.0, 0.1), now, &mut out)
+        .expect("known");
+}
+
+#[test]
+fn a_mode_change_on_a_healthy_link_stops_setpoints_and_is_never_fought() {
+    let mut p = protocol();
+    owned(&mut p, 1, 0.0);
+    let mut out = Vec::new();
+    p.tick(0.1, &mut out);
+    assert_eq!(setpoints(&out), 1);
+    out.clear();
+    p.on_frame(0, "l", &frame(1, heartbeat_in(1)), 0.2, &mut out);
+    let mut boot_ms = 200;
+    for k in 0..100 {
+        let now = 0.3 + 0.1 * k as f64;
+        boot_ms += 100;
+        p.on_frame(0, "l", &frame(1, position(boot_ms)), now, &mut out);
+        if k % 10 == 0 {
+            p.on_frame(0, "l", &frame(1, heartbeat_in(1)), now, &mut out);
+        }
+        p.tick(now, &mut out);
+    }
+    assert_eq!(setpoints(&out), 0, "no setpoint out of GUIDED");
+    assert!(mode_requests(&out).is_empty(), "no GUIDED request, ever");
+    let h = p.health(1, 10.0).expect("known");
+    assert!(matches!(h.control, ControlState::Released { mode: 1, .. }));
+    assert!(!h.control.controlled());
+    // Put back in GUIDED by someone else: commanded again.
+    p.on_frame(0, "l", &frame(1, heartbeat_in(2)), 10.5, &mut out);
+    p.tick(10.5, &mut out);
+    assert_eq!(setpoints(&out), 1);
+}
+
+#[test]
+fn after_a_link_loss_guided_is_requested_with_backoff_until_accepted() {
+    let mut p = protocol();
+    owned(&mut p, 2, 0.0);
+    let mut out = Vec::new();
+    // Silent past the timeout: stale, interrupted.
+    p.tick(1.5, &mut out);
+    assert!(p.is_stale(2, 1.5));
+    out.clear();
+    // Heard again, in CRUISE (its setpoint timeout ran out while we were cut off).
+    p.on_frame(0, "l", &frame(2, position(5000)), 5.0, &mut out);
+    p.tick(5.05, &mut out);
+    assert_eq!(setpoints(&out), 0, "mode unknown until its heartbeat");
+    p.on_frame(0, "l", &frame(2, heartbeat_in(1)), 5.1, &mut out);
+    out.clear();
+    p.tick(5.1, &mut out);
+    assert_eq!(mode_requests(&out), vec![2.0], "GUIDED requested");
+    assert_eq!(setpoints(&out), 0);
+    let mode = MavCmd::MAV_CMD_DO_SET_MODE;
+    out.clear();
+    p.on_frame(
+        0,
+        "l",
+        &frame(2, ack(mode, MavResult::MAV_RESULT_DENIED)),
+        5.2,
+        &mut out,
+    );
+    for k in 1..10 {
+        let now = 5.2 + 0.1 * k as f64;
+        p.on_frame(0, "l", &frame(2, position(5000 + 100 * k)), now, &mut out);
+        p.tick(now, &mut out);
+    }
+    assert!(mode_requests(&out).is_empty(), "waits out the backoff");
+    p.on_frame(0, "l", &frame(2, position(6100)), 6.2, &mut out);
+    p.tick(6.2, &mut out);
+    assert_eq!(mode_requests(&out), vec![2.0], "asked again after 1 s");
+    out.clear();
+    p.on_frame(
+        0,
+        "l",
+        &frame(2, ack(mode, MavResult::MAV_RESULT_ACCEPTED)),
+        6.3,
+        &mut out,
+    );
+    p.tick(6.3, &mut out);
+    assert_eq!(setpoints(&out), 1, "ours again");
+    assert_eq!(
+        p.health(2, 6.3).map(|h| h.control),
+        Some(ControlState::Owned)
+    );
+}
+
+#[test]
+fn the_hand_back_setpoint_goes_out_even_to_a_stale_vehicle() {
+    let mut p = protocol();
+    owned(&mut p, 1, 0.0);
+    let mut out = Vec::new();
+    p.tick(2.0, &mut out);
+    assert!(p.is_stale(1, 2.0));
+    out.clear();
+    p.set_setpoint(1, Control::new(2000.0, 0.0), 2.1, &mut out)
+        .expect("known");
+    assert_eq!(setpoints(&out), 0);
+    p.hand_back_setpoint(1, Control::new(2000.0, 0.0), 2.1, &mut out)
+        .expect("known");
+    assert_eq!(setpoints(&out), 1);
 }
