@@ -148,3 +148,92 @@ fn an_autonomous_leader_is_never_commanded_and_new_slots_are_flown() {
         "the wingman turns right, towards its new slot: {roll}"
     );
 }
+
+/// Leader at the origin and a wingman 5.5 m West of its slot (10 m West of the leader), both
+/// North at 2 m/s; a third vehicle sits in the wingman's slot, `third` says how it is seen.
+fn crowded(third: Option<VehicleView>) -> (Driver, Vec<VehicleView>) {
+    let mut cc = ControllerConfig::default();
+    cc.solver.population = 40;
+    cc.solver.generations = 30;
+    let setup = DriverSetup::paper(
+        cc.planner_params().expect("defaults are valid"),
+        vec![[0.0; 4], [0.0, 0.0, 0.0, -10.0], [0.0, 0.0, -20.0, 0.0]],
+        vec![0, 1, 2],
+        cc.tolerance.tolerances(),
+        5,
+        false,
+    );
+    let v = |sys_id: u8, y: f64| VehicleView {
+        telemetry: Some(Telemetry {
+            sys_id,
+            time_s: 0.0,
+            state: State::new(2.0, 0.0, 0.0, y),
+            roll_rad: Some(0.0),
+        }),
+        stale: false,
+        flying: Control::new(2000.0, 0.0),
+        controlled: true,
+    };
+    let none = VehicleView {
+        telemetry: None,
+        stale: true,
+        ..v(3, 0.0)
+    };
+    let mut views = vec![v(1, 0.0), v(2, -15.5)];
+    views.push(third.unwrap_or(none));
+    (Driver::new(setup, 3), views)
+}
+
+/// The closest the wingman's commanded arc comes to a vehicle flying straight on from the slot.
+fn closest_to_the_slot(d: &mut Driver, views: &[VehicleView]) -> f64 {
+    let out = d.step(0.0, views, &mut stop()).expect("solves");
+    let Step::Fly(c) = out.step else {
+        panic!("expected commands, got {:?}", out.step)
+    };
+    assert!(c.excluded.contains(&2) && c.controls.iter().all(|s| s[2].is_none()));
+    let p = *d.aircraft();
+    let u = c.controls[0][1].expect("the wingman is commanded");
+    let arcs = [
+        Arc::new(&p, &State::new(2.0, 0.0, 0.0, -15.5), &u),
+        Arc::new(
+            &p,
+            &State::new(2.0, 0.0, 0.0, -10.0),
+            &Control::new(p.drag_at(2.0), 0.0),
+        ),
+    ];
+    crate::closest::PairRange::over_arcs(&arcs, c.step_s).min_m
+}
+
+#[test]
+fn an_uncontrolled_vehicle_is_an_obstacle_the_others_keep_dsafe_from() {
+    let d_safe = ControllerConfig::default().controller.d_safe_m;
+    // Nothing known of the third: the wingman heads for its slot, into the vehicle there.
+    let (mut d, views) = crowded(None);
+    let blind = closest_to_the_slot(&mut d, &views);
+    assert!(d.obstacles().is_empty());
+    // The same vehicle seen but out of our control: an obstacle on its predicted track.
+    let mut third = views[1];
+    third.telemetry = third.telemetry.map(|t| Telemetry {
+        sys_id: 3,
+        state: State::new(2.0, 0.0, 0.0, -10.0),
+        ..t
+    });
+    third.controlled = false;
+    let (mut d, views) = crowded(Some(third));
+    let seen = closest_to_the_slot(&mut d, &views);
+    assert_eq!(d.obstacles(), &[2]);
+    // Stale for longer than the obstacle horizon: it drops out.
+    let (mut d, mut views) = crowded(Some(VehicleView {
+        stale: true,
+        ..third
+    }));
+    d.set_obstacle_prediction_s(0.5);
+    views[2].telemetry = views[2].telemetry.map(|t| Telemetry { time_s: -1.0, ..t });
+    closest_to_the_slot(&mut d, &views);
+    assert!(d.obstacles().is_empty());
+    eprintln!("closest to the vehicle in the slot: blind {blind:.2} m, as an obstacle {seen:.2} m");
+    assert!(
+        blind < d_safe && seen >= d_safe - 0.01,
+        "blind {blind:.2} m, seen {seen:.2} m"
+    );
+}
