@@ -307,7 +307,8 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 fn log_horizon(r: &HorizonRecord, fleet: &LiveFleet) {
     let sys = fleet.sys_ids();
-    let stale: Vec<u8> = r.excluded.iter().map(|&i| sys[i]).collect();
+    // Left out: stale, never heard, or not under our control (see `crate::link::ownership`).
+    let left_out: Vec<u8> = r.excluded.iter().map(|&i| sys[i]).collect();
     info!(
         k = r.k,
         fitness = r.best_fitness,
@@ -316,9 +317,9 @@ fn log_horizon(r: &HorizonRecord, fleet: &LiveFleet) {
         max_pair_m = r.max_pair_m,
         solve_ms = r.solve_ms,
         leader = sys[r.leader],
-        ?stale,
+        ?left_out,
         verdict = r.verdict.word(),
-        "horizon {}: fitness {:.4e}, largest slot error {:.2} m, pairs {:.1}..{:.1} m, solve {:.1} ms, stale {stale:?}, {}",
+        "horizon {}: fitness {:.4e}, largest slot error {:.2} m, pairs {:.1}..{:.1} m, solve {:.1} ms, left out {left_out:?}, {}",
         r.k, r.best_fitness, r.max_slot_error_m, r.min_pair_m, r.max_pair_m, r.solve_ms, r.verdict
     );
 }
