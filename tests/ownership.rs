@@ -461,3 +461,45 @@ async fn telemetry_resuming_after_a_fallback_to_cruise_regains_guided() {
     );
     fleet.shutdown().await;
 }
+
+/// Vehicle 2 is lost at 0.5 s, before the companion's GUIDED request reaches it (the start-up
+/// waits out that request's retries), and goes on straight in CRUISE; vehicle 1's slot is put
+/// 3 m behind where 2 then flies. Kept as an obstacle for the whole flight, 2 is passed at
+/// Dsafe; dropped at once (`obstacle_prediction_s = 0`), 1 flies into its slot, through it.
+/// Returns the closest true distance from 1 to 2 over the flight.
+async fn slot_behind_a_lost_vehicle(prediction_s: f64) -> f64 {
+    let fleet = start_fleet(|c| vehicle(c, 2).faults.lost_at_s = Some(0.5)).await;
+    let mut m = mission(&fleet, 16);
+    m.mission.obstacle_prediction_s = prediction_s;
+    m.vehicles[0].slot = Some([0.0, 0.0, -3.0, 10.0]);
+    let (_, seen) = fly(&fleet, m).await;
+    let end = seen.samples.last().map_or(0.0, |s| s.0);
+    let mut closest = f64::INFINITY;
+    let mut when = 0.0;
+    for (t, s) in &seen.samples {
+        if let (Some(a), Some(b), true) = (s.get(&1), s.get(&2), *t < end) {
+            let d = (a.0 - b.0).hypot(a.1 - b.1);
+            if d < closest {
+                closest = d;
+                when = *t;
+            }
+        }
+    }
+    eprintln!("obstacle_prediction_s = {prediction_s}: 1 closest to 2 at {when:.2} s");
+    fleet.shutdown().await;
+    closest
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_lost_vehicle_is_kept_clear_of_on_its_predicted_track() {
+    let kept = slot_behind_a_lost_vehicle(60.0).await;
+    let dropped = slot_behind_a_lost_vehicle(0.0).await;
+    eprintln!(
+        "closest true distance from 1 to the lost 2: kept as an obstacle {kept:.3} m, dropped at once {dropped:.3} m (Dsafe 5 m)"
+    );
+    assert!(kept >= 5.0, "kept as an obstacle: {kept:.2} m");
+    assert!(
+        dropped < 5.0,
+        "the scenario needs the obstacle: {dropped:.2} m"
+    );
+}
