@@ -131,10 +131,18 @@ impl LiveFleet {
         join_all(asks.collect()).await
     }
 
-    /// Ask every commanded vehicle for `mode`, warning about those that refuse.
+    /// Ask every commanded vehicle for `mode`, one after the other, warning about those that
+    /// refuse; whether each accepted.
     pub async fn set_modes(&self, mode: ModeRequest) -> Vec<(SysId, bool)> {
-        let to: Vec<SysId> = self.commanded().collect();
-        self.set_modes_of(&to, mode).await
+        let mut accepted = Vec::new();
+        for s in self.commanded() {
+            let r = self.links.set_mode(s, mode.clone()).await;
+            if let Err(e) = &r {
+                warn!(sys_id = s, "vehicle {s}: mode {mode:?} not set: {e}");
+            }
+            accepted.push((s, r.is_ok()));
+        }
+        accepted
     }
 
     /// The run takes the commanded vehicles: `guided` the results of our request for guided
