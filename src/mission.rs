@@ -359,3 +359,52 @@ impl MissionConfig {
         Self::from_toml(&text, &p)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reacquire_and_obstacle_settings_are_typed_and_range_checked() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/configs/mission_paper_exp1.toml"
+        );
+        let text = std::fs::read_to_string(path).expect("shipped mission");
+        let m = MissionConfig::from_toml(&text, "m.toml").expect("valid");
+        assert_eq!(m.mission.reacquire, Reacquire::default());
+        assert_eq!(m.mission.obstacle_prediction_s, 10.0);
+        for (from, to, needle) in [
+            (
+                "backoff_s = 1.0",
+                "backoff_s = -1.0",
+                "mission.reacquire.backoff_s",
+            ),
+            (
+                "backoff_max_s = 8.0",
+                "backoff_max_s = 0.5",
+                "mission.reacquire.backoff_max_s",
+            ),
+            (
+                "attempts = 8",
+                "attempts = 100000",
+                "mission.reacquire.attempts",
+            ),
+            ("enabled = true", "enable = true", "enable"),
+            (
+                "obstacle_prediction_s = 10.0",
+                "obstacle_prediction_s = inf",
+                "mission.obstacle_prediction_s",
+            ),
+        ] {
+            let bad = text.replacen(from, to, 1);
+            let e = MissionConfig::from_toml(&bad, "m.toml")
+                .expect_err(needle)
+                .to_string();
+            assert!(e.contains(needle), "{to}: {e}");
+        }
+        let off = text.replacen("enabled = true", "enabled = false", 1);
+        let m = MissionConfig::from_toml(&off, "m.toml").expect("valid");
+        assert!(!m.mission.reacquire.enabled);
+    }
+}
