@@ -193,9 +193,14 @@ impl Ownership {
     }
 
     /// The run takes the vehicle: `guided` says our request for guided mode was accepted
-    /// (`Some(true)`), refused or unanswered (`Some(false)`), or not made (`None`).
+    /// (`Some(true)`), refused or unanswered (`Some(false)`), or not made (`None`: the
+    /// companion changes no modes, so it never asks again either).
     pub fn claim(&mut self, guided: Option<bool>, policy: Reacquire, now: f64) {
-        self.policy = policy;
+        self.policy = if guided.is_some() {
+            policy
+        } else {
+            Reacquire::NEVER
+        };
         self.state = match guided {
             Some(true) => ControlState::Owned,
             None => ControlState::Awaiting,
@@ -259,7 +264,22 @@ impl Ownership {
                 tracing::warn!(sys_id = s, mode, "vehicle {s}: mode changed from {m} to {mode} by another station while it was out of guided mode ({cause:?}); left alone");
                 ControlState::Released { since_s: now, mode }
             }
-            st @ ControlState::Fallback { .. } => st,
+            ControlState::Fallback {
+                cause,
+                since_s,
+                requests,
+                next_at_s,
+                in_flight,
+                mode: m,
+            } => ControlState::Fallback {
+                cause,
+                since_s,
+                requests,
+                next_at_s,
+                in_flight,
+                // The first mode heard is the one it fell back to.
+                mode: if before.is_none() { mode } else { m },
+            },
             ControlState::Released { .. } | ControlState::GaveUp { .. } if guided => {
                 tracing::warn!(
                     sys_id = s,
@@ -560,5 +580,10 @@ mod tests {
         a.on_stale(2.0);
         a.on_mode(true, GUIDED, 3.0);
         assert_eq!(a.state(), ControlState::Owned);
+        // Taken without asking for guided mode: never asks after a fallback either.
+        a.on_stale(4.0);
+        a.on_mode(false, CRUISE, 5.0);
+        assert!(matches!(a.state(), ControlState::GaveUp { .. }));
+        assert!(!a.poll(true, 6.0));
     }
 }
