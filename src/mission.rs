@@ -114,7 +114,8 @@ pub struct MissionSection {
     pub handback_mode: Option<ModeSpec>,
     /// `[mission.reacquire]`: ask a vehicle for guided mode again when it fell out of it
     /// because our stream stopped (link loss, autopilot reboot); never when a pilot or another
-    /// ground station changed its mode. Default: on, 1 s backoff doubling to 8 s, 8 requests.
+    /// ground station changed its mode, nor with `set_guided = false`. Default: on, 1 s backoff
+    /// doubling to 8 s, 8 requests.
     pub reacquire: Reacquire,
     /// A stale vehicle stays in the plan as an obstacle on its predicted track (its last
     /// reported speed and roll) for this long after its last report, mission s (default 10);
