@@ -1,5 +1,6 @@
 //! From the fleet's latest telemetry to one horizon's problem, without I/O: which vehicles fly
-//! this horizon (fresh ones only), who leads (the configured leader, else its first live
+//! this horizon (fresh ones under our control only; the others may be obstacles, see
+//! [`crate::obstacle`]), who leads (the configured leader, else its first live
 //! successor, else the first live vehicle), the slots re-expressed relative to that leader, and
 //! each state predicted forward to the moment the new controls take effect (latency
 //! compensation), with the controls the vehicle is flying now.
