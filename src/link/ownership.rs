@@ -215,6 +215,12 @@ impl Ownership {
         };
     }
 
+    /// The run hands the vehicle back: no longer ours, never asked again.
+    pub fn release(&mut self) {
+        self.state = ControlState::Unclaimed;
+        self.policy = Reacquire::NEVER;
+    }
+
     /// A HEARTBEAT: `guided` if its custom mode is the profile's guided mode.
     pub fn on_mode(&mut self, guided: bool, mode: u32, now: f64) {
         let before = self.mode.replace(mode);
@@ -505,6 +511,11 @@ mod tests {
         assert!(o.poll(true, 13.5), "then 2 s");
         o.on_request_done(true, 13.6);
         assert_eq!(o.state(), ControlState::Owned);
+        // Handed back: its mode change to the hand-back mode is nobody's concern.
+        o.release();
+        o.on_mode(false, CRUISE, 20.0);
+        assert_eq!(o.state(), ControlState::Unclaimed);
+        assert!(!o.poll(true, 30.0));
         assert_eq!(Reacquire::default().backoff_after(10), 8.0, "bounded");
     }
 

@@ -221,11 +221,15 @@ impl Protocol {
         Ok(clamped)
     }
 
-    /// Stop streaming to the vehicle (`None`: to every vehicle).
+    /// Stop streaming to the vehicle (`None`: to every vehicle, the hand-back: none of them is
+    /// ours any more, so their mode changes from now on are nobody's concern).
     pub fn stop(&mut self, sys_id: Option<SysId>) {
         for (s, st) in self.state.iter_mut() {
             if sys_id.is_none_or(|x| x == *s) {
                 st.health.setpoint = None;
+            }
+            if sys_id.is_none() {
+                st.own.release();
             }
         }
     }
