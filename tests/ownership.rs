@@ -2,7 +2,9 @@
 //! time: lost vehicles (never commanded after detection, kept clear of on their tracks), an
 //! autopilot reboot (GUIDED regained, the formation re-forms), a mode change by another ground
 //! station (obeyed, never overridden, the verdict says so) and telemetry that resumes after a
-//! fallback to CRUISE (GUIDED regained, no setpoint sent into CRUISE). The fleet's faults are
+//! fallback to CRUISE (GUIDED regained, no setpoint sent into CRUISE), and a lost vehicle
+//! whose track a wingman's slot crosses (kept at Dsafe as an obstacle, flown through without
+//! one). The fleet's faults are
 //! its own scheduled ones (`wingman_sitl::faults`); every number is the simulator's ground truth
 //! or its counters.
 
@@ -240,11 +242,7 @@ async fn two_wingmen_lost_then_the_leader_are_never_commanded_and_kept_clear_of(
     );
     assert_eq!(last.excluded, vec![0, 2, 4]);
     assert!(
-        matches!(record.outcome, Verdict::Incomplete { missing: 3, .. })
-            || matches!(
-                record.outcome,
-                Verdict::NeverReached { .. } | Verdict::Lost { .. }
-            ),
+        matches!(record.outcome, Verdict::Incomplete { missing: 3, .. }),
         "{:?}",
         record.outcome
     );
