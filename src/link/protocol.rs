@@ -55,15 +55,12 @@ struct VehicleState {
 }
 
 /// Who started a command: the owner (answered with [`Output::CommandDone`]) or the protocol
-/// itself (the telemetry request on connect; only logged).
+/// itself (the telemetry request on connect, only logged; a request for guided mode again,
+/// [`Ownership::poll`], answered to the ownership).
 #[derive(Debug, Clone, Copy)]
 enum Origin {
     Caller,
-    Telemetry {
-        message: &'static str,
-        hz: f64,
-    },
-    /// A request for guided mode again ([`Ownership::poll`]).
+    Telemetry { message: &'static str, hz: f64 },
     Reacquire,
 }
 
