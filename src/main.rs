@@ -124,32 +124,39 @@ fn init_logging(format: LogFormat, verbose: u8) {
     }
 }
 
-/// Exit status of a second Ctrl-C during the hand-back (128 + SIGINT, as shells report it).
+/// Exit status of a Ctrl-C during the hand-back (128 + SIGINT, as shells report it).
 const EXIT_SECOND_INTERRUPT: i32 = 130;
 
-/// Resolves on Ctrl-C (SIGINT) or SIGTERM. From then on a second Ctrl-C ends the process at
-/// once, without waiting for the hand-back to finish.
-async fn stop_signal() {
-    let ctrl_c = tokio::signal::ctrl_c();
-    match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-        Ok(mut term) => {
-            tokio::select! {
-                _ = ctrl_c => {},
-                _ = term.recv() => {},
+/// Resolves on the first Ctrl-C (SIGINT) or SIGTERM: the run stops and hands the vehicles back.
+/// A Ctrl-C after that (or during the hand-back that ends a run on its own, when nobody waits
+/// for the stop any more) ends the process at once. Must be called inside the runtime.
+fn stop_signal() -> impl std::future::Future<Output = ()> {
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(async move {
+        let ctrl_c = tokio::signal::ctrl_c();
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = ctrl_c => {},
+                    _ = term.recv() => {},
+                }
+            }
+            Err(_) => {
+                let _ = ctrl_c.await;
             }
         }
-        Err(_) => {
-            let _ = ctrl_c.await;
+        // Nobody waits: the run is already handing back.
+        if tx.send(()).is_ok() && tokio::signal::ctrl_c().await.is_err() {
+            return;
         }
-    }
-    tokio::spawn(async {
-        if tokio::signal::ctrl_c().await.is_ok() {
-            eprintln!(
-                "second interrupt: exiting now, before the hand-back finished (vehicles may still be in guided mode)"
-            );
-            std::process::exit(EXIT_SECOND_INTERRUPT);
-        }
+        eprintln!(
+            "interrupted during the hand-back: exiting now, before it finished (vehicles may still be in guided mode)"
+        );
+        std::process::exit(EXIT_SECOND_INTERRUPT);
     });
+    async move {
+        let _ = rx.await;
+    }
 }
 
 fn main() -> ExitCode {

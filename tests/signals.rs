@@ -161,7 +161,10 @@ async fn hand_back_tries_a_stale_vehicle_and_a_second_ctrl_c_exits_at_once() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     eprintln!("{stderr}");
     assert_eq!(out.status.code(), Some(130), "{:?}", out.status);
-    assert!(stderr.contains("second interrupt: exiting now"), "{stderr}");
+    assert!(
+        stderr.contains("interrupted during the hand-back: exiting now"),
+        "{stderr}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
     fleet.shutdown().await;
 }
