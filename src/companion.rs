@@ -116,7 +116,15 @@ fn driver_for(cfg: &MissionConfig) -> Result<Driver, RunError> {
         leader: cfg.leader.clone(),
         assignment: cfg.formation.assignment,
     };
-    Ok(Driver::new(setup, cfg.vehicles.len()))
+    let mut driver = Driver::new(setup, cfg.vehicles.len());
+    driver.set_obstacle_prediction_s(cfg.mission.obstacle_prediction_s);
+    driver.set_names(
+        cfg.vehicles
+            .iter()
+            .map(|v| format!("sys {}", v.sys_id))
+            .collect(),
+    );
+    Ok(driver)
 }
 
 /// Open the links (the shared frame centred on the leader's first fix unless an origin is
@@ -254,8 +262,14 @@ async fn start_up(
     }
     fleet.stream_trim()?;
     clock.sleep(cfg.mission.pre_stream_s).await;
+    // From here on a vehicle is commanded only while it is in guided mode because we put it
+    // there (see `crate::link::ownership`).
+    let reacquire = cfg.mission.reacquire;
     if cfg.mission.set_guided {
-        fleet.set_modes(ModeRequest::Guided).await;
+        let accepted = fleet.set_modes(ModeRequest::Guided).await;
+        fleet.claim(Some(&accepted), reacquire);
+    } else {
+        fleet.claim(None, reacquire);
     }
     Ok(())
 }
@@ -293,7 +307,8 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 fn log_horizon(r: &HorizonRecord, fleet: &LiveFleet) {
     let sys = fleet.sys_ids();
-    let stale: Vec<u8> = r.excluded.iter().map(|&i| sys[i]).collect();
+    // Left out: stale, never heard, or not under our control (see `crate::link::ownership`).
+    let left_out: Vec<u8> = r.excluded.iter().map(|&i| sys[i]).collect();
     info!(
         k = r.k,
         fitness = r.best_fitness,
@@ -302,9 +317,9 @@ fn log_horizon(r: &HorizonRecord, fleet: &LiveFleet) {
         max_pair_m = r.max_pair_m,
         solve_ms = r.solve_ms,
         leader = sys[r.leader],
-        ?stale,
+        ?left_out,
         verdict = r.verdict.word(),
-        "horizon {}: fitness {:.4e}, largest slot error {:.2} m, pairs {:.1}..{:.1} m, solve {:.1} ms, stale {stale:?}, {}",
+        "horizon {}: fitness {:.4e}, largest slot error {:.2} m, pairs {:.1}..{:.1} m, solve {:.1} ms, left out {left_out:?}, {}",
         r.k, r.best_fitness, r.max_slot_error_m, r.min_pair_m, r.max_pair_m, r.solve_ms, r.verdict
     );
 }

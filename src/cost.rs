@@ -218,6 +218,55 @@ struct PairCheck {
     com: bool,
 }
 
+/// The pairs the cost looks at among `start` (members `0..members`, the rest obstacles): every
+/// pair with a member is Dsafe checked, Dcom only between members the communication constraint
+/// links; and the same pairs pruned to those for which a term can be non-zero.
+fn pairs(
+    aircraft: &AircraftParams,
+    params: &CostParams,
+    start: &[State],
+    leader: usize,
+    neighbours: &[(usize, usize)],
+    members: usize,
+) -> (Vec<PairCheck>, Vec<PairCheck>) {
+    let n = start.len();
+    let positions: Vec<(f64, f64)> = start.iter().map(|s| (s.x_m, s.y_m)).collect();
+    let comm = comm_pairs(params.comm, &positions[..members], leader, neighbours);
+    let reach: Vec<f64> = start
+        .iter()
+        .map(|s| FormationCost::reach_m(aircraft, params, s))
+        .collect();
+    let mut all_pairs = Vec::with_capacity(n * n.saturating_sub(1) / 2);
+    let mut pruned = Vec::new();
+    for a in 0..members {
+        for b in a + 1..n {
+            // A pair with an obstacle keeps only Dsafe (Dcom must not pull anyone towards a
+            // vehicle nobody commands).
+            let com = b < members && comm.binary_search(&(a, b)).is_ok();
+            all_pairs.push(PairCheck {
+                a,
+                b,
+                safe: true,
+                com,
+            });
+            let d0 = (positions[a].0 - positions[b].0).hypot(positions[a].1 - positions[b].1);
+            // Both may close (or open) the distance by at most their reach; a small
+            // allowance covers the rounding of the samples and of this bound.
+            let r = (reach[a] + reach[b]) * (1.0 + 1e-9) + 1e-6;
+            let check = PairCheck {
+                a,
+                b,
+                safe: d0 - r < params.d_safe_m,
+                com: com && d0 + r > params.d_com_m,
+            };
+            if check.safe || check.com {
+                pruned.push(check);
+            }
+        }
+    }
+    (all_pairs, pruned)
+}
+
 /// Working memory of one evaluation (one per thread), reused by every candidate so that
 /// evaluation allocates nothing.
 #[derive(Debug, Clone)]
@@ -236,6 +285,11 @@ struct Core {
     start: Vec<State>,
     slots: Vec<[f64; 4]>,
     leader: usize,
+    /// UAVs `0..members` fly the formation; the rest are obstacles (see
+    /// [`FormationCost::with_obstacles`]).
+    members: usize,
+    /// The configured communication neighbours (for `comm = "graph"`), by index.
+    neighbours: Vec<(usize, usize)>,
     lo: Vec<f64>,
     hi: Vec<f64>,
     /// Every pair, Dsafe checked, Dcom where the communication constraint asks it.
@@ -319,38 +373,7 @@ impl FormationCost {
                 (lo[k + 1], hi[k + 1]) = (u.roll_rad, u.roll_rad);
             }
         }
-        let positions: Vec<(f64, f64)> = start.iter().map(|s| (s.x_m, s.y_m)).collect();
-        let comm = comm_pairs(params.comm, &positions, leader, neighbours);
-        let reach: Vec<f64> = start
-            .iter()
-            .map(|s| Self::reach_m(&aircraft, &params, s))
-            .collect();
-        let mut all_pairs = Vec::with_capacity(n * n.saturating_sub(1) / 2);
-        let mut pruned = Vec::new();
-        for a in 0..n {
-            for b in a + 1..n {
-                let com = comm.binary_search(&(a, b)).is_ok();
-                all_pairs.push(PairCheck {
-                    a,
-                    b,
-                    safe: true,
-                    com,
-                });
-                let d0 = (positions[a].0 - positions[b].0).hypot(positions[a].1 - positions[b].1);
-                // Both may close (or open) the distance by at most their reach; a small
-                // allowance covers the rounding of the samples and of this bound.
-                let r = (reach[a] + reach[b]) * (1.0 + 1e-9) + 1e-6;
-                let check = PairCheck {
-                    a,
-                    b,
-                    safe: d0 - r < params.d_safe_m,
-                    com: com && d0 + r > params.d_com_m,
-                };
-                if check.safe || check.com {
-                    pruned.push(check);
-                }
-            }
-        }
+        let (all_pairs, pruned) = pairs(&aircraft, &params, &start, leader, neighbours, n);
         let stride = params.samples_per_step + 1;
         let scratch = Scratch {
             states: vec![[State::default(); LANES]; n],
@@ -365,6 +388,8 @@ impl FormationCost {
                 start,
                 slots,
                 leader,
+                members: n,
+                neighbours: neighbours.to_vec(),
                 lo,
                 hi,
                 all_pairs,
@@ -418,6 +443,38 @@ impl FormationCost {
 
     pub fn fleet_size(&self) -> usize {
         self.core.start.len()
+    }
+
+    /// Make the last UAVs, from index `members` on, obstacles flying `controls` (one each):
+    /// vehicles nobody commands (out of guided mode, or lost), predicted on their own. They
+    /// have no freedom, no slot and no Dcom or speed terms; the others keep Dsafe from them.
+    pub fn with_obstacles(mut self, members: usize, controls: &[Control]) -> Self {
+        let n = self.fleet_size();
+        let c = &mut self.core;
+        assert!(members >= 1 && members + controls.len() == n && c.leader < members);
+        for j in 0..c.params.prediction_steps {
+            for (o, u) in controls.iter().enumerate() {
+                let u = c.aircraft.clamp(*u);
+                let k = 2 * (j * n + members + o);
+                (c.lo[k], c.hi[k]) = (u.thrust_n, u.thrust_n);
+                (c.lo[k + 1], c.hi[k + 1]) = (u.roll_rad, u.roll_rad);
+            }
+        }
+        c.members = members;
+        (c.all_pairs, c.pruned) = pairs(
+            &c.aircraft,
+            &c.params,
+            &c.start,
+            c.leader,
+            &c.neighbours,
+            members,
+        );
+        self
+    }
+
+    /// UAVs flying the formation (the first ones; the rest are obstacles).
+    pub fn members(&self) -> usize {
+        self.core.members
     }
 
     /// The controls of candidate `x` as `[step][uav]`.
@@ -662,7 +719,7 @@ fn evaluate_lanes<const STATS: bool>(
                 }
             }
         }
-        for (s, slot) in sc.states.iter().zip(&core.slots) {
+        for (s, slot) in sc.states[..core.members].iter().zip(&core.slots) {
             for l in 0..LANES {
                 let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
                 let e0 = slot[0] - (s[l].v_mps - lead[l].v_mps);
@@ -686,7 +743,7 @@ fn evaluate_lanes<const STATS: bool>(
             // Speed is monotone over a step: its worst value is at an end, and the start of
             // this step is the end of the last (or the current state, which no control
             // changes).
-            for s in &sc.states {
+            for s in &sc.states[..core.members] {
                 for l in 0..LANES {
                     let v = s[l].v_mps;
                     let out = (b.floor_mps - v).max(0.0) + (v - b.ceiling_mps).max(0.0);
@@ -1141,6 +1198,44 @@ mod simd_tests {
         out
     }
 
+    /// An obstacle keeps Dsafe from the others but has no slot, no Dcom pull and no speed
+    /// terms: moving it far away changes no cost, bringing it close adds the Dsafe penalty.
+    #[test]
+    fn obstacles_only_keep_dsafe() {
+        let params = CostParams::paper(1.0, 1, 10, [1.0; 4], 1e10, 5.0, 50.0);
+        let a = AircraftParams::default();
+        let members = vec![
+            State::new(2.0, 0.0, 0.0, 0.0),
+            State::new(2.0, 0.0, 0.0, 20.0),
+        ];
+        let slots = vec![[0.0; 4], [0.0, 0.0, 0.0, 20.0]];
+        let with = |o: State| {
+            let mut st = members.clone();
+            st.push(o);
+            let mut sl = slots.clone();
+            sl.push([0.0; 4]);
+            FormationCost::new(a, params, st, sl, 0).with_obstacles(2, &[Control::new(0.0, 0.0)])
+        };
+        let trim = Control::new(a.trim_thrust_n(), 0.0);
+        let x = FormationCost::encode(&[vec![trim, trim, trim]]);
+        let far = with(State::new(2.0, 0.0, 500.0, 500.0)).cost(&x);
+        let farther = with(State::new(2.0, 0.0, -900.0, 900.0)).cost(&x);
+        assert_eq!(far, farther, "no Dcom or slot term for an obstacle");
+        let fixed = with(State::new(2.0, 0.0, 500.0, 500.0));
+        let (lo, hi) = fixed.bounds();
+        assert_eq!(
+            (lo[4], hi[4], lo[5], hi[5]),
+            (0.0, 0.0, 0.0, 0.0),
+            "no freedom"
+        );
+        let close = with(State::new(2.0, 0.0, 2.0, 0.0)).cost(&x);
+        assert!(
+            close > far + 1e9,
+            "Dsafe from the obstacle: {close} vs {far}"
+        );
+        assert_eq!(with(State::new(2.0, 0.0, 500.0, 500.0)).pair_counts().1, 3);
+    }
+
     #[test]
     fn pruned_and_unpruned_costs_are_equal() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
@@ -1167,6 +1262,11 @@ mod simd_tests {
                     };
                     let mut cost =
                         FormationCost::new(aircraft, params, start.clone(), slots.clone(), leader);
+                    // The last aircraft an obstacle (when it is not the leader) in one case.
+                    let n = start.len();
+                    if p == 2 && leader + 1 < n {
+                        cost = cost.with_obstacles(n - 1, &[Control::new(3000.0, 0.2)]);
+                    }
                     let (kept, all) = cost.pair_counts();
                     eprintln!("fleet {f}, p = {p}, {comm:?}: {kept} of {all} pairs checked");
                     let dim = cost.bounds().0.len();

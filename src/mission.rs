@@ -9,7 +9,7 @@ use crate::config::{
     SolverSection, ToleranceSection,
 };
 use crate::formation::{self, Assignment, Shape};
-use crate::link::{LinkConfig, ModeSpec, Profile, VehicleLink};
+use crate::link::{LinkConfig, ModeSpec, Profile, Reacquire, VehicleLink};
 use crate::model::AircraftParams;
 use crate::vehicle::SysId;
 
@@ -112,6 +112,15 @@ pub struct MissionSection {
     pub on_reached: OnReached,
     /// Mode to set when handing the vehicles back (reached, Ctrl-C, or horizons exhausted).
     pub handback_mode: Option<ModeSpec>,
+    /// `[mission.reacquire]`: ask a vehicle for guided mode again when it fell out of it
+    /// because our stream stopped (link loss, autopilot reboot); never when a pilot or another
+    /// ground station changed its mode, nor with `set_guided = false`. Default: on, 1 s backoff
+    /// doubling to 8 s, 8 requests.
+    pub reacquire: Reacquire,
+    /// A stale vehicle stays in the plan as an obstacle on its predicted track (its last
+    /// reported speed and roll) for this long after its last report, mission s (default 10);
+    /// then it drops out. A vehicle out of our control with fresh telemetry always is one.
+    pub obstacle_prediction_s: f64,
 }
 
 impl Default for MissionSection {
@@ -124,6 +133,8 @@ impl Default for MissionSection {
             startup_timeout_s: 10.0,
             on_reached: OnReached::Hold,
             handback_mode: None,
+            reacquire: Reacquire::default(),
+            obstacle_prediction_s: crate::driver::OBSTACLE_PREDICTION_S,
         }
     }
 }
@@ -322,6 +333,19 @@ impl MissionConfig {
                 "must be > 0",
             ));
         }
+        if !(m.obstacle_prediction_s.is_finite()
+            && m.obstacle_prediction_s >= 0.0
+            && m.obstacle_prediction_s <= 600.0)
+        {
+            return Err(Invalid::new(
+                "mission.obstacle_prediction_s",
+                m.obstacle_prediction_s,
+                "must be in [0, 600]",
+            ));
+        }
+        if let Err((key, value, why)) = m.reacquire.validate() {
+            return Err(Invalid::new(key, value, why));
+        }
         self.link
             .validate(&self.vehicle_links())
             .map_err(|e| Invalid::new("link", "", &e.to_string()))?;
@@ -335,5 +359,54 @@ impl MissionConfig {
     pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
         let (text, p) = read_config(path)?;
         Self::from_toml(&text, &p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reacquire_and_obstacle_settings_are_typed_and_range_checked() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/configs/mission_paper_exp1.toml"
+        );
+        let text = std::fs::read_to_string(path).expect("shipped mission");
+        let m = MissionConfig::from_toml(&text, "m.toml").expect("valid");
+        assert_eq!(m.mission.reacquire, Reacquire::default());
+        assert_eq!(m.mission.obstacle_prediction_s, 10.0);
+        for (from, to, needle) in [
+            (
+                "backoff_s = 1.0",
+                "backoff_s = -1.0",
+                "mission.reacquire.backoff_s",
+            ),
+            (
+                "backoff_max_s = 8.0",
+                "backoff_max_s = 0.5",
+                "mission.reacquire.backoff_max_s",
+            ),
+            (
+                "attempts = 8",
+                "attempts = 100000",
+                "mission.reacquire.attempts",
+            ),
+            ("enabled = true", "enable = true", "enable"),
+            (
+                "obstacle_prediction_s = 10.0",
+                "obstacle_prediction_s = inf",
+                "mission.obstacle_prediction_s",
+            ),
+        ] {
+            let bad = text.replacen(from, to, 1);
+            let e = MissionConfig::from_toml(&bad, "m.toml")
+                .expect_err(needle)
+                .to_string();
+            assert!(e.contains(needle), "{to}: {e}");
+        }
+        let off = text.replacen("enabled = true", "enabled = false", 1);
+        let m = MissionConfig::from_toml(&off, "m.toml").expect("valid");
+        assert!(!m.mission.reacquire.enabled);
     }
 }

@@ -20,7 +20,7 @@ use rand::Rng;
 use crate::comm::CommMode;
 use crate::cost::{CostParams, FormationCost};
 use crate::de::{self, DeError, DeParams, Problem};
-use crate::model::{AircraftParams, State};
+use crate::model::{AircraftParams, Control, State};
 
 /// How the decomposition runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,6 +29,35 @@ pub struct SweepParams {
     pub sweeps: usize,
     /// The DE of one aircraft's block (its population, generations and variant).
     pub de: DeParams,
+}
+
+/// What the whole problem has besides states and slots: the communication neighbours (by
+/// index) and the obstacles, the last `obstacles.len()` aircraft, each flying its control.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Fleet<'a> {
+    pub neighbours: &'a [(usize, usize)],
+    pub obstacles: &'a [Control],
+}
+
+impl Fleet<'_> {
+    /// The whole problem's cost over `states` and `slots`.
+    fn cost(
+        &self,
+        aircraft: AircraftParams,
+        cost: CostParams,
+        states: Vec<State>,
+        slots: Vec<[f64; 4]>,
+        leader: usize,
+    ) -> FormationCost {
+        let n = states.len();
+        let whole =
+            FormationCost::with_neighbours(aircraft, cost, states, slots, leader, self.neighbours);
+        if self.obstacles.is_empty() {
+            whole
+        } else {
+            whole.with_obstacles(n - self.obstacles.len(), self.obstacles)
+        }
+    }
 }
 
 /// What [`refine`] did.
@@ -63,7 +92,7 @@ impl Block {
         states: &[State],
         slots: &[[f64; 4]],
         leader: usize,
-        neighbours: &[(usize, usize)],
+        fleet: &Fleet,
         reaches: &[f64],
         cur: &[f64],
         v: usize,
@@ -97,16 +126,20 @@ impl Block {
             }
         }
         let inner = if m == n {
-            FormationCost::with_neighbours(
-                *aircraft,
-                *cost,
-                states.to_vec(),
-                slots.to_vec(),
-                leader,
-                neighbours,
-            )
+            fleet.cost(*aircraft, *cost, states.to_vec(), slots.to_vec(), leader)
         } else {
-            FormationCost::new(
+            // The subset keeps index order, so its obstacles are its last aircraft too.
+            let members = n - fleet.obstacles.len();
+            let sub_fixed: Vec<Control> = subset
+                .iter()
+                .filter(|&&i| i >= members)
+                .map(|&i| fleet.obstacles[i - members])
+                .collect();
+            Fleet {
+                neighbours: &[],
+                obstacles: &sub_fixed,
+            }
+            .cost(
                 *aircraft,
                 *cost,
                 subset.iter().map(|&i| states[i]).collect(),
@@ -167,7 +200,7 @@ pub fn refine<R: Rng + ?Sized>(
     states: &[State],
     slots: &[[f64; 4]],
     leader: usize,
-    neighbours: &[(usize, usize)],
+    fleet: &Fleet,
     x: &[f64],
     x_cost: f64,
     params: &SweepParams,
@@ -183,8 +216,9 @@ pub fn refine<R: Rng + ?Sized>(
     let mut cur = x.to_vec();
     let mut evaluations = 0;
     let mut stopped = false;
+    let members = n - fleet.obstacles.len();
     let order: Vec<usize> = std::iter::once(leader)
-        .chain((0..n).filter(|&i| i != leader))
+        .chain((0..members).filter(|&i| i != leader))
         .collect();
     'sweeps: for _ in 0..params.sweeps {
         for &v in &order {
@@ -193,7 +227,7 @@ pub fn refine<R: Rng + ?Sized>(
                 break 'sweeps;
             }
             let Some(mut block) = Block::new(
-                &aircraft, &cost, states, slots, leader, neighbours, &reaches, &cur, v,
+                &aircraft, &cost, states, slots, leader, fleet, &reaches, &cur, v,
             ) else {
                 continue; // nothing to choose (a leader that flies on its own)
             };
@@ -206,14 +240,7 @@ pub fn refine<R: Rng + ?Sized>(
             }
         }
     }
-    let mut whole = FormationCost::with_neighbours(
-        aircraft,
-        cost,
-        states.to_vec(),
-        slots.to_vec(),
-        leader,
-        neighbours,
-    );
+    let mut whole = fleet.cost(aircraft, cost, states.to_vec(), slots.to_vec(), leader);
     let c = whole.cost(&cur);
     evaluations += 1;
     Ok(if c <= x_cost {
@@ -277,8 +304,18 @@ mod tests {
             .map(|s| FormationCost::reach_m(&a, &cost, s))
             .collect();
         for v in 0..states.len() {
-            let block = Block::new(&a, &cost, &states, &slots, 3, &[], &reaches, &x, v)
-                .expect("free controls");
+            let block = Block::new(
+                &a,
+                &cost,
+                &states,
+                &slots,
+                3,
+                &Fleet::default(),
+                &reaches,
+                &x,
+                v,
+            )
+            .expect("free controls");
             assert_eq!(block.base.len(), x.len(), "aircraft {v}");
         }
     }
@@ -297,8 +334,18 @@ mod tests {
             .collect();
         let mut whole = FormationCost::new(a, cost, states.clone(), slots.clone(), leader);
         for v in 0..7 {
-            let mut block = Block::new(&a, &cost, &states, &slots, leader, &[], &reaches, &x, v)
-                .expect("free controls");
+            let mut block = Block::new(
+                &a,
+                &cost,
+                &states,
+                &slots,
+                leader,
+                &Fleet::default(),
+                &reaches,
+                &x,
+                v,
+            )
+            .expect("free controls");
             if v != leader {
                 assert!(block.base.len() < x.len(), "aircraft {v}: some left out");
             }
@@ -345,7 +392,7 @@ mod tests {
             &states,
             &slots,
             3,
-            &[],
+            &Fleet::default(),
             &x,
             c0,
             &params,
@@ -363,7 +410,7 @@ mod tests {
             &states,
             &slots,
             3,
-            &[],
+            &Fleet::default(),
             &x,
             -1.0,
             &params,
@@ -379,7 +426,7 @@ mod tests {
             &states,
             &slots,
             3,
-            &[],
+            &Fleet::default(),
             &x,
             c0,
             &params,
