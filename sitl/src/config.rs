@@ -317,22 +317,61 @@ pub struct VehicleConfig {
     pub faults: FaultsConfig,
 }
 
-/// Fault injection of one vehicle, from the config (the library can change the first four later).
-#[derive(Debug, Clone, Copy, Default, Deserialize)]
+/// Fault injection of one vehicle, from the config (the library can change all but the loss
+/// window later, `Fleet::set_faults`). Times are simulated s; see `crate::faults`.
+#[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FaultsConfig {
+    /// Fraction of outgoing frames dropped, 0..=1. Default 0.
     #[serde(default)]
     pub drop_out_fraction: f64,
+    /// Fraction of incoming messages dropped, 0..=1. Default 0.
     #[serde(default)]
     pub drop_in_fraction: f64,
+    /// One-way latency, s, each way. Default 0.
     #[serde(default)]
     pub latency_s: f64,
+    /// Uniform jitter of each frame's latency, ± s, each way, at most `latency_s`. Default 0.
+    #[serde(default)]
+    pub jitter_s: f64,
+    /// Fraction of frames delivered twice, each way, 0..=1. Default 0.
+    #[serde(default)]
+    pub duplicate_fraction: f64,
+    /// Fraction of frames held back by `reorder_delay_s` (overtaken by later ones), each way,
+    /// 0..=1. Default 0.
+    #[serde(default)]
+    pub reorder_fraction: f64,
+    /// Extra delay of a held-back frame, s. Default 0.2.
+    #[serde(default = "default_reorder_delay")]
+    pub reorder_delay_s: f64,
+    /// Sends nothing, ignores everything received. Default false.
     #[serde(default)]
     pub lost: bool,
     /// The vehicle is lost from this simulated time on ...
     pub lost_at_s: Option<f64>,
     /// ... until this simulated time (absent = for good).
     pub resume_at_s: Option<f64>,
+}
+
+impl Default for FaultsConfig {
+    fn default() -> Self {
+        Self {
+            drop_out_fraction: 0.0,
+            drop_in_fraction: 0.0,
+            latency_s: 0.0,
+            jitter_s: 0.0,
+            duplicate_fraction: 0.0,
+            reorder_fraction: 0.0,
+            reorder_delay_s: default_reorder_delay(),
+            lost: false,
+            lost_at_s: None,
+            resume_at_s: None,
+        }
+    }
+}
+
+fn default_reorder_delay() -> f64 {
+    crate::faults::DEFAULT_REORDER_DELAY_S
 }
 
 /// A parsed vehicle endpoint.

@@ -97,6 +97,7 @@ pub async fn spawn(cfg: FleetConfig) -> Result<Fleet, SitlError> {
             clock,
             shared.clone(),
             LossWindow::from_config(&v.faults),
+            cfg.seed,
         );
         let task = tokio::spawn(task.run(shutdown_rx.clone()));
         vehicles.push(VehicleHandle {

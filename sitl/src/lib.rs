@@ -22,7 +22,8 @@
 //! - **Robust parsing** ([`frame`]): garbage, bad CRC, truncated frames, unknown ids are skipped.
 //! - **Peers**: telemetry goes to every UDP address that has sent the vehicle anything, and to
 //!   every connected TCP client ([`link`]).
-//! - **Fault injection** ([`faults`]): packet drop in/out, latency, lost vehicle, loss window.
+//! - **Fault injection** ([`faults`]): packet drop in/out, latency with jitter, duplication,
+//!   reordering, lost vehicle, loss window.
 //!
 //! - **Personality** (`personality = "generic" | "ardupilot-plane"`): the above is `generic`
 //!   (the default). `ardupilot-plane` ([`ardupilot`], plant [`plane`]) speaks like ArduPlane

@@ -178,24 +178,11 @@ impl FleetConfig {
                 ));
             }
             let fl = &v.faults;
-            check(
-                &f("faults.drop_out_fraction"),
-                fl.drop_out_fraction,
-                |x| (0.0..=1.0).contains(&x),
-                "must be in [0, 1]",
-            )?;
-            check(
-                &f("faults.drop_in_fraction"),
-                fl.drop_in_fraction,
-                |x| (0.0..=1.0).contains(&x),
-                "must be in [0, 1]",
-            )?;
-            check(
-                &f("faults.latency_s"),
-                fl.latency_s,
-                |x| (0.0..=60.0).contains(&x),
-                "must be in [0, 60]",
-            )?;
+            crate::faults::Faults::from(fl)
+                .check()
+                .map_err(|(field, value, reason)| {
+                    invalid(&f(&format!("faults.{field}")), &value.to_string(), reason)
+                })?;
             if let Some(t) = fl.lost_at_s {
                 check(&f("faults.lost_at_s"), t, |x| x >= 0.0, "must be >= 0")?;
             }

@@ -3,16 +3,14 @@
 //! fleet clock, applies fault injection and moves frames between the link and the simulation.
 //! After every wake it publishes the ground truth and counters for `Fleet`.
 
-use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
 use mavlink::dialects::common::{MavMessage, MavResult};
 use mavlink::MavHeader;
-use rand::Rng;
 use tokio::sync::watch;
 
 use crate::clock::SimClock;
-use crate::faults::{Faults, LossWindow};
+use crate::faults::{DelayQueue, Direction, Faults, Injector, LossWindow};
 use crate::frame::{self, Parsed};
 use crate::link::{Link, Peer, Received};
 use crate::observe::{TrueState, VehicleStats};
@@ -43,8 +41,10 @@ pub(crate) struct VehicleTask {
     pub window: LossWindow,
     seq: u8,
     faults: Faults,
-    inbox: VecDeque<(f64, MavHeader, MavMessage)>,
-    outbox: VecDeque<(f64, Peer, Vec<u8>)>,
+    /// Decides each frame's drop / delay / duplicate / reorder.
+    injector: Injector,
+    inbox: DelayQueue<(MavHeader, MavMessage)>,
+    outbox: DelayQueue<(Peer, Vec<u8>)>,
 }
 
 impl VehicleTask {
@@ -54,8 +54,10 @@ impl VehicleTask {
         clock: SimClock,
         shared: Arc<Mutex<Shared>>,
         window: LossWindow,
+        seed: u64,
     ) -> Self {
         let faults = lock(&shared).faults;
+        let injector = Injector::new(seed, sim.sys_id);
         Self {
             sim,
             link,
@@ -64,8 +66,9 @@ impl VehicleTask {
             window,
             seq: 0,
             faults,
-            inbox: VecDeque::new(),
-            outbox: VecDeque::new(),
+            injector,
+            inbox: DelayQueue::default(),
+            outbox: DelayQueue::default(),
         }
     }
 
@@ -97,19 +100,15 @@ impl VehicleTask {
     fn tick(&mut self, now: f64) {
         self.faults = lock(&self.shared).faults;
         // Delayed incoming messages take effect at their own time.
-        while self.inbox.front().is_some_and(|(due, ..)| *due <= now) {
-            if let Some((due, h, m)) = self.inbox.pop_front() {
-                self.sim.advance_to(due);
-                self.deliver(&h, &m);
-            }
+        while let Some((due, (h, m))) = self.inbox.pop_due(now) {
+            self.sim.advance_to(due);
+            self.deliver(&h, &m);
         }
         self.sim.advance_to(now);
         let lost = self.lost(now);
-        while self.outbox.front().is_some_and(|(due, ..)| *due <= now) {
-            if let Some((_, peer, bytes)) = self.outbox.pop_front() {
-                if !lost && self.link.send(peer, &bytes) {
-                    self.sim.stats.frames_out += 1;
-                }
+        while let Some((_, (peer, bytes))) = self.outbox.pop_due(now) {
+            if !lost && self.link.send(peer, &bytes) {
+                self.sim.stats.frames_out += 1;
             }
         }
         let mut msgs = Vec::new();
@@ -127,8 +126,8 @@ impl VehicleTask {
     fn next_wake_s(&self, now: f64) -> f64 {
         let candidates = [
             self.sim.next_event_s(),
-            self.inbox.front().map(|x| x.0),
-            self.outbox.front().map(|x| x.0),
+            self.inbox.next_due(),
+            self.outbox.next_due(),
             self.window.next_edge_after(now),
             Some(now + MAX_SLEEP_S),
         ];
@@ -166,7 +165,7 @@ impl VehicleTask {
         }
     }
 
-    /// Sends one encoded frame to every peer (with drop / latency faults), unless lost.
+    /// Sends one encoded frame to every peer (with the injected faults), unless lost.
     fn send_frame(&mut self, bytes: &[u8]) {
         let now = self.sim.time_s();
         if self.lost(now) {
@@ -178,23 +177,26 @@ impl VehicleTask {
 
     fn send_to_peers(&mut self, peers: &[Peer], now: f64, bytes: &[u8]) {
         for &peer in peers {
-            if self.faults.drop_out_fraction > 0.0
-                && self.sim.rng.random::<f64>() < self.faults.drop_out_fraction
-            {
+            let fate = self.injector.fate(&self.faults, Direction::Out, now);
+            if fate.dropped() {
                 self.sim.stats.dropped_out += 1;
-            } else if self.faults.latency_s > 0.0 {
-                self.outbox
-                    .push_back((now + self.faults.latency_s, peer, bytes.to_vec()));
-            } else if self.link.send(peer, bytes) {
-                self.sim.stats.frames_out += 1;
+            }
+            for &t in fate.times() {
+                if t > now {
+                    self.outbox.push(t, (peer, bytes.to_vec()));
+                } else if self.link.send(peer, bytes) {
+                    self.sim.stats.frames_out += 1;
+                }
             }
         }
     }
 
     /// Draws whether an incoming message is dropped (and counts it).
     fn drop_in(&mut self) -> bool {
-        let dropped = self.faults.drop_in_fraction > 0.0
-            && self.sim.rng.random::<f64>() < self.faults.drop_in_fraction;
+        let dropped = self
+            .injector
+            .fate(&self.faults, Direction::In, self.sim.time_s())
+            .dropped();
         if dropped {
             self.sim.stats.dropped_in += 1;
         }
@@ -241,12 +243,16 @@ impl VehicleTask {
                     if lost {
                         continue;
                     }
-                    if self.drop_in() {
-                        // Dropped, counted.
-                    } else if self.faults.latency_s > 0.0 {
-                        self.inbox.push_back((now + self.faults.latency_s, h, *m));
-                    } else {
-                        self.deliver(&h, &m);
+                    let fate = self.injector.fate(&self.faults, Direction::In, now);
+                    if fate.dropped() {
+                        self.sim.stats.dropped_in += 1;
+                    }
+                    for &t in fate.times() {
+                        if t > now {
+                            self.inbox.push(t, (h, (*m).clone()));
+                        } else {
+                            self.deliver(&h, &m);
+                        }
                     }
                 }
             }

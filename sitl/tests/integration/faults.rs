@@ -72,3 +72,63 @@ async fn dropping_everything_out_means_silence() {
     assert!(st.dropped_out > 50 && st.frames_out == 0, "{st:?}");
     fleet.shutdown().await;
 }
+
+#[tokio::test]
+async fn jitter_duplicates_and_reorders_each_way() {
+    let fleet = start(one_vehicle(
+        "latency_s = 0.1\njitter_s = 0.05\nduplicate_fraction = 0.3\nreorder_fraction = 0.3\nreorder_delay_s = 0.2",
+    ))
+    .await;
+    let mut c = Client::connect(addr_of(&fleet, 1)).await;
+    let (mut seen, mut dups, mut back, mut last) = (Vec::new(), 0, 0, 0u32);
+    while seen.len() < 200 {
+        let Some((_, m)) = c.recv(Duration::from_secs(2)).await else {
+            panic!("no telemetry")
+        };
+        if let MavMessage::ATTITUDE(a) = m {
+            if seen.contains(&a.time_boot_ms) {
+                dups += 1;
+            } else if a.time_boot_ms < last {
+                back += 1;
+            }
+            last = last.max(a.time_boot_ms);
+            seen.push(a.time_boot_ms);
+        }
+    }
+    assert!((30..90).contains(&dups), "{dups} duplicates of 200");
+    assert!(back >= 20, "only {back} of 200 arrived out of order");
+    // Incoming: commands are duplicated too (two acks for some of them).
+    let st0 = fleet.stats(1).unwrap_or_default();
+    for _ in 0..20 {
+        c.command(1, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]).await;
+    }
+    let st = fleet.stats(1).unwrap_or_default();
+    assert!(st.commands - st0.commands > 20, "{st:?}");
+    fleet.shutdown().await;
+}
+
+#[test]
+fn fault_ranges_are_checked_by_name() {
+    for (toml, field) in [
+        (
+            "latency_s = 0.1\njitter_s = 0.2",
+            "vehicle[0].faults.jitter_s",
+        ),
+        (
+            "duplicate_fraction = -0.1",
+            "vehicle[0].faults.duplicate_fraction",
+        ),
+        (
+            "reorder_fraction = 2.0",
+            "vehicle[0].faults.reorder_fraction",
+        ),
+        ("reorder_delay_s = 1e9", "vehicle[0].faults.reorder_delay_s"),
+    ] {
+        let s = format!(
+            "[origin]\nlat_deg = 47.0\nlon_deg = 8.0\nalt_m = 400.0\n\
+             [[vehicle]]\nsys_id = 1\nstate = [15.0, 0.0, 0.0, 0.0]\n[vehicle.faults]\n{toml}\n"
+        );
+        let e = FleetConfig::from_toml_str(&s).expect_err(toml).to_string();
+        assert!(e.contains(field), "{toml}: {e}");
+    }
+}
