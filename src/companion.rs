@@ -127,7 +127,7 @@ async fn open_fleet(
     driver: &Driver,
 ) -> Result<LiveFleet, RunError> {
     let clock = MissionClock::new(cfg.mission.time_scale)?;
-    let mut link_cfg = cfg.link.clone();
+    let mut link_cfg = cfg.link_config();
     if link_cfg.origin.is_none() && link_cfg.reference_sys_id.is_none() {
         link_cfg.reference_sys_id = Some(cfg.formation.leader);
     }

@@ -71,8 +71,11 @@ impl DriverSetup {
 pub struct Commands {
     /// Horizon index.
     pub k: usize,
-    /// When the first step takes effect (the time given to [`Driver::step`]), s.
+    /// When the first step is sent (the time given to [`Driver::step`]), s.
     pub apply_at_s: f64,
+    /// When it takes effect: one link delay later (the largest of the live vehicles'), s. The
+    /// horizon is planned and judged from then.
+    pub effect_at_s: f64,
     /// Length of one step, s: step `j` is flown from `apply_at_s + j * step_s`.
     pub step_s: f64,
     /// `controls[j][i]`: what fleet index `i` flies during step `j`; `None` for vehicles left out.
@@ -155,14 +158,17 @@ impl Driver {
     }
 
     /// At horizon boundary `now_s`: close the horizon just flown with what `views` say (the
-    /// states are predicted to `now_s`), then unless the run is over, solve the next horizon,
-    /// whose first step takes effect at `now_s`. `should_stop` is asked once per generation.
+    /// states are predicted to when the new controls take effect, `now_s` plus the largest link
+    /// delay of the live vehicles), then unless the run is over, solve the next horizon, whose
+    /// first step is sent at `now_s`. `should_stop` is asked once per generation.
     pub fn step(
         &mut self,
         now_s: f64,
         views: &[VehicleView],
         should_stop: &mut dyn FnMut() -> bool,
     ) -> Result<StepOut, DeError> {
+        let sent_s = now_s;
+        let now_s = now_s + effect_delay_s(views);
         let t0 = *self.t0_s.get_or_insert(now_s);
         let reference = self.setup.leader.reference_at(now_s - t0);
         self.planner.set_leader_reference(reference);
@@ -194,7 +200,13 @@ impl Driver {
         self.k += 1;
         let step = match snap {
             None => Step::Idle { k },
-            Some(snap) => Step::Fly(self.solve(k, now_s, views.len(), &snap, should_stop)?),
+            Some(snap) => {
+                let c = self.solve(k, now_s, views.len(), &snap, should_stop)?;
+                Step::Fly(Commands {
+                    apply_at_s: sent_s,
+                    ..c
+                })
+            }
         };
         Ok(StepOut { step, closed })
     }
@@ -298,6 +310,7 @@ impl Driver {
         Ok(Commands {
             k,
             apply_at_s: now_s,
+            effect_at_s: now_s,
             step_s: self.setup.params.cost.horizon_s,
             controls,
             excluded: snap.excluded.clone(),
@@ -436,6 +449,18 @@ impl Driver {
         self.setup.slots = slots;
         self.assigned = self.setup.assignment == Assignment::Fixed;
     }
+}
+
+/// How long after they are sent the live vehicles' new controls take effect: the largest link
+/// delay among them, s (0 for the model; at most the prediction limit).
+fn effect_delay_s(views: &[VehicleView]) -> f64 {
+    views
+        .iter()
+        .filter(|v| !v.stale && v.telemetry.is_some())
+        .map(|v| v.latency_s)
+        .filter(|d| d.is_finite())
+        .fold(0.0f64, f64::max)
+        .min(crate::horizon::MAX_PREDICTION_S)
 }
 
 /// Largest position, speed and heading error.

@@ -29,6 +29,7 @@ fn views(t: f64, dy: f64, wingman_stale: bool) -> Vec<VehicleView> {
         }),
         stale,
         flying: Control::new(2000.0, 0.0),
+        latency_s: 0.0,
     };
     vec![v(1, 0.0, false), v(2, -10.0 + dy, wingman_stale)]
 }

@@ -20,6 +20,8 @@ pub struct VehicleView {
     pub stale: bool,
     /// The control it is flying (last commanded, or trim).
     pub flying: Control,
+    /// How long after it is sent a new control takes effect (the link's delay), s.
+    pub latency_s: f64,
 }
 
 /// One horizon's problem.
@@ -108,6 +110,7 @@ mod tests {
             }),
             stale,
             flying: Control::new(2000.0, 0.0),
+            latency_s: 0.0,
         }
     }
 
@@ -153,6 +156,7 @@ mod tests {
             telemetry: None,
             stale: true,
             flying: Control::default(),
+            latency_s: 0.0,
         }];
         assert!(prepare(&p, &none, &SLOTS[..1], &[0], 0.0).is_none());
     }

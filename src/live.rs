@@ -88,6 +88,7 @@ impl LiveFleet {
                     telemetry: health.and_then(|h| h.telemetry),
                     stale: health.is_none_or(|h| h.stale),
                     flying: health.and_then(|h| h.setpoint).unwrap_or(self.trim),
+                    latency_s: health.map_or(0.0, |h| h.latency_s),
                 }
             })
             .collect()

@@ -163,6 +163,25 @@ impl MissionConfig {
     }
 
     /// The link layer's view of each vehicle (limits from `[aircraft]`).
+    /// The `[link]` section with what it derives from the aircraft: `max_accel_mps2` (unless
+    /// set), the most the aircraft can accelerate along its track (full thrust, or its drag at
+    /// no thrust) and across it (at its roll limit), with a margin of half.
+    pub fn link_config(&self) -> LinkConfig {
+        let mut l = self.link.clone();
+        if l.max_accel_mps2.is_none() {
+            let a = &self.aircraft;
+            let along = a.g_mps2 * a.thrust_max_n.max(a.drag_n) / a.weight_n;
+            let bank = match a.turn_law {
+                crate::model::TurnLaw::Sin => a.roll_max_rad.sin(),
+                crate::model::TurnLaw::Tan => a.roll_max_rad.tan(),
+            };
+            let across = a.g_mps2 * a.turn_gain.max(1.0) * bank;
+            let total = 1.5 * (along + across);
+            l.max_accel_mps2 = total.is_finite().then_some(total.max(1.0));
+        }
+        l
+    }
+
     pub fn vehicle_links(&self) -> Vec<VehicleLink> {
         self.vehicles
             .iter()

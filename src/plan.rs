@@ -126,6 +126,7 @@ impl ModelPlant {
                 }),
                 stale: false,
                 flying: *u,
+                latency_s: 0.0,
             })
             .collect()
     }

@@ -48,6 +48,12 @@ pub struct FleetConfig {
     /// Guided mode reverts to cruise when no valid setpoint arrived for this long (PX4 COM_OF_LOSS_T).
     #[serde(default = "one")]
     pub setpoint_timeout_s: f64,
+    /// Generic personality: a SET_ATTITUDE_TARGET whose `time_boot_ms` (the vehicle time it was
+    /// meant to take effect; 0 = not stamped) is more than this many simulated s in the past when
+    /// it arrives, or older than the last one applied, is dropped (counted in `setpoints_late`).
+    /// Default 0.5. `ardupilot-plane` ignores `time_boot_ms`, as ArduPlane does.
+    #[serde(default = "default_setpoint_max_late")]
+    pub setpoint_max_late_s: f64,
     /// When true vehicles start disarmed and must be armed (MAV_CMD_COMPONENT_ARM_DISARM) before GUIDED.
     #[serde(default)]
     pub require_arming: bool,
@@ -406,6 +412,9 @@ fn ten() -> f64 {
 fn twenty() -> f64 {
     20.0
 }
+fn default_setpoint_max_late() -> f64 {
+    FleetConfig::default_setpoint_max_late_s()
+}
 fn default_physics_dt() -> f64 {
     0.005
 }
@@ -513,6 +522,11 @@ impl FleetConfig {
             speed_min_mps: o.speed_min_mps.unwrap_or(a.speed_min_mps),
             turn_law: o.turn_law.unwrap_or(a.turn_law),
         }
+    }
+
+    /// The default of `setpoint_max_late_s`, s.
+    pub fn default_setpoint_max_late_s() -> f64 {
+        0.5
     }
 
     /// The `[ardupilot_plane]` parameters (defaults when the table is absent).

@@ -50,6 +50,7 @@ pub mod plant;
 pub mod setpoint;
 pub mod sim;
 pub mod telemetry;
+pub mod timesync;
 mod validate;
 mod vehicle;
 

@@ -62,6 +62,9 @@ pub struct VehicleStats {
     pub setpoints_rejected: u64,
     /// Of the rejected: refused only because the vehicle was not in GUIDED (or not armed).
     pub setpoints_rejected_not_guided: u64,
+    /// Setpoints dropped because their `time_boot_ms` was too old or out of order (generic;
+    /// included in `setpoints_rejected`).
+    pub setpoints_late: u64,
     /// Frame candidates that failed CRC / length / decoding checks.
     pub frames_bad: u64,
     /// CRC-valid frames with a message id outside the common dialect.

@@ -12,6 +12,25 @@
 
 use mavlink::dialects::common::{AttitudeTargetTypemask, SET_ATTITUDE_TARGET_DATA};
 
+/// Why a stamped setpoint comes too late to be applied (generic personality), if it does:
+/// `stamp_ms` is its `time_boot_ms`, the vehicle time it was meant to take effect (0 = not
+/// stamped: always on time); it is late when it arrives (`now_s`) more than `max_late_s` after
+/// that, or when it is older than the last one applied (overtaken on the way).
+pub fn lateness(
+    stamp_ms: u32,
+    now_s: f64,
+    last_ms: Option<u32>,
+    max_late_s: f64,
+) -> Option<&'static str> {
+    if stamp_ms == 0 {
+        return None;
+    }
+    if last_ms.is_some_and(|l| stamp_ms < l) {
+        return Some("older than the setpoint being flown");
+    }
+    (now_s - f64::from(stamp_ms) / 1000.0 > max_late_s).then_some("arrived too late")
+}
+
 /// Largest accepted deviation of |q| from 1.
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1.0e-3;
 

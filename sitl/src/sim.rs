@@ -34,6 +34,9 @@ pub struct VehicleSim {
     pub(crate) armed: bool,
     pub(crate) require_arming: bool,
     setpoint_timeout_s: f64,
+    setpoint_max_late_s: f64,
+    /// `time_boot_ms` of the last setpoint applied (generic), if it was stamped.
+    last_setpoint_stamp_ms: Option<u32>,
     /// Last valid guided setpoint: roll rad, thrust fraction 0..1.
     roll_sp_rad: f64,
     thrust_sp_frac: f64,
@@ -89,6 +92,8 @@ impl VehicleSim {
             armed: !fleet.require_arming,
             require_arming: fleet.require_arming,
             setpoint_timeout_s: fleet.setpoint_timeout_s,
+            setpoint_max_late_s: fleet.setpoint_max_late_s,
+            last_setpoint_stamp_ms: None,
             roll_sp_rad: 0.0,
             last_setpoint_s: 0.0,
             steps: 0,
@@ -362,6 +367,7 @@ impl VehicleSim {
                     mavlink::dialects::common::MavResult::MAV_RESULT_UNSUPPORTED,
                 ));
             }
+            MavMessage::TIMESYNC(d) => out.extend(crate::timesync::answer(d, self.time_s())),
             MavMessage::SET_MODE(d) if d.target_system == self.sys_id => {
                 self.stats.commands += 1;
                 let result =
@@ -402,9 +408,28 @@ impl VehicleSim {
             }
             return;
         }
+        let late = setpoint::lateness(
+            d.time_boot_ms,
+            self.time_s(),
+            self.last_setpoint_stamp_ms,
+            self.setpoint_max_late_s,
+        );
+        if let Some(why) = late {
+            self.stats.setpoints_rejected += 1;
+            self.stats.setpoints_late += 1;
+            tracing::debug!(
+                sys_id = self.sys_id,
+                time_boot_ms = d.time_boot_ms,
+                "setpoint dropped: {why}"
+            );
+            return;
+        }
         match setpoint::decode(d, self.roll_sp_rad, self.thrust_sp_frac) {
             Ok((roll, thrust)) => {
                 self.stats.setpoints_accepted += 1;
+                if d.time_boot_ms != 0 {
+                    self.last_setpoint_stamp_ms = Some(d.time_boot_ms);
+                }
                 self.roll_sp_rad = roll;
                 self.thrust_sp_frac = thrust;
                 self.last_setpoint_s = self.time_s();

@@ -23,6 +23,12 @@ impl FleetConfig {
             "must be in (0, 3600]",
         )?;
         check(
+            "setpoint_max_late_s",
+            self.setpoint_max_late_s,
+            |x| x > 0.0 && x <= 3600.0,
+            "must be in (0, 3600]",
+        )?;
+        check(
             "physics_dt_s",
             self.physics_dt_s,
             |x| x > 0.0 && x <= 0.01,
@@ -233,6 +239,13 @@ impl FleetConfig {
                 "setpoint_timeout_s",
                 &self.setpoint_timeout_s.to_string(),
                 &format!("{unused} (use ardupilot_plane.guided_timeout_s)"),
+            ));
+        }
+        if self.setpoint_max_late_s != default_max_late() {
+            return Err(invalid(
+                "setpoint_max_late_s",
+                &self.setpoint_max_late_s.to_string(),
+                &format!("{unused} (ArduPlane ignores SET_ATTITUDE_TARGET.time_boot_ms)"),
             ));
         }
         let p = &self.plant;
@@ -455,6 +468,10 @@ fn check(
     } else {
         Err(invalid(field, &value.to_string(), reason))
     }
+}
+
+fn default_max_late() -> f64 {
+    FleetConfig::default_setpoint_max_late_s()
 }
 
 fn invalid(field: &str, value: &str, reason: &str) -> ConfigError {

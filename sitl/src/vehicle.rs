@@ -100,13 +100,15 @@ impl VehicleTask {
     fn tick(&mut self, now: f64) {
         self.faults = lock(&self.shared).faults;
         // Delayed incoming messages take effect at their own time.
-        while let Some((due, (h, m))) = self.inbox.pop_due(now) {
+        // Due within a nanosecond counts as due: the wake-up instant is rounded.
+        let due_by = now + 1e-9;
+        while let Some((due, (h, m))) = self.inbox.pop_due(due_by) {
             self.sim.advance_to(due);
             self.deliver(&h, &m);
         }
         self.sim.advance_to(now);
         let lost = self.lost(now);
-        while let Some((_, (peer, bytes))) = self.outbox.pop_due(now) {
+        while let Some((_, (peer, bytes))) = self.outbox.pop_due(due_by) {
             if !lost && self.link.send(peer, &bytes) {
                 self.sim.stats.frames_out += 1;
             }

@@ -119,8 +119,21 @@ pub struct LinkConfig {
     pub reference_sys_id: Option<SysId>,
     /// Below this ground speed the course comes from `hdg` (or ATTITUDE.yaw), m/s.
     pub min_course_speed_mps: f64,
-    /// A position jump implying more than this speed is rejected, m/s.
-    pub max_speed_mps: f64,
+    /// Optional: a position jump implying more than this ground speed is rejected, m/s.
+    /// Default none: fixes are judged against the track predicted from the last one and the
+    /// aircraft's `max_accel_mps2`, whatever its speed.
+    pub max_speed_mps: Option<f64>,
+    /// The aircraft's largest acceleration, along and across its track together, m/s²: a fix
+    /// farther off the predicted track than this allows is rejected. Default: derived from the
+    /// mission's `[aircraft]` (thrust, drag, weight, roll limit), else 50.
+    pub max_accel_mps2: Option<f64>,
+    /// One-way link delay assumed for a vehicle that does not answer TIMESYNC, mission s:
+    /// telemetry is dated this much before its fastest arrival and setpoints are planned to take
+    /// effect this much after they are sent. Default 0 (at most 5).
+    pub latency_bound_s: f64,
+    /// TIMESYNC requests per second on every link, to measure each vehicle's delay and clock
+    /// offset, mission-clock Hz. Default 2; 0 = never (then `latency_bound_s` is used).
+    pub timesync_rate_hz: f64,
     /// A vehicle with no accepted telemetry for this long is stale (no setpoints), mission s.
     pub telemetry_timeout_s: f64,
     /// Wait this long for a COMMAND_ACK before retrying, wall-clock s.
@@ -141,7 +154,10 @@ impl Default for LinkConfig {
             origin: None,
             reference_sys_id: None,
             min_course_speed_mps: 0.5,
-            max_speed_mps: 100.0,
+            max_speed_mps: None,
+            max_accel_mps2: None,
+            latency_bound_s: 0.0,
+            timesync_rate_hz: 2.0,
             telemetry_timeout_s: 1.0,
             command_ack_timeout_s: 0.5,
             command_attempts: 3,
@@ -199,7 +215,26 @@ impl LinkConfig {
             "telemetry_rates_hz.attitude_hz",
             self.telemetry_rates_hz.attitude_hz,
         )?;
-        positive("max_speed_mps", self.max_speed_mps)?;
+        if let Some(v) = self.max_speed_mps {
+            positive("max_speed_mps", v)?;
+        }
+        if let Some(a) = self.max_accel_mps2 {
+            positive("max_accel_mps2", a)?;
+        }
+        if !(self.latency_bound_s.is_finite() && (0.0..=5.0).contains(&self.latency_bound_s)) {
+            return Err(LinkError::config(
+                "latency_bound_s",
+                self.latency_bound_s,
+                "must be in [0, 5]",
+            ));
+        }
+        if !(self.timesync_rate_hz.is_finite() && (0.0..=100.0).contains(&self.timesync_rate_hz)) {
+            return Err(LinkError::config(
+                "timesync_rate_hz",
+                self.timesync_rate_hz,
+                "must be in [0, 100]",
+            ));
+        }
         positive("telemetry_timeout_s", self.telemetry_timeout_s)?;
         positive("command_ack_timeout_s", self.command_ack_timeout_s)?;
         if !(self.min_course_speed_mps.is_finite() && self.min_course_speed_mps >= 0.0) {

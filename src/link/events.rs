@@ -57,4 +57,7 @@ pub struct VehicleHealth {
     pub setpoint: Option<Setpoint>,
     /// The latest accepted telemetry, if any.
     pub telemetry: Option<Telemetry>,
+    /// Estimated one-way delay of its link, s (TIMESYNC, else `latency_bound_s`): a setpoint
+    /// sent now takes effect this much later.
+    pub latency_s: f64,
 }

@@ -15,6 +15,7 @@ pub mod conn;
 pub mod error;
 pub mod events;
 pub mod framing;
+pub mod latency;
 pub mod links;
 pub mod mode;
 pub mod protocol;

@@ -7,11 +7,11 @@
 //! It is not the transport: [`super::links`] owns the sockets and tasks, feeds this under one lock
 //! and routes what it returns. Times are mission seconds.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 
 use mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType, COMMAND_ACK_DATA,
-    COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA,
+    COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, TIMESYNC_DATA,
 };
 use mavlink::Message;
 
@@ -85,7 +85,15 @@ pub struct Protocol {
     repeats: HashMap<(SysId, &'static str), u64>,
     commands: Vec<Pending>,
     next_id: CommandId,
+    /// TIMESYNC: when the next request goes out, and the stamps (ns) of those in flight.
+    next_timesync_s: f64,
+    timesync_sent: VecDeque<i64>,
 }
+
+/// TIMESYNC requests remembered for their replies.
+const TIMESYNC_IN_FLIGHT: usize = 32;
+/// The largest acceleration assumed when the config gives none, m/s².
+const DEFAULT_MAX_ACCEL_MPS2: f64 = 50.0;
 
 impl Protocol {
     /// `vehicles` with the index of their link; `links` links in all. `time_scale` is the
@@ -120,6 +128,65 @@ impl Protocol {
             repeats: HashMap::new(),
             commands: Vec::new(),
             next_id: 0,
+            next_timesync_s: 0.0,
+            timesync_sent: VecDeque::new(),
+        }
+    }
+
+    /// The telemetry checks' limits.
+    fn limits(&self) -> TrackLimits {
+        TrackLimits {
+            min_course_speed_mps: self.cfg.min_course_speed_mps,
+            max_speed_mps: self.cfg.max_speed_mps,
+            max_accel_mps2: self.cfg.max_accel_mps2.unwrap_or(DEFAULT_MAX_ACCEL_MPS2),
+            latency_bound_s: self.cfg.latency_bound_s,
+        }
+    }
+
+    /// The estimated one-way delay of a vehicle's link, s (TIMESYNC, else `latency_bound_s`).
+    pub fn latency_s(&self, sys_id: SysId) -> f64 {
+        let bound = self.cfg.latency_bound_s;
+        self.state
+            .get(&sys_id)
+            .map_or(bound, |st| st.track.sync().one_way_s(bound))
+    }
+
+    /// A TIMESYNC request on every link every `1 / timesync_rate_hz` (none when 0).
+    fn timesync(&mut self, now: f64, out: &mut Vec<Output>) {
+        let hz = self.cfg.timesync_rate_hz;
+        if hz <= 0.0 || now < self.next_timesync_s {
+            return;
+        }
+        self.next_timesync_s = now + 1.0 / hz;
+        let ts1 = (now * 1e9).round() as i64;
+        if self.timesync_sent.len() == TIMESYNC_IN_FLIGHT {
+            self.timesync_sent.pop_front();
+        }
+        self.timesync_sent.push_back(ts1);
+        for link in 0..self.links {
+            out.push(Output::Send {
+                link,
+                out: Box::new(Outgoing {
+                    target: None,
+                    msg: MavMessage::TIMESYNC(TIMESYNC_DATA { tc1: 0, ts1 }),
+                }),
+            });
+        }
+    }
+
+    /// A vehicle's TIMESYNC: a reply to one of our requests is a delay sample; anything else
+    /// (its own requests, replies to others, forgeries) is ignored.
+    fn on_timesync(&mut self, sys_id: SysId, ts: &TIMESYNC_DATA, now: f64) {
+        if ts.tc1 == 0 || !self.timesync_sent.contains(&ts.ts1) {
+            return;
+        }
+        if let Some(st) = self.state.get_mut(&sys_id) {
+            if !st.track.on_timesync(ts.tc1, ts.ts1, now) {
+                tracing::debug!(
+                    sys_id,
+                    "vehicle {sys_id}: implausible TIMESYNC reply ignored"
+                );
+            }
         }
     }
 
@@ -145,6 +212,7 @@ impl Protocol {
     pub fn health(&self, sys_id: SysId, now: f64) -> Option<VehicleHealth> {
         self.state.get(&sys_id).map(|st| VehicleHealth {
             stale: self.stale(&st.health, now),
+            latency_s: st.track.sync().one_way_s(self.cfg.latency_bound_s),
             ..st.health
         })
     }
@@ -269,6 +337,7 @@ impl Protocol {
             self.setpoint_message(sys_id, now, out);
         }
         self.retry_overdue(now, out);
+        self.timesync(now, out);
     }
 
     /// A decoded frame from link `link` (named `name`).
@@ -309,10 +378,11 @@ impl Protocol {
             MavMessage::HEARTBEAT(hb) => self.on_heartbeat(f.sys_id, hb, now, out),
             MavMessage::GLOBAL_POSITION_INT(gp) => self.on_position(f.sys_id, gp, now, out),
             MavMessage::ATTITUDE(att) => {
+                let limits = self.limits();
                 let r = self
                     .state
                     .get_mut(&f.sys_id)
-                    .map(|st| st.track.on_attitude(att, now));
+                    .map(|st| st.track.on_attitude(att, now, limits));
                 match r {
                     Some(Err(r)) => self.reject(f.sys_id, &r, out),
                     Some(Ok(true)) => self.on_reboot(f.sys_id, out),
@@ -320,6 +390,7 @@ impl Protocol {
                 }
             }
             MavMessage::COMMAND_ACK(ack) => self.on_ack(f.sys_id, ack, now, out),
+            MavMessage::TIMESYNC(ts) => self.on_timesync(f.sys_id, ts, now),
             _ => {}
         }
     }
@@ -502,10 +573,7 @@ impl Protocol {
                 return self.reject(sys_id, &r, out);
             }
         };
-        let limits = TrackLimits {
-            min_course_speed_mps: self.cfg.min_course_speed_mps,
-            max_speed_mps: self.cfg.max_speed_mps,
-        };
+        let limits = self.limits();
         let Some(st) = self.state.get_mut(&sys_id) else {
             return;
         };
@@ -546,7 +614,12 @@ impl Protocol {
             return;
         };
         st.health.setpoints_sent += 1;
-        let boot_ms = ((now * 1000.0) as u64 & 0xFFFF_FFFF) as u32;
+        // Stamped with the vehicle time it is meant to take effect: sent now, it arrives one
+        // link delay later (a late one can then be told from one on time).
+        let bound = self.cfg.latency_bound_s;
+        let sync = st.track.sync();
+        let effect_s = now + sync.one_way_s(bound) - sync.offset_s(bound).unwrap_or(0.0);
+        let boot_ms = ((effect_s.max(0.0) * 1000.0).round() as u64 & 0xFFFF_FFFF) as u32;
         let msg = setpoint::attitude_target(v, sp, st.track.heading_rad(), boot_ms);
         out.push(Output::Send {
             link: *link,

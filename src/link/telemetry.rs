@@ -5,6 +5,7 @@
 
 use mavlink::dialects::common::{ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA};
 
+use super::latency::{LinkDelay, MAX_RTT_S};
 use crate::frames::{speed_course, unwrap_near, wrap_pi, TangentPlane};
 use crate::model::State;
 use crate::vehicle::{SysId, Telemetry};
@@ -39,15 +40,32 @@ fn reject(field: &'static str, value: impl std::fmt::Display, reason: impl Into<
 const REBOOT_STEP_MS: u32 = 1000;
 /// How fast the offset estimate may relax upwards (clock drift allowance), s per s.
 const DRIFT_RELAX: f64 = 1e-4;
+/// A sample may be dated at most this much after it arrived (the spread of the link's delay
+/// and of the offset estimate); more is a forward jump of `time_boot_ms`, s.
+pub const FUTURE_TOLERANCE_S: f64 = 0.25;
+/// What a fix may be off the track predicted from the last one besides the aircraft's own
+/// acceleration (GNSS noise and glitches), m.
+pub const POSITION_SLACK_M: f64 = 5.0;
+/// The same for the reported velocity, m/s, and for the drift of the position per second of
+/// prediction, m/s.
+pub const VELOCITY_SLACK_MPS: f64 = 2.0;
 
-/// Maps a vehicle's `time_boot_ms` onto the mission clock: `mission = boot + offset`, the offset
-/// being the minimum of `arrival - boot` seen (the sample with the least delay), relaxed slowly
-/// upwards for drift, and reset when the vehicle reboots.
+/// Maps a vehicle's `time_boot_ms` onto the mission clock, `mission = boot + offset`, dating a
+/// sample by when it was true. The offset is the TIMESYNC measurement ([`LinkDelay`]) when the
+/// autopilot answers and the answer agrees with the arrivals (nothing arrives before it was
+/// sent), else the minimum of `arrival - boot` seen (the least delayed sample) less the
+/// configured one-way bound. The minimum relaxes slowly upwards for drift and is reset when the
+/// vehicle reboots. Only accepted samples move it: a sample dated more than
+/// [`FUTURE_TOLERANCE_S`] after it arrived is refused (a forward jump), unless
+/// [`RECOVER_AFTER`] in a row agree, when the time base was the one that was wrong.
 #[derive(Debug, Clone, Default)]
 pub struct TimeSync {
-    offset_s: Option<f64>,
+    arrival_offset_s: Option<f64>,
     last_arrival_s: f64,
     max_boot_ms: Option<u32>,
+    delay: LinkDelay,
+    /// Refused future-dated samples that agree with each other: (their `arrival - boot`, count).
+    future_run: Option<(f64, u32)>,
 }
 
 impl TimeSync {
@@ -62,26 +80,87 @@ impl TimeSync {
         *self = Self::default();
     }
 
-    /// Add a sample and return the mission time of `boot_ms`.
-    pub fn map(&mut self, boot_ms: u32, arrival_s: f64) -> f64 {
-        let boot_s = f64::from(boot_ms) / 1000.0;
-        let sample = arrival_s - boot_s;
-        let offset = match self.offset_s {
-            None => sample,
-            Some(o) => {
-                let relaxed = o + DRIFT_RELAX * (arrival_s - self.last_arrival_s).max(0.0);
-                relaxed.min(sample)
-            }
-        };
-        self.offset_s = Some(offset);
-        self.last_arrival_s = arrival_s;
-        self.max_boot_ms = Some(self.max_boot_ms.map_or(boot_ms, |m| m.max(boot_ms)));
-        boot_s + offset
+    fn relaxed_arrival_offset(&self, arrival_s: f64) -> Option<f64> {
+        self.arrival_offset_s
+            .map(|o| o + DRIFT_RELAX * (arrival_s - self.last_arrival_s).max(0.0))
     }
 
-    /// The current offset estimate, s.
-    pub fn offset_s(&self) -> Option<f64> {
-        self.offset_s
+    /// The offset (mission - vehicle time), s: TIMESYNC's if it agrees with the arrivals, else
+    /// the least delayed arrival's less `bound_s`.
+    pub fn offset_s(&self, bound_s: f64) -> Option<f64> {
+        let arrivals = self.arrival_offset_s;
+        match (self.delay.offset_s(), arrivals) {
+            (Some(t), Some(a)) if t <= a + FUTURE_TOLERANCE_S && t >= a - MAX_RTT_S => Some(t),
+            (_, Some(a)) => Some(a - bound_s),
+            (t, None) => t,
+        }
+    }
+
+    /// The one-way delay of the link, s: TIMESYNC's measure, else `bound_s`.
+    pub fn one_way_s(&self, bound_s: f64) -> f64 {
+        self.delay.one_way_s().unwrap_or(bound_s)
+    }
+
+    /// A TIMESYNC reply (see [`LinkDelay::on_reply`]).
+    pub fn on_timesync(&mut self, tc1_ns: i64, ts1_ns: i64, now_s: f64) -> bool {
+        self.delay.on_reply(tc1_ns, ts1_ns, now_s)
+    }
+
+    /// Date a sample stamped `boot_ms` that arrived at `arrival_s` (nothing is changed):
+    /// refused when it is dated after its arrival by more than the tolerance.
+    fn date(
+        &mut self,
+        field: &'static str,
+        boot_ms: u32,
+        arrival_s: f64,
+        bound_s: f64,
+    ) -> Result<f64, Reject> {
+        let boot_s = f64::from(boot_ms) / 1000.0;
+        let sample = arrival_s - boot_s;
+        let Some(relaxed) = self.relaxed_arrival_offset(arrival_s) else {
+            return Ok(boot_s + self.delay.offset_s().unwrap_or(sample - bound_s));
+        };
+        let ahead = relaxed - sample;
+        if ahead > FUTURE_TOLERANCE_S {
+            let run = match self.future_run {
+                Some((s, n)) if (s - sample).abs() <= FUTURE_TOLERANCE_S => n + 1,
+                _ => 1,
+            };
+            self.future_run = Some((sample, run));
+            if run < RECOVER_AFTER {
+                return Err(reject(
+                    field,
+                    boot_ms,
+                    format!("dated {ahead:.3} s after it arrived (a forward jump of the vehicle's clock)"),
+                ));
+            }
+            tracing::warn!("{RECOVER_AFTER} samples in a row agree on a later clock; the time base restarts from them");
+            self.arrival_offset_s = Some(sample);
+            self.delay.reset();
+        }
+        let offset = self.offset_s(bound_s).unwrap_or(sample - bound_s);
+        Ok(boot_s + offset)
+    }
+
+    /// Take an accepted sample into the time base.
+    fn accept(&mut self, boot_ms: u32, arrival_s: f64) {
+        let sample = arrival_s - f64::from(boot_ms) / 1000.0;
+        let offset = match self.relaxed_arrival_offset(arrival_s) {
+            None => sample,
+            Some(o) => o.min(sample),
+        };
+        self.arrival_offset_s = Some(offset);
+        self.last_arrival_s = arrival_s;
+        self.future_run = None;
+        self.max_boot_ms = Some(self.max_boot_ms.map_or(boot_ms, |m| m.max(boot_ms)));
+    }
+
+    /// Add a sample and return the mission time of `boot_ms` (dated without checks; for tests
+    /// and tools that trust the source).
+    pub fn map(&mut self, boot_ms: u32, arrival_s: f64) -> f64 {
+        self.accept(boot_ms, arrival_s);
+        let boot_s = f64::from(boot_ms) / 1000.0;
+        boot_s + self.offset_s(0.0).unwrap_or(arrival_s - boot_s)
     }
 }
 
@@ -89,7 +168,12 @@ impl TimeSync {
 #[derive(Debug, Clone, Copy)]
 pub struct TrackLimits {
     pub min_course_speed_mps: f64,
-    pub max_speed_mps: f64,
+    /// An optional absolute cap on the speed a jump implies, m/s.
+    pub max_speed_mps: Option<f64>,
+    /// The aircraft's largest acceleration (along and across the track together), m/s².
+    pub max_accel_mps2: f64,
+    /// The one-way delay assumed without TIMESYNC, s.
+    pub latency_bound_s: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -99,28 +183,55 @@ struct Fix {
     arrival_s: f64,
     x_m: f64,
     y_m: f64,
+    vn_mps: f64,
+    ve_mps: f64,
 }
 
-/// Reject a fix `dt` seconds after `prev` that implies more than `max_speed_mps`.
+/// Reject a fix `dt` seconds after `prev` that is farther from the track dead-reckoned from
+/// `prev` (its position and velocity) than the aircraft could fly off it, or whose velocity
+/// changed more than it could.
 fn check_jump(
     prev: &Fix,
-    x: f64,
-    y: f64,
+    fix: &Fix,
     dt: f64,
     lat_lon_deg: (f64, f64),
     limits: TrackLimits,
 ) -> Result<(), Reject> {
-    let d = (x - prev.x_m).hypot(y - prev.y_m);
-    let implied = d / dt;
-    if implied > limits.max_speed_mps {
+    let (px, py) = (prev.x_m + prev.vn_mps * dt, prev.y_m + prev.ve_mps * dt);
+    let off = (fix.x_m - px).hypot(fix.y_m - py);
+    let allowed =
+        POSITION_SLACK_M + VELOCITY_SLACK_MPS * dt + 0.5 * limits.max_accel_mps2 * dt * dt;
+    if off > allowed {
         return Err(reject(
             "GLOBAL_POSITION_INT.lat/lon",
             format!("{:.7}, {:.7}", lat_lon_deg.0, lat_lon_deg.1),
             format!(
-                "jump of {d:.1} m in {dt:.3} s implies {implied:.0} m/s > max_speed_mps {}",
-                limits.max_speed_mps
+                "{off:.1} m off the track predicted from the fix {dt:.3} s earlier; the aircraft can be at most {allowed:.1} m off (max_accel_mps2 {})",
+                limits.max_accel_mps2
             ),
         ));
+    }
+    let dv = (fix.vn_mps - prev.vn_mps).hypot(fix.ve_mps - prev.ve_mps);
+    let dv_allowed = VELOCITY_SLACK_MPS + limits.max_accel_mps2 * dt;
+    if dv > dv_allowed {
+        return Err(reject(
+            "GLOBAL_POSITION_INT.vx/vy",
+            format!("{:.2}, {:.2} m/s", fix.vn_mps, fix.ve_mps),
+            format!("velocity changed by {dv:.1} m/s in {dt:.3} s; the aircraft can change it by at most {dv_allowed:.1} m/s"),
+        ));
+    }
+    if let Some(vmax) = limits.max_speed_mps {
+        let d = (fix.x_m - prev.x_m).hypot(fix.y_m - prev.y_m);
+        let implied = d / dt;
+        if implied > vmax {
+            return Err(reject(
+                "GLOBAL_POSITION_INT.lat/lon",
+                format!("{:.7}, {:.7}", lat_lon_deg.0, lat_lon_deg.1),
+                format!(
+                    "jump of {d:.1} m in {dt:.3} s implies {implied:.0} m/s > max_speed_mps {vmax}"
+                ),
+            ));
+        }
     }
     Ok(())
 }
@@ -173,6 +284,8 @@ pub struct Track {
     psi_rad: Option<f64>,
     roll_rad: Option<f64>,
     yaw_rad: Option<f64>,
+    /// `time_boot_ms` of the last ATTITUDE taken.
+    attitude_ms: Option<u32>,
 }
 
 impl Track {
@@ -184,6 +297,16 @@ impl Track {
     /// Last reported roll, rad.
     pub fn roll_rad(&self) -> Option<f64> {
         self.roll_rad
+    }
+
+    /// The vehicle's time base (offset, delay).
+    pub fn sync(&self) -> &TimeSync {
+        &self.sync
+    }
+
+    /// A TIMESYNC reply from the vehicle; false if it was not plausible.
+    pub fn on_timesync(&mut self, tc1_ns: i64, ts1_ns: i64, now_s: f64) -> bool {
+        self.sync.on_timesync(tc1_ns, ts1_ns, now_s)
     }
 
     /// Handle a reboot: returns true if `boot_ms` says the vehicle restarted (track reset).
@@ -200,8 +323,14 @@ impl Track {
         }
     }
 
-    /// Take an ATTITUDE (roll and yaw). Returns true if a reboot was detected.
-    pub fn on_attitude(&mut self, att: &ATTITUDE_DATA, arrival_s: f64) -> Result<bool, Reject> {
+    /// Take an ATTITUDE (roll and yaw). Returns true if a reboot was detected. An ATTITUDE
+    /// older than the last one (overtaken on the way) is dropped as benign.
+    pub fn on_attitude(
+        &mut self,
+        att: &ATTITUDE_DATA,
+        arrival_s: f64,
+        limits: TrackLimits,
+    ) -> Result<bool, Reject> {
         for (field, v) in [
             ("ATTITUDE.roll", att.roll),
             ("ATTITUDE.pitch", att.pitch),
@@ -215,14 +344,35 @@ impl Track {
             }
         }
         let rebooted = self.check_reboot(att.time_boot_ms);
-        self.sync.map(att.time_boot_ms, arrival_s);
+        self.sync.date(
+            "ATTITUDE.time_boot_ms",
+            att.time_boot_ms,
+            arrival_s,
+            limits.latency_bound_s,
+        )?;
+        if self.attitude_ms.is_some_and(|m| att.time_boot_ms < m) {
+            return Err(Reject {
+                benign: true,
+                ..reject(
+                    "ATTITUDE.time_boot_ms",
+                    att.time_boot_ms,
+                    "older than the last ATTITUDE (reordered)",
+                )
+            });
+        }
+        self.sync.accept(att.time_boot_ms, arrival_s);
+        self.attitude_ms = Some(att.time_boot_ms);
         self.roll_rad = Some(f64::from(att.roll));
         self.yaw_rad = Some(wrap_pi(f64::from(att.yaw)));
         Ok(rebooted)
     }
 
     /// Convert a GLOBAL_POSITION_INT (already range-checked by [`check_position`]) into
-    /// telemetry. Returns the telemetry and whether a reboot was detected.
+    /// telemetry dated by when it was true. Returns the telemetry and whether a reboot was
+    /// detected. A fix is refused when it is dated after its arrival (a forward jump of
+    /// `time_boot_ms`), is not newer than the last one, or is off the track dead-reckoned from
+    /// the last accepted fix by more than the aircraft's acceleration allows; [`RECOVER_AFTER`]
+    /// refused fixes in a row that agree with each other replace a bad accepted one.
     pub fn on_global_position(
         &mut self,
         sys_id: SysId,
@@ -234,6 +384,14 @@ impl Track {
     ) -> Result<(Telemetry, bool), Reject> {
         let rebooted = self.check_reboot(gp.time_boot_ms);
         let (x, y) = plane.to_local(lat_lon_deg.0, lat_lon_deg.1);
+        let fix = Fix {
+            boot_ms: gp.time_boot_ms,
+            arrival_s,
+            x_m: x,
+            y_m: y,
+            vn_mps: f64::from(gp.vx) / 100.0,
+            ve_mps: f64::from(gp.vy) / 100.0,
+        };
         if let Some(prev) = self.last_fix {
             if gp.time_boot_ms == prev.boot_ms {
                 // The same fix again (a stream restarted by SET_MESSAGE_INTERVAL, or a frame
@@ -257,18 +415,20 @@ impl Track {
                     ),
                 ));
             }
+        }
+        let time_s = self.sync.date(
+            "GLOBAL_POSITION_INT.time_boot_ms",
+            gp.time_boot_ms,
+            arrival_s,
+            limits.latency_bound_s,
+        )?;
+        if let Some(prev) = self.last_fix {
             let dt = f64::from(gp.time_boot_ms - prev.boot_ms) / 1000.0;
-            if let Err(jump) = check_jump(&prev, x, y, dt, lat_lon_deg, limits) {
-                let fix = Fix {
-                    boot_ms: gp.time_boot_ms,
-                    arrival_s,
-                    x_m: x,
-                    y_m: y,
-                };
+            if let Err(jump) = check_jump(&prev, &fix, dt, lat_lon_deg, limits) {
                 let run = match self.rejected_run {
                     Some((p, n)) if gp.time_boot_ms > p.boot_ms => {
                         let dt = f64::from(gp.time_boot_ms - p.boot_ms) / 1000.0;
-                        let agrees = check_jump(&p, x, y, dt, lat_lon_deg, limits).is_ok();
+                        let agrees = check_jump(&p, &fix, dt, lat_lon_deg, limits).is_ok();
                         if agrees {
                             n + 1
                         } else {
@@ -289,11 +449,9 @@ impl Track {
         } else if let Some(prev) = self.before_reboot {
             // First fix after a reboot: the vehicle's clock restarted, ours did not.
             let dt = (arrival_s - prev.arrival_s).max(1e-3);
-            check_jump(&prev, x, y, dt, lat_lon_deg, limits)?;
+            check_jump(&prev, &fix, dt, lat_lon_deg, limits)?;
         }
-        let vn = f64::from(gp.vx) / 100.0;
-        let ve = f64::from(gp.vy) / 100.0;
-        let (v, course) = speed_course(vn, ve);
+        let (v, course) = speed_course(fix.vn_mps, fix.ve_mps);
         let psi_raw = if v >= limits.min_course_speed_mps {
             course
         } else if gp.hdg != u16::MAX && gp.hdg <= 36000 {
@@ -307,14 +465,9 @@ impl Track {
             Some(prev) => unwrap_near(prev, psi_raw),
             None => wrap_pi(psi_raw),
         };
-        let time_s = self.sync.map(gp.time_boot_ms, arrival_s);
+        self.sync.accept(gp.time_boot_ms, arrival_s);
         self.psi_rad = Some(psi);
-        self.last_fix = Some(Fix {
-            boot_ms: gp.time_boot_ms,
-            arrival_s,
-            x_m: x,
-            y_m: y,
-        });
+        self.last_fix = Some(fix);
         self.before_reboot = None;
         self.rejected_run = None;
         Ok((
@@ -335,7 +488,9 @@ mod tests {
 
     const LIMITS: TrackLimits = TrackLimits {
         min_course_speed_mps: 0.5,
-        max_speed_mps: 100.0,
+        max_speed_mps: None,
+        max_accel_mps2: 20.0,
+        latency_bound_s: 0.0,
     };
 
     fn gp(
@@ -399,7 +554,7 @@ mod tests {
             yaw: -1.0,
             ..Default::default()
         };
-        t.on_attitude(&att, 1.05).expect("att");
+        t.on_attitude(&att, 1.05, LIMITS).expect("att");
         let tel = feed(
             &mut t,
             &plane,
@@ -447,13 +602,13 @@ mod tests {
             roll: f32::NAN,
             ..Default::default()
         };
-        let r = t.on_attitude(&nan, 0.0).expect_err("nan");
+        let r = t.on_attitude(&nan, 0.0, LIMITS).expect_err("nan");
         assert_eq!(r.field, "ATTITUDE.roll");
         feed(&mut t, &plane, &gp(1000, 47.0, 8.0, 0, 0, 0), 1.0).expect("first");
         // 1 km in 0.1 s.
         let (lat, lon) = plane.to_geodetic(1000.0, 0.0);
         let r = feed(&mut t, &plane, &gp(1100, lat, lon, 0, 0, 0), 1.1).expect_err("jump");
-        assert!(r.reason.contains("max_speed_mps"), "{r}");
+        assert!(r.reason.contains("off the track predicted"), "{r}");
         let r = feed(&mut t, &plane, &gp(1000, 47.0, 8.0, 0, 0, 0), 1.2).expect_err("dup");
         assert!(r.field.contains("time_boot_ms"));
         // A plausible next fix is still accepted.
