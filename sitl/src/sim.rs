@@ -633,6 +633,46 @@ mod tests {
         assert_eq!(sim.stats.setpoints_accepted, 3);
     }
 
+    fn stamped(roll: f64, stamp_ms: u32) -> MavMessage {
+        MavMessage::SET_ATTITUDE_TARGET(mavlink::dialects::common::SET_ATTITUDE_TARGET_DATA {
+            time_boot_ms: stamp_ms,
+            q: setpoint::quaternion_from_euler(roll, 0.0, 0.0),
+            thrust: 0.5,
+            type_mask: mavlink::dialects::common::AttitudeTargetTypemask::from_bits_retain(7),
+            target_system: 4,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn late_or_overtaken_stamped_setpoints_are_dropped_and_timesync_is_answered() {
+        let cfg = fleet("setpoint_timeout_s = 10.0");
+        let mut sim = VehicleSim::new(&cfg, &cfg.vehicles[0]);
+        cmd(&mut sim, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 2.0);
+        let mut out = Vec::new();
+        sim.advance_to(2.0);
+        sim.handle(&header(), &stamped(0.2, 1900), &mut out);
+        assert!((sim.roll_sp_rad - 0.2).abs() < 1e-6);
+        // Overtaken on the way: older than the one being flown.
+        sim.handle(&header(), &stamped(0.4, 1800), &mut out);
+        // Meant for 1.4 s, arriving at 2.0: later than setpoint_max_late_s = 0.5.
+        sim.advance_to(2.0);
+        sim.handle(&header(), &stamped(0.4, 1400), &mut out);
+        assert!((sim.roll_sp_rad - 0.2).abs() < 1e-6);
+        assert_eq!(sim.stats.setpoints_late, 2);
+        // Not stamped (0): always on time.
+        sim.handle(&header(), &stamped(0.3, 0), &mut out);
+        assert!((sim.roll_sp_rad - 0.3).abs() < 1e-6);
+        assert!(out.is_empty());
+        let req =
+            MavMessage::TIMESYNC(mavlink::dialects::common::TIMESYNC_DATA { tc1: 0, ts1: 42 });
+        sim.handle(&header(), &req, &mut out);
+        assert!(
+            matches!(out.as_slice(), [MavMessage::TIMESYNC(r)] if r.ts1 == 42 && r.tc1 == 2_000_000_000),
+            "{out:?}"
+        );
+    }
+
     #[test]
     fn wind_moves_the_ground_track_and_noise_only_the_telemetry() {
         let cfg = fleet("[plant]\nwind_east_mps = 5.0\nposition_noise_std_m = 2.0\nheading_noise_std_rad = 0.05");

@@ -244,3 +244,63 @@ fn strangers_and_other_components_are_not_believed() {
     p.on_frame(3, "other", &frame(1, position(100)), 0.0, &mut out);
     assert!(out.is_empty());
 }
+
+/// The TIMESYNC requests among `out`: their ts1.
+fn timesync_requests(out: &[Output]) -> Vec<i64> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Send { out, .. } => match &out.msg {
+                MavMessage::TIMESYNC(t) if t.tc1 == 0 => Some(t.ts1),
+                _ => None,
+            },
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn timesync_measures_the_delay_dates_telemetry_and_stamps_setpoints() {
+    use mavlink::dialects::common::TIMESYNC_DATA;
+    let mut p = protocol();
+    let mut out = Vec::new();
+    // The vehicle's clock reads mission time - 3 s; the link takes 0.2 s each way.
+    let vehicle_s = |mission: f64| mission - 3.0;
+    p.tick(10.0, &mut out);
+    let ts1 = *timesync_requests(&out).first().expect("a TIMESYNC request");
+    assert_eq!(ts1, 10_000_000_000);
+    // A forged reply (to no request of ours) is ignored; the real one counts.
+    let reply = |ts1: i64, at: f64| {
+        let tc1 = (vehicle_s(at - 0.2) * 1e9) as i64;
+        frame(1, MavMessage::TIMESYNC(TIMESYNC_DATA { tc1, ts1 }))
+    };
+    p.on_frame(0, "l", &reply(9_000_000_000, 10.4), 10.4, &mut out);
+    assert_eq!(p.latency_s(1), 0.0, "no sample from a forged reply");
+    p.on_frame(0, "l", &reply(ts1, 10.4), 10.4, &mut out);
+    assert!((p.latency_s(1) - 0.2).abs() < 1e-9, "{}", p.latency_s(1));
+    // A fix taken at mission 10.5 (vehicle 7.5 s) arrives at 10.7: dated 10.5.
+    out.clear();
+    p.on_frame(0, "l", &frame(1, position(7500)), 10.7, &mut out);
+    let tel = events(&out)
+        .iter()
+        .find_map(|e| match e {
+            LinkEvent::Telemetry(t) => Some(*t),
+            _ => None,
+        })
+        .expect("telemetry");
+    assert!((tel.time_s - 10.5).abs() < 1e-6, "{}", tel.time_s);
+    // A setpoint sent at 10.8 is stamped with the vehicle time it takes effect: 7.8 + 0.2.
+    out.clear();
+    p.set_setpoint(1, Control::new(3000.0, 0.1), 10.8, &mut out)
+        .expect("setpoint");
+    let stamp = out
+        .iter()
+        .find_map(|o| match o {
+            Output::Send { out, .. } => match &out.msg {
+                MavMessage::SET_ATTITUDE_TARGET(s) => Some(s.time_boot_ms),
+                _ => None,
+            },
+            _ => None,
+        })
+        .expect("a setpoint");
+    assert_eq!(stamp, 8000);
+}

@@ -43,6 +43,9 @@ const DRIFT_RELAX: f64 = 1e-4;
 /// A sample may be dated at most this much after it arrived (the spread of the link's delay
 /// and of the offset estimate); more is a forward jump of `time_boot_ms`, s.
 pub const FUTURE_TOLERANCE_S: f64 = 0.25;
+/// How much longer one frame may take over the link than another, s (bounds the time between
+/// two fixes by their arrivals).
+pub const MAX_DELAY_SPREAD_S: f64 = 1.0;
 /// What a fix may be off the track predicted from the last one besides the aircraft's own
 /// acceleration (GNSS noise and glitches), m.
 pub const POSITION_SLACK_M: f64 = 5.0;
@@ -185,6 +188,15 @@ struct Fix {
     y_m: f64,
     vn_mps: f64,
     ve_mps: f64,
+}
+
+/// The time from `prev` to `fix` for the track check, s: by the vehicle's clock, but never more
+/// than the arrivals allow (plus the spread of the link's delay), so a corrupt `time_boot_ms`
+/// cannot widen the check.
+fn elapsed_s(prev: &Fix, fix: &Fix) -> f64 {
+    let boot = f64::from(fix.boot_ms.saturating_sub(prev.boot_ms)) / 1000.0;
+    let arrivals = (fix.arrival_s - prev.arrival_s).max(0.0) + MAX_DELAY_SPREAD_S;
+    boot.min(arrivals)
 }
 
 /// Reject a fix `dt` seconds after `prev` that is farther from the track dead-reckoned from
@@ -423,11 +435,11 @@ impl Track {
             limits.latency_bound_s,
         )?;
         if let Some(prev) = self.last_fix {
-            let dt = f64::from(gp.time_boot_ms - prev.boot_ms) / 1000.0;
+            let dt = elapsed_s(&prev, &fix);
             if let Err(jump) = check_jump(&prev, &fix, dt, lat_lon_deg, limits) {
                 let run = match self.rejected_run {
                     Some((p, n)) if gp.time_boot_ms > p.boot_ms => {
-                        let dt = f64::from(gp.time_boot_ms - p.boot_ms) / 1000.0;
+                        let dt = elapsed_s(&p, &fix);
                         let agrees = check_jump(&p, &fix, dt, lat_lon_deg, limits).is_ok();
                         if agrees {
                             n + 1
@@ -677,5 +689,103 @@ mod tests {
         // The real stream goes on and is believed.
         let (lat3, lon3) = at(0.4);
         feed(&mut t, &plane, &gp(50_200, lat3, lon3, 200, 0, 0), 50.2).expect("real fix");
+    }
+
+    /// The real track: North at `v` m/s from the origin, fixes every 0.1 s arriving 0.15 s
+    /// after they were taken; fix `i` at boot `10 s + i * 0.1 s`.
+    fn real(plane: &TangentPlane, i: u32, v: f64) -> (GLOBAL_POSITION_INT_DATA, f64) {
+        let t = 0.1 * f64::from(i);
+        let (lat, lon) = plane.to_geodetic(v * t, 0.0);
+        let vx = (v * 100.0).round() as i16;
+        (gp(10_000 + 100 * i, lat, lon, vx, 0, 0), 10.15 + t)
+    }
+
+    #[test]
+    fn a_forged_fix_100_s_ahead_and_3_km_off_moves_nothing_and_locks_out_nobody() {
+        let plane = TangentPlane::new(47.0, 8.0);
+        let mut t = Track::default();
+        for i in 0..20 {
+            let (m, at) = real(&plane, i, 20.0);
+            feed(&mut t, &plane, &m, at).expect("real");
+        }
+        // Forged: 100 s ahead of the stream, 3 km away, at the right velocity.
+        let (lat, lon) = plane.to_geodetic(3000.0, 0.0);
+        let forged = gp(10_000 + 100 * 20 + 100_000, lat, lon, 2000, 0, 0);
+        let r = feed(&mut t, &plane, &forged, 12.1).expect_err("forged");
+        assert!(r.reason.contains("after it arrived"), "{r}");
+        // The same 3 km off at the right time: off the predicted track.
+        let at_time = gp(10_000 + 100 * 20, lat, lon, 2000, 0, 0);
+        let r = feed(&mut t, &plane, &at_time, 12.15).expect_err("off track");
+        assert!(r.reason.contains("off the track"), "{r}");
+        // Every real fix after it is accepted, where it really is, and (with a one-way bound
+        // of 0.15 s and no TIMESYNC) dated when it was true, 0.15 s before it arrived.
+        let bounded = TrackLimits {
+            latency_bound_s: 0.15,
+            ..LIMITS
+        };
+        for i in 20..40 {
+            let (m, at) = real(&plane, i, 20.0);
+            let ll = check_position(&m).expect("valid");
+            let (tel, _) = t
+                .on_global_position(7, &m, ll, &plane, bounded, at)
+                .expect("real after forged");
+            assert!((tel.state.x_m - 2.0 * f64::from(i)).abs() < 0.05, "{tel:?}");
+            assert!((tel.time_s - (at - 0.15)).abs() < 1e-6, "{}", tel.time_s);
+        }
+    }
+
+    #[test]
+    fn a_sped_up_vehicle_is_followed_at_any_speed() {
+        // From 20 to 180 m/s at 8 m/s² (the old fixed max_speed_mps = 100 refused it).
+        let plane = TangentPlane::new(47.0, 8.0);
+        let mut t = Track::default();
+        let (mut x, mut v) = (0.0, 20.0);
+        for i in 0..200u32 {
+            let (lat, lon) = plane.to_geodetic(x, 0.0);
+            let m = gp(1000 + 100 * i, lat, lon, (v * 100.0) as i16, 0, 0);
+            feed(&mut t, &plane, &m, 1.0 + 0.1 * f64::from(i)).expect("sped-up fix");
+            x += v * 0.1 + 0.5 * 8.0 * 0.01;
+            v += 0.8;
+        }
+        assert!(v > 170.0);
+    }
+
+    #[test]
+    fn mutated_fixes_never_move_the_state_far_and_never_lock_out_for_long() {
+        use rand::{Rng, SeedableRng};
+        let plane = TangentPlane::new(47.0, 8.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut t = Track::default();
+        let (mut worst, mut run, mut longest) = (0.0f64, 0u32, 0u32);
+        for i in 0..3000u32 {
+            let (m, at) = real(&plane, i, 20.0);
+            if i > 5 && rng.random::<f64>() < 0.3 {
+                // A mutated copy of the real fix arrives first.
+                let mut bad = m.clone();
+                match rng.random_range(0..5) {
+                    0 => bad.time_boot_ms = bad.time_boot_ms.wrapping_add(rng.random()),
+                    1 => bad.lat = bad.lat.wrapping_add(rng.random_range(-100_000..100_000)),
+                    2 => bad.lon ^= 1 << rng.random_range(0..31),
+                    3 => bad.vx = rng.random(),
+                    _ => bad.time_boot_ms ^= 1 << rng.random_range(0..32),
+                }
+                if let Ok(ll) = check_position(&bad) {
+                    if let Ok((tel, _)) = t.on_global_position(7, &bad, ll, &plane, LIMITS, at) {
+                        let truth = 2.0 * f64::from(i);
+                        worst = worst.max((tel.state.x_m - truth).hypot(tel.state.y_m));
+                    }
+                }
+            }
+            match feed(&mut t, &plane, &m, at + 0.001) {
+                Ok(_) => run = 0,
+                Err(_) => {
+                    run += 1;
+                    longest = longest.max(run);
+                }
+            }
+        }
+        assert!(worst < 10.0, "an accepted mutated fix was {worst:.1} m off");
+        // Stale after 1 s = 10 fixes: never locked out that long.
+        assert!(longest < 10, "{longest} real fixes in a row refused");
     }
 }
