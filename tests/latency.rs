@@ -219,3 +219,124 @@ fn experiment_1_forms_with_50_ms() {
 fn experiment_1_forms_with_no_latency() {
     judge_seeds("0 ms", clean(0.0));
 }
+
+/// Largest slot error of the best matching of wingmen to the leader-frame `slots`, and the
+/// closest pair (as `tests/ardupilot_personality.rs` judges).
+fn judge_leader_frame(fleet: &Fleet, m: &MissionConfig, slots: &[[f64; 4]]) -> (f64, f64) {
+    let truth: Vec<_> = m
+        .vehicles
+        .iter()
+        .map(|v| fleet.true_state(v.sys_id).expect("state"))
+        .collect();
+    let leader = m.index_of(m.formation.leader).expect("leader");
+    let l = truth[leader];
+    let (sn, cs) = l.psi_rad.sin_cos();
+    let err = |i: usize, s: &[f64; 4]| {
+        let want = (l.x_m + s[2] * cs - s[3] * sn, l.y_m + s[2] * sn + s[3] * cs);
+        (truth[i].x_m - want.0).hypot(truth[i].y_m - want.1)
+    };
+    let wing: Vec<usize> = (0..truth.len()).filter(|&i| i != leader).collect();
+    let cost: Vec<Vec<f64>> = wing
+        .iter()
+        .map(|&i| wing.iter().map(|&j| err(i, &slots[j]).powi(2)).collect())
+        .collect();
+    let pick = wingman::formation::hungarian(&cost);
+    let worst = wing
+        .iter()
+        .enumerate()
+        .map(|(r, &i)| err(i, &slots[wing[pick[r]]]))
+        .fold(0.0, f64::max);
+    let mut closest = f64::INFINITY;
+    for a in 0..truth.len() {
+        for b in a + 1..truth.len() {
+            closest = closest.min((truth[a].x_m - truth[b].x_m).hypot(truth[a].y_m - truth[b].y_m));
+        }
+    }
+    (worst, closest)
+}
+
+/// The realistic aircraft: `configs/mission_ardupilot_5.toml` against five fake ArduPlanes,
+/// for `END_S` simulated s: (when the V was first within tolerance, p95 of the slot error over
+/// the 60 s after, closest true pair).
+async fn fly_arduplanes(seed: u64, link: Link) -> (Option<f64>, f64, f64) {
+    const SPEEDUP_AP: f64 = 20.0;
+    const END_S: f64 = 120.0;
+    let mut fc = FleetConfig::from_file(root().join("configs/fleet_ardupilot_plane.toml"))
+        .expect("fleet config");
+    fc.speedup = SPEEDUP_AP;
+    fc.seed = seed;
+    for v in &mut fc.vehicles {
+        let f = &mut v.faults;
+        f.drop_in_fraction = link.loss;
+        f.drop_out_fraction = link.loss;
+        f.latency_s = link.latency_s;
+        f.jitter_s = link.jitter_s;
+        f.duplicate_fraction = link.duplicate;
+        f.reorder_fraction = link.reorder;
+    }
+    tokio::spawn(wingman_common::pace(
+        wingman_common::ScaledClock::starting_now(1.0),
+        wingman::demo::LOCKSTEP_STEP_S,
+    ));
+    let fleet = wingman_sitl::spawn(fc).await.expect("fleet starts");
+    let mut m =
+        MissionConfig::load(&root().join("configs/mission_ardupilot_5.toml")).expect("mission");
+    m.mission.time_scale = SPEEDUP_AP;
+    m.mission.handback_mode = None;
+    m.solver.seed = seed;
+    m.link.command_attempts = 8;
+    for (sys, addr) in fleet.endpoints() {
+        if let Some(v) = m.vehicles.iter_mut().find(|v| v.sys_id == sys) {
+            v.connection = format!("udpout:{addr}");
+        }
+    }
+    let slots = m.slots().expect("V slots");
+    let rows = RefCell::new(Vec::new());
+    let watch = async {
+        let start = fleet.sim_time_s();
+        while fleet.sim_time_s() - start < END_S {
+            let (e, c) = judge_leader_frame(&fleet, &m, &slots);
+            rows.borrow_mut().push((fleet.sim_time_s() - start, e, c));
+            tokio::time::sleep(Duration::from_secs_f64(0.1 / SPEEDUP_AP)).await;
+        }
+    };
+    let run = companion::run(m.clone(), RunOptions::default(), std::future::pending());
+    tokio::select! {
+        r = run => panic!("the companion stopped early: {:?}", r.map(|r| r.verdict)),
+        () = watch => {}
+    }
+    fleet.shutdown().await;
+    let rows = rows.into_inner();
+    let tol = m.tolerance.tolerance_m;
+    let reached = rows.iter().find(|r| r.1 <= tol).map(|r| r.0);
+    let mut hold: Vec<f64> = rows
+        .iter()
+        .filter(|r| reached.is_some_and(|t| r.0 >= t && r.0 <= t + 60.0))
+        .map(|r| r.1)
+        .collect();
+    hold.sort_by(f64::total_cmp);
+    let p95 = hold
+        .get(((0.95 * hold.len() as f64).ceil() as usize).saturating_sub(1))
+        .copied()
+        .unwrap_or(f64::INFINITY);
+    let closest = rows.iter().map(|r| r.2).fold(f64::INFINITY, f64::min);
+    (reached, p95, closest)
+}
+
+#[test]
+fn the_arduplane_mission_forms_through_the_same_faults() {
+    let mut failures = Vec::new();
+    for seed in [1, 2] {
+        let rt = wingman_common::lockstep_runtime().expect("runtime");
+        let (reached, p95, closest) = rt.block_on(fly_arduplanes(seed, BAD));
+        eprintln!(
+            "ArduPlane mission, 150±50 ms, 20 % loss, dup, reorder, seed {seed}: V reached at {reached:?} s, hold p95 {p95:.2} m, closest true pair {closest:.2} m"
+        );
+        if !(reached.is_some_and(|t| t <= 60.0) && p95 <= 5.0 && closest >= 15.0) {
+            failures.push(format!(
+                "seed {seed}: {reached:?} s, p95 {p95:.2} m, closest {closest:.2} m"
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("; "));
+}

@@ -169,9 +169,10 @@ async fn tcpout_reconnects_after_the_server_drops_it() {
             .await
             .expect("companion (re)connects")
             .expect("accept");
-        // Telemetry, split mid-frame across two writes.
+        // Telemetry, split mid-frame across two writes (the second round's fix 0.3 s later on
+        // the vehicle's clock: a fix dated after it arrived would be refused).
         let mut bytes = encode_v2(hdr(), &heartbeat());
-        bytes.extend(encode_v2(hdr(), &gpi(1000 + 100_000 * round)));
+        bytes.extend(encode_v2(hdr(), &gpi(1000 + 300 * round)));
         let cut = bytes.len() - 7;
         s.write_all(&bytes[..cut]).await.expect("write");
         tokio::time::sleep(Duration::from_millis(20)).await;

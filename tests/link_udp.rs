@@ -457,7 +457,7 @@ async fn bad_input_is_rejected_with_a_warning_and_others_continue() {
         "{rejected:?}"
     );
     assert!(has("vehicle 1: ATTITUDE.roll = NaN"), "{rejected:?}");
-    assert!(has("max_speed_mps"), "{rejected:?}");
+    assert!(has("off the track predicted"), "{rejected:?}");
     assert!(has("unknown system id 77"), "{rejected:?}");
     let boots_1: Vec<f64> = events
         .iter()
