@@ -311,7 +311,12 @@ async fn two_vehicles_behind_one_udpin_port_get_only_their_own_setpoints() {
 async fn telemetry_is_converted_to_the_shared_frame() {
     let clock = MissionClock::new(SCALE).expect("clock");
     let conn = "udpin:127.0.0.1:0";
-    let (links, mut rx) = Links::open(&config(), &[vehicle(3, conn)], clock, None)
+    // The fake vehicle stops dead within 0.1 s: allow it that acceleration.
+    let cfg = LinkConfig {
+        max_accel_mps2: Some(200.0),
+        ..config()
+    };
+    let (links, mut rx) = Links::open(&cfg, &[vehicle(3, conn)], clock, None)
         .await
         .expect("open");
     let v = FakeVehicle::new(3, links.local_addr(conn).expect("addr"), false).await;
@@ -409,8 +414,11 @@ async fn bad_input_is_rejected_with_a_warning_and_others_continue() {
     let good2 = Arc::clone(&good);
     let flying = tokio::spawn(async move { fly(&good2, 1000, 12).await });
 
+    // Each fix is sent once its time_boot_ms has come (a fix dated after it arrived is refused).
+    let second = || tokio::time::sleep(Duration::from_secs_f64(1.0 / SCALE));
     bad.heartbeat().await;
     bad.send(gpi(1000, 0.0, 0.0, 2000, 0, 0)).await;
+    second().await;
     // Garbage, then a frame with a broken CRC, in one datagram with a good frame after them.
     bad.raw(&[0x55, 0x01, 0x02, 0x03, 0x04]).await;
     let mut dg = vec![0x55, 0x66];
@@ -420,6 +428,7 @@ async fn bad_input_is_rejected_with_a_warning_and_others_continue() {
     dg.extend(&broken);
     dg.extend(bad.frame(&gpi(2000, 20.0, 0.0, 2000, 0, 0)));
     bad.raw(&dg).await;
+    second().await;
     // Latitude out of range.
     let mut m = gpi(3000, 40.0, 0.0, 2000, 0, 0);
     if let MavMessage::GLOBAL_POSITION_INT(g) = &mut m {
@@ -433,10 +442,12 @@ async fn bad_input_is_rejected_with_a_warning_and_others_continue() {
         ..Default::default()
     }))
     .await;
+    second().await;
     // 5 km in one second.
     bad.send(gpi(4000, 5000.0, 0.0, 2000, 0, 0)).await;
     // Telemetry from a system id nobody configured.
     stranger.send(gpi(1000, 0.0, 0.0, 0, 0, 0)).await;
+    second().await;
     // And a plausible fix afterwards is accepted again.
     bad.send(gpi(5000, 100.0, 0.0, 2000, 0, 0)).await;
 
