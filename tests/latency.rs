@@ -285,6 +285,9 @@ async fn fly_arduplanes(seed: u64, link: Link) -> (Option<f64>, f64, f64) {
     m.mission.handback_mode = None;
     m.solver.seed = seed;
     m.link.command_attempts = 8;
+    // The ack timeout is wall-clock: 0.5 s of the real flight is 0.5 / speed-up here (else each
+    // lost GUIDED command would cost 10 simulated s).
+    m.link.command_ack_timeout_s = 0.5 / SPEEDUP_AP;
     for (sys, addr) in fleet.endpoints() {
         if let Some(v) = m.vehicles.iter_mut().find(|v| v.sys_id == sys) {
             v.connection = format!("udpout:{addr}");
@@ -323,13 +326,19 @@ async fn fly_arduplanes(seed: u64, link: Link) -> (Option<f64>, f64, f64) {
     (reached, p95, closest)
 }
 
-/// Not met yet: seed 1 forms the V at 54 s (hold p95 2.63 m, closest 22.7 m) but seed 2 only at
-/// 103 s with a closest true pair of 12.1 m (Dsafe 15 m). Run with `--ignored`.
+/// The realistic aircraft through the same faults, 2 seeds (120 simulated s each): the V within
+/// tolerance within 60 s, slot error p95 at most 5 m over the minute after, no true pair below
+/// Dsafe (15 m), as `tests/ardupilot_personality.rs` asks of a clean link.
+/// `LATENCY_CLEAN_TOO=1` also prints the same flights on a clean link.
 #[test]
-#[ignore = "not met yet for every seed (see the doc comment)"]
 fn the_arduplane_mission_forms_through_the_same_faults() {
     let mut failures = Vec::new();
     for seed in [1, 2] {
+        if std::env::var_os("LATENCY_CLEAN_TOO").is_some() {
+            let rt = wingman_common::lockstep_runtime().expect("runtime");
+            let (reached, p95, closest) = rt.block_on(fly_arduplanes(seed, clean(0.0)));
+            eprintln!("ArduPlane mission, clean link, seed {seed}: V reached at {reached:?} s, hold p95 {p95:.2} m, closest true pair {closest:.2} m");
+        }
         let rt = wingman_common::lockstep_runtime().expect("runtime");
         let (reached, p95, closest) = rt.block_on(fly_arduplanes(seed, BAD));
         eprintln!(
