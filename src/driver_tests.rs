@@ -30,6 +30,7 @@ fn views(t: f64, dy: f64, wingman_stale: bool) -> Vec<VehicleView> {
         stale,
         flying: Control::new(2000.0, 0.0),
         controlled: true,
+        latency_s: 0.0,
     };
     vec![v(1, 0.0, false), v(2, -10.0 + dy, wingman_stale)]
 }
@@ -173,6 +174,7 @@ fn crowded(third: Option<VehicleView>) -> (Driver, Vec<VehicleView>) {
         stale: false,
         flying: Control::new(2000.0, 0.0),
         controlled: true,
+        latency_s: 0.0,
     };
     let none = VehicleView {
         telemetry: None,

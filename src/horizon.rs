@@ -24,6 +24,8 @@ pub struct VehicleView {
     /// It flies as we command (in guided mode, ours); else it is left out of the formation
     /// and kept in the plan as an obstacle ([`crate::obstacle`]).
     pub controlled: bool,
+    /// How long after it is sent a new control takes effect (the link's delay), s.
+    pub latency_s: f64,
 }
 
 /// One horizon's problem.
@@ -113,6 +115,7 @@ mod tests {
             stale,
             flying: Control::new(2000.0, 0.0),
             controlled: true,
+            latency_s: 0.0,
         }
     }
 
@@ -159,6 +162,7 @@ mod tests {
             stale: true,
             flying: Control::default(),
             controlled: true,
+            latency_s: 0.0,
         }];
         assert!(prepare(&p, &none, &SLOTS[..1], &[0], 0.0).is_none());
     }

@@ -91,6 +91,7 @@ impl LiveFleet {
                     stale: health.is_none_or(|h| h.stale),
                     flying: health.and_then(|h| h.setpoint).unwrap_or(self.trim),
                     controlled: health.is_none_or(|h| h.control.controlled()),
+                    latency_s: health.map_or(0.0, |h| h.latency_s),
                 }
             })
             .collect()

@@ -65,6 +65,7 @@ mod tests {
             stale,
             flying: Control::new(6000.0, -0.5),
             controlled,
+            latency_s: 0.0,
         }
     }
 

@@ -127,6 +127,7 @@ impl ModelPlant {
                 stale: false,
                 flying: *u,
                 controlled: true,
+                latency_s: 0.0,
             })
             .collect()
     }

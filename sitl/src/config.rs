@@ -48,6 +48,12 @@ pub struct FleetConfig {
     /// Guided mode reverts to cruise when no valid setpoint arrived for this long (PX4 COM_OF_LOSS_T).
     #[serde(default = "one")]
     pub setpoint_timeout_s: f64,
+    /// Generic personality: a SET_ATTITUDE_TARGET whose `time_boot_ms` (the vehicle time it was
+    /// meant to take effect; 0 = not stamped) is more than this many simulated s in the past when
+    /// it arrives, or older than the last one applied, is dropped (counted in `setpoints_late`).
+    /// Default 0.5. `ardupilot-plane` ignores `time_boot_ms`, as ArduPlane does.
+    #[serde(default = "default_setpoint_max_late")]
+    pub setpoint_max_late_s: f64,
     /// When true vehicles start disarmed and must be armed (MAV_CMD_COMPONENT_ARM_DISARM) before GUIDED.
     #[serde(default)]
     pub require_arming: bool,
@@ -317,16 +323,34 @@ pub struct VehicleConfig {
     pub faults: FaultsConfig,
 }
 
-/// Fault injection of one vehicle, from the config (the library can change the first four later).
-#[derive(Debug, Clone, Copy, Default, Deserialize)]
+/// Fault injection of one vehicle, from the config (the library can change all but the loss
+/// window later, `Fleet::set_faults`). Times are simulated s; see `crate::faults`.
+#[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FaultsConfig {
+    /// Fraction of outgoing frames dropped, 0..=1. Default 0.
     #[serde(default)]
     pub drop_out_fraction: f64,
+    /// Fraction of incoming messages dropped, 0..=1. Default 0.
     #[serde(default)]
     pub drop_in_fraction: f64,
+    /// One-way latency, s, each way. Default 0.
     #[serde(default)]
     pub latency_s: f64,
+    /// Uniform jitter of each frame's latency, ± s, each way, at most `latency_s`. Default 0.
+    #[serde(default)]
+    pub jitter_s: f64,
+    /// Fraction of frames delivered twice, each way, 0..=1. Default 0.
+    #[serde(default)]
+    pub duplicate_fraction: f64,
+    /// Fraction of frames held back by `reorder_delay_s` (overtaken by later ones), each way,
+    /// 0..=1. Default 0.
+    #[serde(default)]
+    pub reorder_fraction: f64,
+    /// Extra delay of a held-back frame, s. Default 0.2.
+    #[serde(default = "default_reorder_delay")]
+    pub reorder_delay_s: f64,
+    /// Sends nothing, ignores everything received. Default false.
     #[serde(default)]
     pub lost: bool,
     /// The vehicle is lost from this simulated time on ...
@@ -341,6 +365,30 @@ pub struct FaultsConfig {
     pub reboot_silent_s: f64,
     /// Another ground station sets a mode at a simulated time (default never).
     pub mode_change: Option<crate::faults::ModeChange>,
+}
+
+impl Default for FaultsConfig {
+    fn default() -> Self {
+        Self {
+            drop_out_fraction: 0.0,
+            drop_in_fraction: 0.0,
+            latency_s: 0.0,
+            jitter_s: 0.0,
+            duplicate_fraction: 0.0,
+            reorder_fraction: 0.0,
+            reorder_delay_s: default_reorder_delay(),
+            lost: false,
+            lost_at_s: None,
+            resume_at_s: None,
+            reboot_at_s: None,
+            reboot_silent_s: 0.0,
+            mode_change: None,
+        }
+    }
+}
+
+fn default_reorder_delay() -> f64 {
+    crate::faults::DEFAULT_REORDER_DELAY_S
 }
 
 /// A parsed vehicle endpoint.
@@ -374,6 +422,9 @@ fn ten() -> f64 {
 }
 fn twenty() -> f64 {
     20.0
+}
+fn default_setpoint_max_late() -> f64 {
+    FleetConfig::default_setpoint_max_late_s()
 }
 fn default_physics_dt() -> f64 {
     0.005
@@ -482,6 +533,11 @@ impl FleetConfig {
             speed_min_mps: o.speed_min_mps.unwrap_or(a.speed_min_mps),
             turn_law: o.turn_law.unwrap_or(a.turn_law),
         }
+    }
+
+    /// The default of `setpoint_max_late_s`, s.
+    pub fn default_setpoint_max_late_s() -> f64 {
+        0.5
     }
 
     /// The `[ardupilot_plane]` parameters (defaults when the table is absent).

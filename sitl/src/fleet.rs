@@ -97,6 +97,7 @@ pub async fn spawn(cfg: FleetConfig) -> Result<Fleet, SitlError> {
             clock,
             shared.clone(),
             LossWindow::from_config(&v.faults),
+            cfg.seed,
         );
         task.scheduled = Scheduled::from_config(&v.faults);
         let task = tokio::spawn(task.run(shutdown_rx.clone()));

@@ -34,6 +34,9 @@ pub struct VehicleSim {
     pub(crate) armed: bool,
     pub(crate) require_arming: bool,
     setpoint_timeout_s: f64,
+    setpoint_max_late_s: f64,
+    /// `time_boot_ms` of the last setpoint applied (generic), if it was stamped.
+    last_setpoint_stamp_ms: Option<u32>,
     /// Last valid guided setpoint: roll rad, thrust fraction 0..1.
     roll_sp_rad: f64,
     thrust_sp_frac: f64,
@@ -95,6 +98,8 @@ impl VehicleSim {
             armed: !fleet.require_arming,
             require_arming: fleet.require_arming,
             setpoint_timeout_s: fleet.setpoint_timeout_s,
+            setpoint_max_late_s: fleet.setpoint_max_late_s,
+            last_setpoint_stamp_ms: None,
             roll_sp_rad: 0.0,
             last_setpoint_s: 0.0,
             steps: 0,
@@ -395,6 +400,7 @@ impl VehicleSim {
                     mavlink::dialects::common::MavResult::MAV_RESULT_UNSUPPORTED,
                 ));
             }
+            MavMessage::TIMESYNC(d) => out.extend(crate::timesync::answer(d, self.time_s())),
             MavMessage::SET_MODE(d) if d.target_system == self.sys_id => {
                 self.stats.commands += 1;
                 let result =
@@ -435,9 +441,28 @@ impl VehicleSim {
             }
             return;
         }
+        let late = setpoint::lateness(
+            d.time_boot_ms,
+            self.time_s(),
+            self.last_setpoint_stamp_ms,
+            self.setpoint_max_late_s,
+        );
+        if let Some(why) = late {
+            self.stats.setpoints_rejected += 1;
+            self.stats.setpoints_late += 1;
+            tracing::debug!(
+                sys_id = self.sys_id,
+                time_boot_ms = d.time_boot_ms,
+                "setpoint dropped: {why}"
+            );
+            return;
+        }
         match setpoint::decode(d, self.roll_sp_rad, self.thrust_sp_frac) {
             Ok((roll, thrust)) => {
                 self.stats.setpoints_accepted += 1;
+                if d.time_boot_ms != 0 {
+                    self.last_setpoint_stamp_ms = Some(d.time_boot_ms);
+                }
                 self.roll_sp_rad = roll;
                 self.thrust_sp_frac = thrust;
                 self.last_setpoint_s = self.time_s();
@@ -668,6 +693,46 @@ mod tests {
         let (r, u) = targets(&sim);
         assert!(r.is_some_and(|r| (r - 0.1).abs() < 1e-6) && u == Some(0.800000011920929));
         assert_eq!(sim.stats.setpoints_accepted, 3);
+    }
+
+    fn stamped(roll: f64, stamp_ms: u32) -> MavMessage {
+        MavMessage::SET_ATTITUDE_TARGET(mavlink::dialects::common::SET_ATTITUDE_TARGET_DATA {
+            time_boot_ms: stamp_ms,
+            q: setpoint::quaternion_from_euler(roll, 0.0, 0.0),
+            thrust: 0.5,
+            type_mask: mavlink::dialects::common::AttitudeTargetTypemask::from_bits_retain(7),
+            target_system: 4,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn late_or_overtaken_stamped_setpoints_are_dropped_and_timesync_is_answered() {
+        let cfg = fleet("setpoint_timeout_s = 10.0");
+        let mut sim = VehicleSim::new(&cfg, &cfg.vehicles[0]);
+        cmd(&mut sim, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 2.0);
+        let mut out = Vec::new();
+        sim.advance_to(2.0);
+        sim.handle(&header(), &stamped(0.2, 1900), &mut out);
+        assert!((sim.roll_sp_rad - 0.2).abs() < 1e-6);
+        // Overtaken on the way: older than the one being flown.
+        sim.handle(&header(), &stamped(0.4, 1800), &mut out);
+        // Meant for 1.4 s, arriving at 2.0: later than setpoint_max_late_s = 0.5.
+        sim.advance_to(2.0);
+        sim.handle(&header(), &stamped(0.4, 1400), &mut out);
+        assert!((sim.roll_sp_rad - 0.2).abs() < 1e-6);
+        assert_eq!(sim.stats.setpoints_late, 2);
+        // Not stamped (0): always on time.
+        sim.handle(&header(), &stamped(0.3, 0), &mut out);
+        assert!((sim.roll_sp_rad - 0.3).abs() < 1e-6);
+        assert!(out.is_empty());
+        let req =
+            MavMessage::TIMESYNC(mavlink::dialects::common::TIMESYNC_DATA { tc1: 0, ts1: 42 });
+        sim.handle(&header(), &req, &mut out);
+        assert!(
+            matches!(out.as_slice(), [MavMessage::TIMESYNC(r)] if r.ts1 == 42 && r.tc1 == 2_000_000_000),
+            "{out:?}"
+        );
     }
 
     #[test]

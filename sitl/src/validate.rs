@@ -23,6 +23,12 @@ impl FleetConfig {
             "must be in (0, 3600]",
         )?;
         check(
+            "setpoint_max_late_s",
+            self.setpoint_max_late_s,
+            |x| x > 0.0 && x <= 3600.0,
+            "must be in (0, 3600]",
+        )?;
+        check(
             "physics_dt_s",
             self.physics_dt_s,
             |x| x > 0.0 && x <= 0.01,
@@ -178,24 +184,11 @@ impl FleetConfig {
                 ));
             }
             let fl = &v.faults;
-            check(
-                &f("faults.drop_out_fraction"),
-                fl.drop_out_fraction,
-                |x| (0.0..=1.0).contains(&x),
-                "must be in [0, 1]",
-            )?;
-            check(
-                &f("faults.drop_in_fraction"),
-                fl.drop_in_fraction,
-                |x| (0.0..=1.0).contains(&x),
-                "must be in [0, 1]",
-            )?;
-            check(
-                &f("faults.latency_s"),
-                fl.latency_s,
-                |x| (0.0..=60.0).contains(&x),
-                "must be in [0, 60]",
-            )?;
+            crate::faults::Faults::from(fl)
+                .check()
+                .map_err(|(field, value, reason)| {
+                    invalid(&f(&format!("faults.{field}")), &value.to_string(), reason)
+                })?;
             if let Some(t) = fl.lost_at_s {
                 check(&f("faults.lost_at_s"), t, |x| x >= 0.0, "must be >= 0")?;
             }
@@ -263,6 +256,13 @@ impl FleetConfig {
                 "setpoint_timeout_s",
                 &self.setpoint_timeout_s.to_string(),
                 &format!("{unused} (use ardupilot_plane.guided_timeout_s)"),
+            ));
+        }
+        if self.setpoint_max_late_s != default_max_late() {
+            return Err(invalid(
+                "setpoint_max_late_s",
+                &self.setpoint_max_late_s.to_string(),
+                &format!("{unused} (ArduPlane ignores SET_ATTITUDE_TARGET.time_boot_ms)"),
             ));
         }
         let p = &self.plant;
@@ -485,6 +485,10 @@ fn check(
     } else {
         Err(invalid(field, &value.to_string(), reason))
     }
+}
+
+fn default_max_late() -> f64 {
+    FleetConfig::default_setpoint_max_late_s()
 }
 
 fn invalid(field: &str, value: &str, reason: &str) -> ConfigError {

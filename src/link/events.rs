@@ -60,4 +60,7 @@ pub struct VehicleHealth {
     pub telemetry: Option<Telemetry>,
     /// Who controls it ([`super::ownership`]).
     pub control: ControlState,
+    /// Estimated one-way delay of its link, s (TIMESYNC, else `latency_bound_s`): a setpoint
+    /// sent now takes effect this much later.
+    pub latency_s: f64,
 }
