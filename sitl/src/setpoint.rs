@@ -15,20 +15,28 @@ use mavlink::dialects::common::{AttitudeTargetTypemask, SET_ATTITUDE_TARGET_DATA
 /// Why a stamped setpoint comes too late to be applied (generic personality), if it does:
 /// `stamp_ms` is its `time_boot_ms`, the vehicle time it was meant to take effect (0 = not
 /// stamped: always on time); it is late when it arrives (`now_s`) more than `max_late_s` after
-/// that, or when it is older than the last one applied (overtaken on the way).
+/// that, or when it is older than the last one applied (overtaken on the way). A stamp more
+/// than `max_late_s` ahead of the vehicle's clock was made with a wrong idea of it (a sender
+/// that has not yet seen a reboot): it is treated as unstamped (see [`plausible_stamp`]).
 pub fn lateness(
     stamp_ms: u32,
     now_s: f64,
     last_ms: Option<u32>,
     max_late_s: f64,
 ) -> Option<&'static str> {
-    if stamp_ms == 0 {
+    if !plausible_stamp(stamp_ms, now_s, max_late_s) {
         return None;
     }
     if last_ms.is_some_and(|l| stamp_ms < l) {
         return Some("older than the setpoint being flown");
     }
     (now_s - f64::from(stamp_ms) / 1000.0 > max_late_s).then_some("arrived too late")
+}
+
+/// Whether `stamp_ms` is a stamp to judge and remember: set, and not further ahead of the
+/// vehicle's clock `now_s` than `max_late_s`.
+pub fn plausible_stamp(stamp_ms: u32, now_s: f64, max_late_s: f64) -> bool {
+    stamp_ms != 0 && f64::from(stamp_ms) / 1000.0 - now_s <= max_late_s
 }
 
 /// Largest accepted deviation of |q| from 1.
@@ -116,6 +124,19 @@ pub fn decode(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stamps_from_the_future_are_not_judged_or_remembered() {
+        // On time, late, overtaken.
+        assert_eq!(lateness(2000, 2.1, None, 0.5), None);
+        assert_eq!(lateness(1400, 2.0, None, 0.5), Some("arrived too late"));
+        assert!(lateness(1900, 2.0, Some(1950), 0.5).is_some());
+        // 12 s ahead of the vehicle's clock (a sender that missed its reboot): applied as if
+        // unstamped, and not kept as the stamp later ones must beat.
+        assert!(!plausible_stamp(14_000, 2.0, 0.5));
+        assert_eq!(lateness(14_000, 2.0, Some(1950), 0.5), None);
+        assert!(plausible_stamp(2400, 2.0, 0.5) && !plausible_stamp(0, 2.0, 0.5));
+    }
 
     fn msg(q: [f32; 4], thrust: f32, mask: u8) -> SET_ATTITUDE_TARGET_DATA {
         SET_ATTITUDE_TARGET_DATA {

@@ -127,6 +127,11 @@ impl VehicleSim {
         self.steps as f64 * self.dt_s
     }
 
+    /// Time since the autopilot (last) booted, s: what its `time_boot_ms` counts.
+    pub fn boot_time_s(&self) -> f64 {
+        self.time_s() - self.boot_at_s
+    }
+
     /// Steps the plant until the next step would pass `t`.
     pub fn advance_to(&mut self, t: f64) {
         if self.ardu.is_some() {
@@ -258,7 +263,7 @@ impl VehicleSim {
         }
         let (lat_deg, lon_deg) = self.plane.to_geodetic(x, y);
         Snapshot {
-            time_s: self.time_s() - self.boot_at_s,
+            time_s: self.boot_time_s(),
             lat_deg,
             lon_deg,
             x_m: x,
@@ -317,6 +322,7 @@ impl VehicleSim {
     pub fn reboot(&mut self) {
         tracing::info!(sys_id = self.sys_id, t = self.time_s(), "autopilot reboot");
         self.boot_at_s = self.time_s();
+        self.last_setpoint_stamp_ms = None;
         self.streams = Streams::new(&self.rates);
         self.armed = !self.require_arming;
         self.stats.reboots += 1;
@@ -400,7 +406,7 @@ impl VehicleSim {
                     mavlink::dialects::common::MavResult::MAV_RESULT_UNSUPPORTED,
                 ));
             }
-            MavMessage::TIMESYNC(d) => out.extend(crate::timesync::answer(d, self.time_s())),
+            MavMessage::TIMESYNC(d) => out.extend(crate::timesync::answer(d, self.boot_time_s())),
             MavMessage::SET_MODE(d) if d.target_system == self.sys_id => {
                 self.stats.commands += 1;
                 let result =
@@ -443,7 +449,7 @@ impl VehicleSim {
         }
         let late = setpoint::lateness(
             d.time_boot_ms,
-            self.time_s(),
+            self.boot_time_s(),
             self.last_setpoint_stamp_ms,
             self.setpoint_max_late_s,
         );
@@ -460,7 +466,11 @@ impl VehicleSim {
         match setpoint::decode(d, self.roll_sp_rad, self.thrust_sp_frac) {
             Ok((roll, thrust)) => {
                 self.stats.setpoints_accepted += 1;
-                if d.time_boot_ms != 0 {
+                if setpoint::plausible_stamp(
+                    d.time_boot_ms,
+                    self.boot_time_s(),
+                    self.setpoint_max_late_s,
+                ) {
                     self.last_setpoint_stamp_ms = Some(d.time_boot_ms);
                 }
                 self.roll_sp_rad = roll;

@@ -686,8 +686,15 @@ impl Protocol {
         // link delay later (a late one can then be told from one on time).
         let bound = self.cfg.latency_bound_s;
         let sync = st.track.sync();
-        let effect_s = now + sync.one_way_s(bound) - sync.offset_s(bound).unwrap_or(0.0);
-        let boot_ms = ((effect_s.max(0.0) * 1000.0).round() as u64 & 0xFFFF_FFFF) as u32;
+        // Until the vehicle's clock is known (at start, or after a reboot) it goes unstamped
+        // (0): a guessed stamp could be far ahead and make the vehicle drop the real ones.
+        let boot_ms = match sync.offset_s(bound) {
+            Some(offset) => {
+                let effect_s = now + sync.one_way_s(bound) - offset;
+                ((effect_s.max(0.0) * 1000.0).round() as u64 & 0xFFFF_FFFF) as u32
+            }
+            None => 0,
+        };
         let msg = setpoint::attitude_target(v, sp, st.track.heading_rad(), boot_ms);
         out.push(Output::Send {
             link: *link,
