@@ -30,7 +30,10 @@ impl fmt::Debug for SigningKey {
 #[derive(Debug)]
 pub enum KeyError {
     /// The key file cannot be read.
-    Io { path: PathBuf, error: std::io::Error },
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
     /// The key file is readable (or writable) by its group or by others.
     Permissions { path: PathBuf, mode: u32 },
     /// The contents are not 32 raw bytes or 64 hex digits.
@@ -207,7 +210,7 @@ mod tests {
             b"abc",
             &[0u8; 31],
             &[0u8; 33],
-            hex[..63].as_bytes(),
+            &hex.as_bytes()[..63],
             format!("{hex}\n\n").as_bytes(),
             format!("{hex}0").as_bytes(),
             "g".repeat(64).as_bytes(),
@@ -254,6 +257,9 @@ mod tests {
     #[test]
     fn missing_everything_names_the_variable() {
         let e = SigningKey::load(None, "WINGMAN_TEST_UNSET_VARIABLE_8").expect_err("none");
-        assert!(e.to_string().contains("WINGMAN_TEST_UNSET_VARIABLE_8"), "{e}");
+        assert!(
+            e.to_string().contains("WINGMAN_TEST_UNSET_VARIABLE_8"),
+            "{e}"
+        );
     }
 }
