@@ -584,9 +584,8 @@ async fn signed_links_sign_everything_and_reject_unsigned_telemetry() {
     let key = [0x42u8; 32];
     let cfg = LinkConfig {
         signing: Some(SigningSettings {
-            secret_key_hex: "42".repeat(32),
             link_id: 3,
-            allow_unsigned_in: false,
+            ..SigningSettings::with_key(wingman_common::SigningKey::from_bytes(key))
         }),
         ..config()
     };

@@ -68,8 +68,60 @@ pub struct FleetConfig {
     pub plant: PlantConfig,
     /// Parameters of the `ardupilot-plane` personality (only allowed with it; defaults if absent).
     pub ardupilot_plane: Option<ArdupilotPlaneConfig>,
+    /// MAVLink 2 signing (default: off, signatures are not checked).
+    #[serde(default)]
+    pub signing: Option<SigningConfig>,
     #[serde(rename = "vehicle")]
     pub vehicles: Vec<VehicleConfig>,
+}
+
+/// `[signing]`: every vehicle signs what it sends and ignores every frame not signed with the
+/// key (unsigned, MAVLink 1, wrong key, replayed or stale timestamp). The key is never in the
+/// TOML: `key_file`, or without it the `WINGMAN_SITL_SIGNING_KEY` environment variable.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SigningConfig {
+    /// A file holding the 32-byte key (32 raw bytes or 64 hex digits, one trailing newline
+    /// allowed), readable by its owner only (mode 600); relative to the working directory.
+    /// Default: none, the key comes from `WINGMAN_SITL_SIGNING_KEY` (64 hex digits).
+    #[serde(default)]
+    pub key_file: Option<std::path::PathBuf>,
+    /// The link id the vehicles sign with (default 0).
+    #[serde(default)]
+    pub link_id: u8,
+    /// A key given by the program (library use and tests), before `key_file` and the
+    /// environment; never read from the TOML.
+    #[serde(skip)]
+    pub key: Option<wingman_common::SigningKey>,
+}
+
+impl SigningConfig {
+    /// Signing with a key the caller holds.
+    pub fn with_key(key: wingman_common::SigningKey) -> Self {
+        Self {
+            key: Some(key),
+            ..Self::default()
+        }
+    }
+
+    /// The key: the one given, else `key_file`, else `WINGMAN_SITL_SIGNING_KEY`. The error
+    /// names the file or variable, never the key.
+    pub fn load_key(&self) -> Result<wingman_common::SigningKey, ConfigError> {
+        if let Some(k) = &self.key {
+            return Ok(k.clone());
+        }
+        let env = wingman_common::signing_key::SITL_KEY_ENV;
+        wingman_common::SigningKey::load(self.key_file.as_deref(), env).map_err(|e| {
+            ConfigError::Invalid {
+                field: "signing.key_file".into(),
+                value: match &self.key_file {
+                    Some(p) => p.display().to_string(),
+                    None => "(none)".into(),
+                },
+                reason: e.to_string(),
+            }
+        })
+    }
 }
 
 /// The `ardupilot-plane` personality: autopilot behaviour and plant, fleet-wide.

@@ -81,9 +81,19 @@ pub async fn spawn(cfg: FleetConfig) -> Result<Fleet, SitlError> {
         };
         bound.push((v, link, addr, transport));
     }
+    let signing = match &cfg.signing {
+        Some(s) => Some((s.load_key()?, s.link_id)),
+        None => None,
+    };
     let clock = SimClock::start(cfg.speedup);
     let mut vehicles = Vec::with_capacity(bound.len());
-    for (v, link, addr, transport) in bound {
+    for (v, mut link, addr, transport) in bound {
+        // One signing state per vehicle: replay protection is per stream and per link.
+        link.set_signing(
+            signing
+                .as_ref()
+                .map(|(k, id)| Arc::new(crate::signing::VehicleSigning::new(k, *id))),
+        );
         let sim = VehicleSim::new(&cfg, v);
         let faults = Faults::from(&v.faults);
         let shared = Arc::new(Mutex::new(Shared {

@@ -6,10 +6,16 @@
 //! the search resumes one byte after its start marker, so a real frame hidden behind a truncated
 //! one is not lost. A frame with a valid CRC but an unknown message id is skipped whole. Over UDP
 //! each datagram is parsed on its own ([`FrameParser::finish`] drops a truncated tail); over TCP
-//! the parser keeps the partial frame until the next read. Signatures are skipped, not verified.
+//! the parser keeps the partial frame until the next read. Without a signing key signatures are
+//! skipped, not verified; with one ([`FrameParser::with_signing`]) every CRC-valid frame must pass
+//! [`VehicleSigning::verify`] or it is returned as [`Parsed::Unauthenticated`], never decoded.
+
+use std::sync::Arc;
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion, Message};
+
+use crate::signing::VehicleSigning;
 
 use wingman_common::mavframe::{frame_len, FrameLen, STX_V1, STX_V2, V1_HEADER, V2_HEADER};
 const COMMAND_LONG_ID: u32 = 76;
@@ -33,17 +39,41 @@ pub enum Parsed {
     },
     /// A candidate frame that failed its checks (bad CRC, truncated, undecodable).
     Bad,
+    /// A CRC-valid frame refused by signing (unsigned, wrong key, replayed or stale); not
+    /// decoded. Only with a signing key.
+    Unauthenticated {
+        sys_id: u8,
+        msg_id: u32,
+        reason: &'static str,
+    },
+}
+
+impl Parsed {
+    /// A CRC-valid frame that passed signing (or no key is set): anything but `Bad` and
+    /// `Unauthenticated`.
+    pub fn is_authenticated(&self) -> bool {
+        !matches!(self, Parsed::Bad | Parsed::Unauthenticated { .. })
+    }
 }
 
 /// Incremental parser for one byte stream (one TCP connection, or one UDP datagram at a time).
 #[derive(Debug, Default)]
 pub struct FrameParser {
     buf: Vec<u8>,
+    signing: Option<Arc<VehicleSigning>>,
 }
 
 impl FrameParser {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A parser that verifies every frame with `signing` (none: signatures are not checked).
+    pub fn with_signing(signing: Option<Arc<VehicleSigning>>) -> Self {
+        Self {
+            buf: Vec::new(),
+            signing,
+        }
     }
 
     /// Appends `bytes` and appends every complete frame found to `out`.
@@ -59,7 +89,7 @@ impl FrameParser {
                 break;
             };
             pos += off;
-            match decode_at(&self.buf[pos..]) {
+            match decode_at(&self.buf[pos..], self.signing.as_deref()) {
                 Decode::NeedMore => break,
                 Decode::Reject => {
                     out.push(Parsed::Bad);
@@ -99,7 +129,7 @@ enum Decode {
     Frame(usize, Parsed),
 }
 
-fn decode_at(b: &[u8]) -> Decode {
+fn decode_at(b: &[u8], signing: Option<&VehicleSigning>) -> Decode {
     let v2 = b[0] == STX_V2;
     let header = if v2 { V2_HEADER } else { V1_HEADER };
     let total = match frame_len(b) {
@@ -126,6 +156,14 @@ fn decode_at(b: &[u8]) -> Decode {
     let extra = MavMessage::extra_crc(msg_id);
     if mavlink::calculate_crc(&b[1..crc_end], extra) != crc {
         return Decode::Reject;
+    }
+    if let Some(Err(reason)) = signing.map(|s| s.verify(&b[..total])) {
+        let bad = Parsed::Unauthenticated {
+            sys_id: sys,
+            msg_id,
+            reason,
+        };
+        return Decode::Frame(total, bad);
     }
     let version = if v2 {
         MavlinkVersion::V2

@@ -20,6 +20,9 @@
 //!   0..1 × thrust_max_n, type_mask honoured; invalid setpoints are rejected ([`setpoint`]).
 //! - **Commands** other than those in [`commands`] get COMMAND_ACK MAV_RESULT_UNSUPPORTED.
 //! - **Robust parsing** ([`frame`]): garbage, bad CRC, truncated frames, unknown ids are skipped.
+//! - **Signing** ([`signing`], `[signing]` in the config): with a key every frame sent is signed
+//!   and every frame received must be signed with it (no replay, no stale timestamp), or it is
+//!   ignored, counted in `frames_unauthenticated` and reported at a rate-limited warning.
 //! - **Peers**: telemetry goes to every UDP address that has sent the vehicle anything, and to
 //!   every connected TCP client ([`link`]).
 //! - **Fault injection** ([`faults`]): packet drop in/out, latency, lost vehicle, loss window.
@@ -47,10 +50,12 @@ pub mod observe;
 pub mod plane;
 pub mod plant;
 pub mod setpoint;
+pub mod signing;
 pub mod sim;
 pub mod telemetry;
 mod validate;
 mod vehicle;
+mod warn;
 
 pub use config::{ArdupilotPlaneConfig, FleetConfig, Personality};
 pub use error::{ConfigError, SitlError};

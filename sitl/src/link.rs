@@ -5,16 +5,23 @@
 //! carry several incoming frames. TCP: every connected client gets the stream and its bytes are
 //! parsed as one continuous stream (frames may span reads). Sends never block the vehicle: a UDP
 //! send that would block and a TCP client whose queue is full lose that frame.
+//!
+//! Signing: with a key ([`Link::set_signing`]) the parsers verify every frame received and
+//! [`Link::encode`] / [`Link::sign`] sign every frame sent (see [`crate::signing`]).
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
+use std::sync::Arc;
+
+use mavlink::dialects::common::MavMessage;
 
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream, UdpSocket};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 
-use crate::frame::{FrameParser, Parsed};
+use crate::frame::{self, FrameParser, Parsed};
+use crate::signing::VehicleSigning;
 
 /// Most UDP peers remembered per vehicle (oldest forgotten first).
 const MAX_UDP_PEERS: usize = 16;
@@ -47,11 +54,13 @@ pub enum Link {
         socket: UdpSocket,
         peers: Vec<SocketAddr>,
         buf: Vec<u8>,
+        signing: Option<Arc<VehicleSigning>>,
     },
     Tcp {
         events: mpsc::Receiver<TcpEvent>,
         clients: HashMap<u64, (mpsc::Sender<Vec<u8>>, FrameParser)>,
         acceptor: JoinHandle<()>,
+        signing: Option<Arc<VehicleSigning>>,
     },
 }
 
@@ -64,6 +73,7 @@ impl Link {
                 socket,
                 peers: Vec::new(),
                 buf: vec![0; 65_536],
+                signing: None,
             },
             local,
         ))
@@ -82,6 +92,7 @@ impl Link {
                 events,
                 clients: HashMap::new(),
                 acceptor,
+                signing: None,
             },
             local,
         ))
@@ -102,10 +113,13 @@ impl Link {
                 }
             },
             Link::Tcp {
-                events, clients, ..
+                events,
+                clients,
+                signing,
+                ..
             } => match events.recv().await {
                 Some(TcpEvent::Connected(id, tx)) => {
-                    clients.insert(id, (tx, FrameParser::new()));
+                    clients.insert(id, (tx, FrameParser::with_signing(signing.clone())));
                     None
                 }
                 Some(TcpEvent::Data(id, bytes)) => Some(Received {
@@ -125,11 +139,43 @@ impl Link {
         }
     }
 
+    /// Verify every frame received with this signing state and sign every frame sent (`None`:
+    /// no signing). Set before the vehicle runs.
+    pub fn set_signing(&mut self, s: Option<Arc<VehicleSigning>>) {
+        match self {
+            Link::Udp { signing, .. } | Link::Tcp { signing, .. } => *signing = s,
+        }
+    }
+
+    fn signing(&self) -> Option<&VehicleSigning> {
+        match self {
+            Link::Udp { signing, .. } | Link::Tcp { signing, .. } => signing.as_deref(),
+        }
+    }
+
+    /// Whether frames are signed and verified.
+    pub fn signs(&self) -> bool {
+        self.signing().is_some()
+    }
+
+    /// One MAVLink 2 frame from (`sys_id`, component 1), signed if the link has a key.
+    pub fn encode(&self, sys_id: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
+        self.sign(frame::encode(sys_id, seq, msg))
+    }
+
+    /// An encoded unsigned MAVLink 2 frame, signed if the link has a key.
+    pub fn sign(&self, bytes: Vec<u8>) -> Vec<u8> {
+        match self.signing() {
+            Some(s) => s.sign(&bytes),
+            None => bytes,
+        }
+    }
+
     /// Splits received bytes into frames (a UDP datagram is complete on its own).
     pub fn parse(&mut self, rx: &Received, out: &mut Vec<Parsed>) {
         match (self, rx.peer) {
-            (Link::Udp { .. }, _) => {
-                let mut p = FrameParser::new();
+            (Link::Udp { signing, .. }, _) => {
+                let mut p = FrameParser::with_signing(signing.clone());
                 p.push(&rx.bytes, out);
                 p.finish(out);
             }

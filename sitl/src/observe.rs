@@ -66,6 +66,9 @@ pub struct VehicleStats {
     pub frames_bad: u64,
     /// CRC-valid frames with a message id outside the common dialect.
     pub frames_unknown: u64,
+    /// With `[signing]`: CRC-valid frames ignored because they were not signed with the key
+    /// (unsigned, MAVLink 1, wrong key, replayed or stale timestamp).
+    pub frames_unauthenticated: u64,
     /// Valid messages received (before drop/lost filtering).
     pub messages_in: u64,
     /// Frames sent (per peer).

@@ -47,6 +47,8 @@ pub struct VehicleSim {
     heading_noise: Option<Normal<f64>>,
     pub(crate) rng: ChaCha8Rng,
     pub(crate) stats: VehicleStats,
+    /// Per-kind budget of warning lines ([`crate::warn`]).
+    pub(crate) warns: wingman_common::WarnLimiter<&'static str>,
 }
 
 fn normal(std: f64) -> Option<Normal<f64>> {
@@ -100,6 +102,7 @@ impl VehicleSim {
             heading_noise: normal(heading_noise_std_rad),
             rng: ChaCha8Rng::seed_from_u64(fleet.seed ^ (u64::from(v.sys_id) << 32)),
             stats: VehicleStats::default(),
+            warns: wingman_common::WarnLimiter::default(),
         };
         sim.apply_mode_command();
         if let Some(a) = sim.ardu.as_mut() {
@@ -397,7 +400,9 @@ impl VehicleSim {
                 }
                 Err(e) => {
                     self.stats.setpoints_rejected += 1;
-                    tracing::warn!(sys_id = self.sys_id, error = %e, "SET_ATTITUDE_TARGET rejected, keeping last targets");
+                    if let Some(suppressed) = self.warn_budget("setpoint") {
+                        tracing::warn!(sys_id = self.sys_id, error = %e, suppressed, "SET_ATTITUDE_TARGET rejected, keeping last targets");
+                    }
                 }
             }
             return;
@@ -412,7 +417,9 @@ impl VehicleSim {
             }
             Err(e) => {
                 self.stats.setpoints_rejected += 1;
-                tracing::warn!(sys_id = self.sys_id, error = %e, "SET_ATTITUDE_TARGET rejected, keeping last setpoint");
+                if let Some(suppressed) = self.warn_budget("setpoint") {
+                    tracing::warn!(sys_id = self.sys_id, error = %e, suppressed, "SET_ATTITUDE_TARGET rejected, keeping last setpoint");
+                }
             }
         }
     }

@@ -59,8 +59,8 @@ impl FleetConfig {
             check(
                 name,
                 rate,
-                |x| (0.0..=1000.0).contains(&x),
-                "must be in [0, 1000] (0 = off)",
+                |x| x == 0.0 || (0.01..=1000.0).contains(&x),
+                "must be 0 (off) or in [0.01, 1000]",
             )?;
         }
         check_aircraft("aircraft", &Aircraft::from(self.aircraft))?;
@@ -99,6 +99,9 @@ impl FleetConfig {
                 |x| x > -0.9 && x < 10.0,
                 "must be in (-0.9, 10)",
             )?;
+        }
+        if let Some(sg) = &self.signing {
+            sg.load_key()?;
         }
         self.check_personality()?;
         if self.vehicles.is_empty() {

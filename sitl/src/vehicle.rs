@@ -160,7 +160,7 @@ impl VehicleTask {
             return;
         }
         for m in msgs {
-            let bytes = frame::encode(self.sim.sys_id, self.seq, m);
+            let bytes = self.link.encode(self.sim.sys_id, self.seq, m);
             self.seq = self.seq.wrapping_add(1);
             self.send_to_peers(&peers, now, &bytes);
         }
@@ -203,14 +203,20 @@ impl VehicleTask {
 
     fn on_receive(&mut self, r: Received, now: f64) {
         let lost = self.lost(now);
-        if !lost {
-            self.link.learn(r.peer);
-        }
         let mut parsed = Vec::new();
         self.link.parse(&r, &mut parsed);
+        // With signing, only a peer that sent an authenticated frame gets telemetry.
+        if !lost && (!self.link.signs() || parsed.iter().any(Parsed::is_authenticated)) {
+            self.link.learn(r.peer);
+        }
         for p in parsed {
             match p {
                 Parsed::Bad => self.sim.stats.frames_bad += 1,
+                Parsed::Unauthenticated {
+                    sys_id,
+                    msg_id,
+                    reason,
+                } => self.sim.unauthenticated(sys_id, msg_id, reason),
                 Parsed::Unknown(id) => {
                     tracing::debug!(sys_id = self.sim.sys_id, id, "unknown message id skipped");
                     self.sim.stats.frames_unknown += 1;
@@ -228,8 +234,9 @@ impl VehicleTask {
                     }
                     self.sim.stats.commands += 1;
                     let unsupported = MavResult::MAV_RESULT_UNSUPPORTED as u8;
-                    let bytes =
+                    let raw =
                         frame::encode_raw_ack(self.sim.sys_id, self.seq, command, unsupported);
+                    let bytes = self.link.sign(raw);
                     self.seq = self.seq.wrapping_add(1);
                     self.send_frame(&bytes);
                 }

@@ -4,8 +4,11 @@
 //! names the field and value that is wrong.
 
 use std::collections::HashSet;
+use std::path::PathBuf;
 
+use serde::de::IgnoredAny;
 use serde::{Deserialize, Serialize};
+use wingman_common::signing_key::{SigningKey, COMPANION_KEY_ENV};
 
 use super::conn::Connection;
 use super::error::LinkError;
@@ -64,39 +67,64 @@ impl Default for TelemetryRates {
 }
 
 /// MAVLink 2 message signing (optional): every frame sent is signed; received frames must be
-/// signed with the same key unless `allow_unsigned_in`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// signed with the same key unless `allow_unsigned_in`. The key is never in the TOML: it is read
+/// from `key_file` or, without one, from the `WINGMAN_SIGNING_KEY` environment variable
+/// ([`wingman_common::signing_key`]).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SigningSettings {
-    /// The 32-byte secret key as 64 hex digits.
-    pub secret_key_hex: String,
+    /// A file holding the 32-byte key (32 raw bytes or 64 hex digits, one trailing newline
+    /// allowed), readable by its owner only (mode 600); relative to the working directory.
+    /// Default: none, the key comes from `WINGMAN_SIGNING_KEY` (64 hex digits).
+    #[serde(default)]
+    pub key_file: Option<PathBuf>,
     /// The signature's link id (default 0).
     #[serde(default)]
     pub link_id: u8,
-    /// Accept unsigned frames too (e.g. while migrating a fleet).
+    /// Accept unsigned frames too (e.g. while migrating a fleet; default false).
     #[serde(default)]
     pub allow_unsigned_in: bool,
+    /// No longer accepted (a key in the TOML is a key in plain text): present, it is an error
+    /// that says where the key goes instead. Its value is never kept or shown.
+    #[serde(default, skip_serializing)]
+    pub secret_key_hex: Option<IgnoredAny>,
+    /// A key given by the program itself (library use and tests), before `key_file` and the
+    /// environment. Never read from or written to a config file.
+    #[serde(skip)]
+    pub key: Option<SigningKey>,
 }
 
 impl SigningSettings {
-    /// The key as bytes, or an error naming the field.
-    pub fn secret_key(&self) -> Result<[u8; 32], LinkError> {
-        let h = self.secret_key_hex.trim();
-        let bad = || {
-            LinkError::config(
+    /// Signing with a key the caller holds.
+    pub fn with_key(key: SigningKey) -> Self {
+        Self {
+            key: Some(key),
+            ..Self::default()
+        }
+    }
+
+    /// The key: the one given, else `key_file`, else `WINGMAN_SIGNING_KEY`. The error names the
+    /// field, file or variable, never the key.
+    pub fn secret_key(&self) -> Result<SigningKey, LinkError> {
+        if self.secret_key_hex.is_some() {
+            return Err(LinkError::config(
                 "signing.secret_key_hex",
-                format!("<{} characters, not shown>", h.len()),
-                "must be exactly 64 hex digits",
-            )
-        };
-        if h.len() != 64 || !h.is_ascii() {
-            return Err(bad());
+                "<not shown>",
+                &format!(
+                    "keys are not read from the config any more: put the key in a file only you can read and set signing.key_file, or set the {COMPANION_KEY_ENV} environment variable (64 hex digits); then remove secret_key_hex and change the key, it was in plain text"
+                ),
+            ));
         }
-        let mut key = [0u8; 32];
-        for (i, k) in key.iter_mut().enumerate() {
-            *k = u8::from_str_radix(&h[2 * i..2 * i + 2], 16).map_err(|_| bad())?;
+        if let Some(k) = &self.key {
+            return Ok(k.clone());
         }
-        Ok(key)
+        SigningKey::load(self.key_file.as_deref(), COMPANION_KEY_ENV).map_err(|e| {
+            let value = match &self.key_file {
+                Some(p) => p.display().to_string(),
+                None => "(none)".to_string(),
+            };
+            LinkError::config("signing.key_file", value, &e.to_string())
+        })
     }
 }
 
@@ -346,23 +374,33 @@ mod tests {
             .expect_err("lat")
             .to_string()
             .contains("origin.lat_deg"));
-        let mut c4 = c.clone();
-        c4.signing = Some(SigningSettings {
-            secret_key_hex: "abc".into(),
-            link_id: 0,
-            allow_unsigned_in: false,
-        });
+        // A key in the TOML is refused with a sentence saying where it goes, without echoing it.
+        let toml_key = format!("[signing]\nsecret_key_hex = \"{}\"\n", "ab".repeat(32));
+        let mut c4: LinkConfig = toml::from_str(&toml_key).expect("parses, to be refused");
         let e = c4.validate(&[vehicle(1)]).expect_err("key").to_string();
         assert!(
-            e.contains("signing.secret_key_hex") && !e.contains("abc"),
+            e.contains("signing.secret_key_hex")
+                && e.contains("key_file")
+                && e.contains("WINGMAN_SIGNING_KEY")
+                && !e.contains("abab"),
             "{e}"
         );
-        let good = SigningSettings {
-            secret_key_hex: "0f".repeat(32),
-            link_id: 0,
-            allow_unsigned_in: false,
-        };
-        assert_eq!(good.secret_key().ok(), Some([0x0f; 32]));
+        assert!(!format!("{c4:?}").contains("abab"));
+        c4.signing = Some(SigningSettings {
+            key_file: Some("/nonexistent/wingman.key".into()),
+            ..SigningSettings::default()
+        });
+        let e = c4.validate(&[vehicle(1)]).expect_err("file").to_string();
+        assert!(
+            e.contains("signing.key_file") && e.contains("/nonexistent/wingman.key"),
+            "{e}"
+        );
+        let good = SigningSettings::with_key(SigningKey::from_bytes([0x0f; 32]));
+        assert_eq!(
+            good.secret_key().ok(),
+            Some(SigningKey::from_bytes([0x0f; 32]))
+        );
+        assert!(!format!("{good:?}").contains("15"), "{good:?}");
         let mut c3 = c;
         c3.setpoint_rate_hz = f64::NAN;
         assert!(c3

@@ -195,7 +195,7 @@ impl Links {
             tlog: tlog.clone(),
         };
         let key = match &cfg.signing {
-            Some(sg) => Some((sg.secret_key()?, sg.link_id, sg.allow_unsigned_in)),
+            Some(sg) => Some((*sg.secret_key()?.expose(), sg.link_id, sg.allow_unsigned_in)),
             None => None,
         };
         for (i, (conn, rx)) in conns.into_iter().zip(rxs).enumerate() {

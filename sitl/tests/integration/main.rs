@@ -8,4 +8,5 @@ mod faults;
 mod guided;
 mod interop;
 mod robustness;
+mod signing;
 mod telemetry;
