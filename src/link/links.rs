@@ -121,11 +121,21 @@ impl Inner {
 struct Core(Arc<Inner>);
 
 impl Inbound for Core {
-    fn on_decoded(&self, link: usize, name: &str, d: Decoded) {
+    fn on_decoded(&self, link: usize, name: &str, d: &Decoded) -> bool {
         self.0.with(|o, now, out| match d {
-            Decoded::Frame(f) => o.protocol.on_frame(link, name, &f, now, out),
-            Decoded::Discard(d) => o.protocol.on_discard(name, &d, out),
-        });
+            Decoded::Frame(f) => {
+                // The protocol reports every frame it refuses as a `Rejected` event.
+                let before = out.len();
+                o.protocol.on_frame(link, name, f, now, out);
+                !out[before..]
+                    .iter()
+                    .any(|x| matches!(x, Output::Event(LinkEvent::Rejected { .. })))
+            }
+            Decoded::Discard(d) => {
+                o.protocol.on_discard(name, d, now, out);
+                false
+            }
+        })
     }
 }
 

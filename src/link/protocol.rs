@@ -14,6 +14,7 @@ use mavlink::dialects::common::{
     COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA,
 };
 use mavlink::Message;
+use wingman_common::ratelimit::{Verdict, WarnLimiter};
 
 use super::config::{LinkConfig, VehicleLink};
 use super::error::LinkError;
@@ -27,6 +28,15 @@ use crate::vehicle::{Setpoint, SysId};
 
 const MSG_ID_GLOBAL_POSITION_INT: u32 = 33;
 const MSG_ID_ATTITUDE: u32 = 30;
+
+/// Whose bad input a warning is about (each has its own budget of lines).
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum WarnSource {
+    /// Bytes a link (port) could not believe.
+    Link(String),
+    /// Telemetry of a vehicle that was refused.
+    Vehicle(SysId),
+}
 
 /// Names a command started with [`Protocol::command`].
 pub type CommandId = u64;
@@ -83,6 +93,10 @@ pub struct Protocol {
     links: usize,
     /// Repeats of the same persistent condition, to thin out its warnings.
     repeats: HashMap<(SysId, &'static str), u64>,
+    /// Budget of warning lines per link and per vehicle for bad input.
+    warns: WarnLimiter<WarnSource>,
+    /// The time of the frame being handled (for the warning budget).
+    frame_now_s: f64,
     commands: Vec<Pending>,
     next_id: CommandId,
 }
@@ -118,6 +132,8 @@ impl Protocol {
             origin: cfg.origin.map(|o| TangentPlane::new(o.lat_deg, o.lon_deg)),
             links,
             repeats: HashMap::new(),
+            warns: WarnLimiter::default(),
+            frame_now_s: 0.0,
             commands: Vec::new(),
             next_id: 0,
         }
@@ -280,6 +296,7 @@ impl Protocol {
         now: f64,
         out: &mut Vec<Output>,
     ) {
+        self.frame_now_s = now;
         if f.sys_id == self.cfg.companion_sys_id {
             return;
         }
@@ -325,7 +342,7 @@ impl Protocol {
     }
 
     /// Bytes a link could not believe (already decoded as a [`Discard`]).
-    pub fn on_discard(&mut self, name: &str, d: &Discard, out: &mut Vec<Output>) {
+    pub fn on_discard(&mut self, name: &str, d: &Discard, now: f64, out: &mut Vec<Output>) {
         let sys_id = match &d.kind {
             DiscardKind::Malformed { sys_id, .. } | DiscardKind::Unauthenticated { sys_id, .. } => {
                 Some(*sys_id)
@@ -336,7 +353,12 @@ impl Protocol {
             tracing::debug!(link = name, "{d}");
             return;
         }
-        tracing::warn!(link = name, sys_id = ?sys_id, "link {name}: {d}");
+        // Rate-limited per link (port): a flood of bad datagrams gives a few lines per interval,
+        // each saying how many were suppressed before it.
+        if let Verdict::Write { suppressed } = self.warns.check(&WarnSource::Link(name.into()), now)
+        {
+            tracing::warn!(link = name, sys_id = ?sys_id, suppressed, "link {name}: {d}");
+        }
         if let Some(st) = sys_id.and_then(|s| self.state.get_mut(&s)) {
             st.health.rejected += 1;
         }
@@ -385,7 +407,14 @@ impl Protocol {
 
     fn reject(&mut self, sys_id: SysId, r: &Reject, out: &mut Vec<Output>) {
         if !r.benign {
-            tracing::warn!(sys_id, field = r.field, value = %r.value, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
+            // Rate-limited per vehicle, on the time of the frame being judged; each line says
+            // how many were suppressed before it.
+            if let Verdict::Write { suppressed } = self
+                .warns
+                .check(&WarnSource::Vehicle(sys_id), self.frame_now_s)
+            {
+                tracing::warn!(sys_id, field = r.field, value = %r.value, reason = %r.reason, suppressed, "vehicle {sys_id}: telemetry rejected");
+            }
         } else {
             tracing::debug!(sys_id, field = r.field, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
         }

@@ -2,7 +2,8 @@
 //! through the [`Decoder`] to the link core; outbound messages are encoded here (one sequence
 //! number per link) and routed: a UDP listener remembers the source address of every system id
 //! it hears and sends each vehicle's frames to its own peer (broadcasts go to every peer), TCP
-//! clients reconnect with backoff, a TCP server answers each client on its own connection, and every frame sent or received goes to the tlog.
+//! clients reconnect with backoff, a TCP server answers each client on its own connection; every
+//! frame sent or accepted goes to the tlog, every frame refused to its rejects file.
 
 use std::collections::HashMap;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
@@ -30,7 +31,8 @@ pub struct Outgoing {
 
 /// Where a link delivers what it decodes.
 pub trait Inbound: Send + Sync + 'static {
-    fn on_decoded(&self, link: usize, name: &str, d: Decoded);
+    /// Handle one decoded frame or discard; true if it was a frame and it was accepted.
+    fn on_decoded(&self, link: usize, name: &str, d: &Decoded) -> bool;
 }
 
 /// Everything a link task needs besides its transport.
@@ -45,24 +47,36 @@ pub struct LinkCtx {
 }
 
 impl LinkCtx {
-    /// Record a received frame in the tlog and check its signature.
-    fn check(&self, d: Decoded) -> Decoded {
-        match d {
-            Decoded::Frame(f) => {
+    /// Check a received frame's signature, hand it (or the discard) to the link core, and record
+    /// it: in the tlog if the core accepted it, in the rejects file if signing or the core
+    /// refused it. Returns the system id of an authenticated frame (to learn its peer from).
+    fn receive(&self, d: Decoded) -> Option<u8> {
+        let (d, raw) = match d {
+            Decoded::Frame(f) => match self.signing.as_ref().map(|s| s.verify(&f)) {
+                Some(Err(why)) => (Decoded::Discard(Signing::reject(&f, why)), Some(f.raw)),
+                _ => (Decoded::Frame(f), None),
+            },
+            other => (other, None),
+        };
+        let accepted = self.inbound.on_decoded(self.index, &self.name, &d);
+        let (authenticated, raw) = match (&d, raw) {
+            (Decoded::Frame(f), _) => (Some(f.sys_id), Some(&f.raw[..])),
+            (Decoded::Discard(_), Some(ref r)) => {
                 if let Some(t) = &self.tlog {
-                    t.record(&f.raw);
+                    t.record_reject(r);
                 }
-                match self.signing.as_ref().map(|s| s.verify(&f)) {
-                    Some(Err(why)) => Decoded::Discard(Signing::reject(&f, why)),
-                    _ => Decoded::Frame(f),
-                }
+                return None;
             }
-            other => other,
+            (Decoded::Discard(_), None) => (None, None),
+        };
+        if let (Some(t), Some(raw)) = (&self.tlog, raw) {
+            if accepted {
+                t.record(raw);
+            } else {
+                t.record_reject(raw);
+            }
         }
-    }
-
-    fn deliver(&self, d: Decoded) {
-        self.inbound.on_decoded(self.index, &self.name, d);
+        authenticated
     }
 
     fn sent(&self, bytes: &[u8]) {
@@ -134,13 +148,11 @@ async fn run_udp(
                 Ok((n, from)) => {
                     for d in Decoder::datagram(&buf[..n]) {
                         // Only checked (authenticated) frames teach where a system id lives.
-                        let d = ctx.check(d);
-                        if let (Decoded::Frame(f), None) = (&d, fixed) {
-                            if peers.insert(f.sys_id, from) != Some(from) {
-                                tracing::debug!(link = %ctx.name, sys_id = f.sys_id, peer = %from, "peer learned");
+                        if let (Some(sys_id), None) = (ctx.receive(d), fixed) {
+                            if peers.insert(sys_id, from) != Some(from) {
+                                tracing::debug!(link = %ctx.name, sys_id, peer = %from, "peer learned");
                             }
                         }
-                        ctx.deliver(d);
                     }
                 }
                 Err(e) => {
@@ -199,7 +211,7 @@ async fn run_stream<S: AsyncRead + AsyncWrite>(
                 Ok(0) => return StreamEnd::Dropped("end of stream".into()),
                 Ok(n) => {
                     for d in dec.push(&buf[..n], false) {
-                        ctx.deliver(ctx.check(d));
+                        ctx.receive(d);
                     }
                 }
                 Err(e) => return StreamEnd::Dropped(e.to_string()),
@@ -327,11 +339,9 @@ async fn run_tcpin(l: TcpListener, mut rx: UnboundedReceiver<Outgoing>, mut ctx:
             },
             ev = ev_rx.recv() => match ev {
                 Some(ClientEvent::Decoded(id, d)) => {
-                    let d = ctx.check(d);
-                    if let Decoded::Frame(f) = &d {
-                        peers.insert(f.sys_id, id);
+                    if let Some(sys_id) = ctx.receive(d) {
+                        peers.insert(sys_id, id);
                     }
-                    ctx.deliver(d);
                 }
                 Some(ClientEvent::Gone(id)) => {
                     clients.remove(&id);
