@@ -344,3 +344,75 @@ fn key_file_problems_are_clear_errors() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+struct Kill(std::process::Child);
+
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[tokio::test]
+async fn the_binary_takes_the_key_from_its_environment_variable() {
+    use std::io::BufRead;
+    let dir = std::env::temp_dir().join(format!("wingman-sitl-env-{}", std::process::id()));
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        panic!("mkdir: {e}");
+    }
+    let cfg = dir.join("fleet.toml");
+    let toml = "speedup = 5.0\n[signing]\n[origin]\nlat_deg = 47.0\nlon_deg = 8.0\nalt_m = 400.0\n[[vehicle]]\nsys_id = 1\nstate = [20.0, 0.0, 0.0, 0.0]\n";
+    if let Err(e) = std::fs::write(&cfg, toml) {
+        panic!("write: {e}");
+    }
+    let bin = env!("CARGO_BIN_EXE_wingman-sitl");
+    let env = wingman_common::signing_key::SITL_KEY_ENV;
+    // Without the variable: a clear error naming it, and no fleet.
+    let out = match std::process::Command::new(bin)
+        .arg(&cfg)
+        .env_remove(env)
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) => panic!("cannot run wingman-sitl: {e}"),
+    };
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains(env), "{err}");
+    // With it: forged commands ignored, signed ones obeyed and answered signed.
+    let hex: String = KEY.iter().map(|b| format!("{b:02x}")).collect();
+    let child = match std::process::Command::new(bin)
+        .arg(&cfg)
+        .env(env, &hex)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+    {
+        Ok(c) => Kill(c),
+        Err(e) => panic!("cannot start wingman-sitl: {e}"),
+    };
+    let mut child = child;
+    let Some(stdout) = child.0.stdout.take() else {
+        panic!("no stdout")
+    };
+    let line = match std::io::BufReader::new(stdout).lines().next() {
+        Some(Ok(l)) => l,
+        other => panic!("no address line: {other:?}"),
+    };
+    let addr: SocketAddr = match line.split_whitespace().nth(3).map(str::parse) {
+        Some(Ok(a)) => a,
+        _ => panic!("bad line {line:?}"),
+    };
+    let mut g = Gcs::new(addr).await;
+    let tx = SigningData::from_config(SigningConfig::new(KEY, 0, true, false));
+    g.raw(&unsigned(&set_mode(2.0))).await;
+    assert_eq!(
+        g.recv(Duration::from_millis(300)).await,
+        None,
+        "answered a forger"
+    );
+    g.raw(&signed(&tx, 190, &set_mode(2.0))).await;
+    assert_eq!(g.ack().await, Some(MavResult::MAV_RESULT_ACCEPTED));
+    drop(child);
+    let _ = std::fs::remove_dir_all(&dir);
+}
