@@ -36,6 +36,8 @@ enum WarnSource {
     Link(String),
     /// Telemetry of a vehicle that was refused.
     Vehicle(SysId),
+    /// A vehicle's clock went backwards (a reboot, or a forged frame).
+    Reboot(SysId),
 }
 
 /// Names a command started with [`Protocol::command`].
@@ -428,10 +430,16 @@ impl Protocol {
     }
 
     fn on_reboot(&mut self, sys_id: SysId, out: &mut Vec<Output>) {
-        tracing::warn!(
-            sys_id,
-            "vehicle {sys_id} rebooted (time_boot_ms went backwards); track reset"
-        );
+        if let Verdict::Write { suppressed } = self
+            .warns
+            .check(&WarnSource::Reboot(sys_id), self.frame_now_s)
+        {
+            tracing::warn!(
+                sys_id,
+                suppressed,
+                "vehicle {sys_id} rebooted (time_boot_ms went backwards); track reset"
+            );
+        }
         if let Some(st) = self.state.get_mut(&sys_id) {
             st.health.connected = false;
         }
