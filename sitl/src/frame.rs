@@ -76,6 +76,11 @@ impl FrameParser {
         }
     }
 
+    /// Bytes held back waiting for the rest of a frame (less than one frame).
+    pub fn pending(&self) -> usize {
+        self.buf.len()
+    }
+
     /// Appends `bytes` and appends every complete frame found to `out`.
     pub fn push(&mut self, bytes: &[u8], out: &mut Vec<Parsed>) {
         self.buf.extend_from_slice(bytes);

@@ -5,6 +5,7 @@ mod ardupilot;
 mod common;
 mod config_errors;
 mod faults;
+mod fuzz;
 mod guided;
 mod interop;
 mod robustness;
