@@ -252,9 +252,9 @@ fn decoder_and_protocol_survive_fuzzed_input() {
         "the mutations rarely reach the decoders: {frames}"
     );
     // Per source a handful of lines per 10 s, not one per bad input.
-    // Sources: the link, and each vehicle's refused telemetry and reboots (5 lines per 10 s
-    // each), plus the thinned stranger and stale lines.
-    let budget = 7 * 5 * (sim_s / 10.0 + 1.0) as usize + 64;
+    // Sources: the link, and each vehicle's refused telemetry, reboots and going stale (5 lines
+    // per 10 s each), plus the stranger's lines (1st, 2nd, 4th, 8th...).
+    let budget = 10 * 5 * (sim_s / 10.0 + 1.0) as usize + 64;
     assert!(
         warned <= budget,
         "{warned} warning lines for {cases} inputs (budget {budget})"

@@ -13,20 +13,20 @@ impl FleetConfig {
         check(
             "speedup",
             self.speedup,
-            |x| x > 0.0 && x <= 1000.0,
-            "must be in (0, 1000]",
+            |x| (0.001..=1000.0).contains(&x),
+            "must be in [0.001, 1000]",
         )?;
         check(
             "setpoint_timeout_s",
             self.setpoint_timeout_s,
-            |x| x > 0.0 && x <= 3600.0,
-            "must be in (0, 3600]",
+            |x| (0.01..=3600.0).contains(&x),
+            "must be in [0.01, 3600]",
         )?;
         check(
             "physics_dt_s",
             self.physics_dt_s,
-            |x| x > 0.0 && x <= 0.01,
-            "must be in (0, 0.01]",
+            |x| (1e-5..=0.01).contains(&x),
+            "must be in [1e-5, 0.01]",
         )?;
         let o = &self.origin;
         check(
@@ -74,8 +74,8 @@ impl FleetConfig {
             check(
                 name,
                 value,
-                |x| (0.0..=1000.0).contains(&x),
-                "must be in [0, 1000]",
+                |x| x == 0.0 || (1e-3..=1000.0).contains(&x),
+                "must be 0 (off) or in [0.001, 1000]",
             )?;
         }
         for (name, value) in [
@@ -200,10 +200,20 @@ impl FleetConfig {
                 "must be in [0, 60]",
             )?;
             if let Some(t) = fl.lost_at_s {
-                check(&f("faults.lost_at_s"), t, |x| x >= 0.0, "must be >= 0")?;
+                check(
+                    &f("faults.lost_at_s"),
+                    t,
+                    |x| (0.0..=1.0e9).contains(&x),
+                    "must be in [0, 1e9]",
+                )?;
             }
             if let Some(t) = fl.resume_at_s {
-                check(&f("faults.resume_at_s"), t, |x| x >= 0.0, "must be >= 0")?;
+                check(
+                    &f("faults.resume_at_s"),
+                    t,
+                    |x| (0.0..=1.0e9).contains(&x),
+                    "must be in [0, 1e9]",
+                )?;
                 match fl.lost_at_s {
                     None => {
                         return Err(invalid(
@@ -310,26 +320,26 @@ impl FleetConfig {
         check(
             &f("guided_timeout_s"),
             ap.guided_timeout_s,
-            |x| x > 0.0 && x <= 3600.0,
-            "must be in (0, 3600]",
+            |x| (0.01..=3600.0).contains(&x),
+            "must be in [0.01, 3600]",
         )?;
         check(
             &f("roll_tau_s"),
             ap.roll_tau_s,
-            |x| x > 0.0 && x <= 10.0,
-            "must be in (0, 10]",
+            |x| (1e-3..=10.0).contains(&x),
+            "must be in [0.001, 10]",
         )?;
         check(
             &f("roll_rate_max_rad_s"),
             ap.roll_rate_max_rad_s,
-            |x| x > 0.0 && x <= 100.0,
-            "must be in (0, 100]",
+            |x| (1e-3..=100.0).contains(&x),
+            "must be in [0.001, 100]",
         )?;
         check(
             &f("throttle_slew_per_s"),
             ap.throttle_slew_per_s,
-            |x| (0.0..=100.0).contains(&x),
-            "must be in [0, 100] (0 = at once)",
+            |x| x == 0.0 || (1e-3..=100.0).contains(&x),
+            "must be 0 (at once) or in [0.001, 100]",
         )?;
         check(
             &f("hud_airspeed_ratio"),
@@ -352,14 +362,14 @@ impl FleetConfig {
         check(
             &f("roll_max_rad"),
             ap.roll_max_rad,
-            |x| x > 0.0 && x < 1.5,
-            "must be in (0, 1.5)",
+            |x| (1e-3..1.5).contains(&x),
+            "must be in [0.001, 1.5)",
         )?;
         check(
             &f("g_mps2"),
             ap.g_mps2,
-            |x| x > 0.0 && x < 100.0,
-            "must be in (0, 100)",
+            |x| (0.1..100.0).contains(&x),
+            "must be in [0.1, 100)",
         )?;
         for (name, value) in [
             ("weight_n", ap.weight_n),
@@ -369,21 +379,21 @@ impl FleetConfig {
             check(
                 &f(name),
                 value,
-                |x| x > 0.0 && x < 1.0e8,
-                "must be in (0, 1e8)",
+                |x| (1e-6..1.0e8).contains(&x),
+                "must be in [1e-6, 1e8)",
             )?;
         }
         check(
             &f("trim_throttle_frac"),
             ap.trim_throttle_frac,
-            |x| x > 0.0 && x <= 1.0,
-            "must be in (0, 1]",
+            |x| (1e-3..=1.0).contains(&x),
+            "must be in [0.001, 1]",
         )?;
         check(
             &f("speed_min_mps"),
             ap.speed_min_mps,
-            |x| x > 0.0 && x < 1000.0,
-            "must be in (0, 1000)",
+            |x| (0.01..1000.0).contains(&x),
+            "must be in [0.01, 1000)",
         )?;
         let params = ap.plane_params();
         let v_trim = params.trim_airspeed_mps(ap.trim_throttle_frac);
@@ -417,8 +427,8 @@ fn check_aircraft(prefix: &str, a: &Aircraft) -> Result<(), ConfigError> {
     check(
         &f("g_mps2"),
         a.g_mps2,
-        |x| x > 0.0 && x < 100.0,
-        "must be in (0, 100)",
+        |x| (0.1..100.0).contains(&x),
+        "must be in [0.1, 100)",
     )?;
     check(
         &f("drag_n"),
@@ -429,14 +439,14 @@ fn check_aircraft(prefix: &str, a: &Aircraft) -> Result<(), ConfigError> {
     check(
         &f("weight_n"),
         a.weight_n,
-        |x| x > 0.0 && x < 1.0e8,
-        "must be in (0, 1e8)",
+        |x| (1e-3..1.0e8).contains(&x),
+        "must be in [0.001, 1e8)",
     )?;
     check(
         &f("thrust_max_n"),
         a.thrust_max_n,
-        |x| x > 0.0 && x < 1.0e8,
-        "must be in (0, 1e8)",
+        |x| (1e-3..1.0e8).contains(&x),
+        "must be in [0.001, 1e8)",
     )?;
     if a.thrust_max_n < a.drag_n {
         return Err(invalid(
@@ -448,14 +458,14 @@ fn check_aircraft(prefix: &str, a: &Aircraft) -> Result<(), ConfigError> {
     check(
         &f("roll_max_rad"),
         a.roll_max_rad,
-        |x| x > 0.0 && x < 1.5,
-        "must be in (0, 1.5)",
+        |x| (1e-3..1.5).contains(&x),
+        "must be in [0.001, 1.5)",
     )?;
     check(
         &f("speed_min_mps"),
         a.speed_min_mps,
-        |x| x > 0.0 && x < 1000.0,
-        "must be in (0, 1000)",
+        |x| (0.01..1000.0).contains(&x),
+        "must be in [0.01, 1000)",
     )?;
     Ok(())
 }

@@ -38,6 +38,8 @@ enum WarnSource {
     Vehicle(SysId),
     /// A vehicle's clock went backwards (a reboot, or a forged frame).
     Reboot(SysId),
+    /// A vehicle went stale.
+    Stale(SysId),
 }
 
 /// Names a command started with [`Protocol::command`].
@@ -276,8 +278,12 @@ impl Protocol {
             if stale && !st.health.stale {
                 st.health.connected = false;
                 let last = st.health.last_telemetry_s;
-                tracing::warn!(sys_id, last_telemetry_s = ?last, timeout_s = self.cfg.telemetry_timeout_s,
-                    "vehicle {sys_id} is stale: no telemetry; setpoints stopped");
+                if let Verdict::Write { suppressed } =
+                    self.warns.check(&WarnSource::Stale(sys_id), now)
+                {
+                    tracing::warn!(sys_id, last_telemetry_s = ?last, timeout_s = self.cfg.telemetry_timeout_s, suppressed,
+                        "vehicle {sys_id} is stale: no telemetry; setpoints stopped");
+                }
                 out.push(Output::Event(LinkEvent::Stale {
                     sys_id,
                     last_telemetry_s: last,

@@ -5,7 +5,8 @@
 //!
 //! - `parser_and_vehicle_survive_fuzzed_input`: the parser (each datagram alone, and the same
 //!   bytes as one stream in random chunks) holds back less than a frame; every message it yields
-//!   goes to the simulation, whose true state stays finite, roll within its limit and speed sane;
+//!   goes to the simulation, whose true state stays finite and roll within its limit (the
+//!   paper's constant-drag model has no top speed: full thrust for an hour is 10 km/s);
 //!   with a signing key not one fuzzed input yields a message.
 //! - `running_vehicle_survives_fuzzed_datagrams`: the same over real loopback UDP into a running
 //!   fleet; afterwards the vehicle still answers a command, its state is finite, and its
@@ -141,8 +142,7 @@ fn check_state(sim: &VehicleSim, roll_max: f64, context: &str) {
             .iter()
             .all(|x| x.is_finite())
             && t.roll_rad.abs() <= roll_max + 1e-9
-            && t.v_mps > 0.0
-            && t.v_mps < 1e4,
+            && t.v_mps > 0.0,
         "{context}: {t:?}"
     );
 }
