@@ -209,16 +209,24 @@ impl LeaderSection {
         if self.mode != LeaderMode::Commanded {
             return Ok(());
         }
-        positive("leader.airspeed_mps", self.airspeed_mps)?;
-        positive("leader.roll_max_rad", self.roll_max_rad)?;
-        positive("leader.turn_rate_max_deg_s", self.turn_rate_max_deg_s)?;
+        within("leader.airspeed_mps", self.airspeed_mps, 0.01, 1e4)?;
+        within(
+            "leader.roll_max_rad",
+            self.roll_max_rad,
+            1e-3,
+            std::f64::consts::FRAC_PI_2,
+        )?;
+        within(
+            "leader.turn_rate_max_deg_s",
+            self.turn_rate_max_deg_s,
+            1e-3,
+            1000.0,
+        )?;
         for (key, w) in [
             ("leader.speed_weight", self.speed_weight),
             ("leader.course_weight", self.course_weight),
         ] {
-            if !(w.is_finite() && w >= 0.0) {
-                return Err(Invalid::new(key, w, "must be finite and >= 0"));
-            }
+            within(key, w, 0.0, 1e12)?;
         }
         if self.legs.is_empty() {
             return Err(Invalid::new(
@@ -228,14 +236,18 @@ impl LeaderSection {
             ));
         }
         for (i, l) in self.legs.iter().enumerate() {
-            if !l.course_deg.is_finite() {
-                return Err(Invalid::new(
-                    &format!("leader.legs[{i}].course_deg"),
-                    l.course_deg,
-                    "must be finite",
-                ));
-            }
-            positive(&format!("leader.legs[{i}].duration_s"), l.duration_s)?;
+            within(
+                &format!("leader.legs[{i}].course_deg"),
+                l.course_deg,
+                -1e4,
+                1e4,
+            )?;
+            within(
+                &format!("leader.legs[{i}].duration_s"),
+                l.duration_s,
+                1e-3,
+                1e7,
+            )?;
         }
         Ok(())
     }
@@ -339,6 +351,37 @@ pub struct ControllerConfig {
     pub leader: LeaderSection,
 }
 
+/// `v` finite and in `[lo, hi]`.
+pub(crate) fn within(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), Invalid> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(Invalid::new(key, v, &format!("must be in [{lo}, {hi}]")))
+    }
+}
+
+/// `v` exactly 0 (off) or finite and in `[lo, hi]`.
+pub(crate) fn off_or_within(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), Invalid> {
+    if v == 0.0 || (v.is_finite() && v >= lo && v <= hi) {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            v,
+            &format!("must be 0 (off) or in [{lo}, {hi}]"),
+        ))
+    }
+}
+
+/// A count in `[lo, hi]`.
+pub(crate) fn count_within(key: &str, v: usize, lo: usize, hi: usize) -> Result<(), Invalid> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(Invalid::new(key, v, &format!("must be in [{lo}, {hi}]")))
+    }
+}
+
 fn positive(key: &str, v: f64) -> Result<(), Invalid> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -350,6 +393,7 @@ fn positive(key: &str, v: f64) -> Result<(), Invalid> {
 impl ControllerConfig {
     /// Check every value; the first problem found is returned.
     pub fn validate(&self) -> Result<(), Invalid> {
+        self.check_bounds()?;
         let a = &self.aircraft;
         positive("aircraft.g_mps2", a.g_mps2)?;
         positive("aircraft.weight_n", a.weight_n)?;
@@ -503,6 +547,89 @@ impl ControllerConfig {
         Ok(())
     }
 
+    /// Every number finite, above a floor where it divides or sets a step, below a ceiling
+    /// (no subnormal time step, no 1e20 horizon); the relations between them come after.
+    fn check_bounds(&self) -> Result<(), Invalid> {
+        let a = &self.aircraft;
+        within("aircraft.g_mps2", a.g_mps2, 0.1, 100.0)?;
+        within("aircraft.weight_n", a.weight_n, 1e-3, 1e9)?;
+        within("aircraft.drag_n", a.drag_n, 0.0, 1e9)?;
+        within("aircraft.thrust_min_n", a.thrust_min_n, 0.0, 1e9)?;
+        within("aircraft.thrust_max_n", a.thrust_max_n, 1e-3, 1e9)?;
+        within(
+            "aircraft.roll_max_rad",
+            a.roll_max_rad,
+            1e-3,
+            std::f64::consts::FRAC_PI_2,
+        )?;
+        within("aircraft.speed_min_mps", a.speed_min_mps, 0.01, 1e4)?;
+        within(
+            "aircraft.drag_ref_speed_mps",
+            a.drag_ref_speed_mps,
+            0.01,
+            1e4,
+        )?;
+        within("aircraft.turn_gain", a.turn_gain, 0.01, 10.0)?;
+        off_or_within("aircraft.roll_tau_s", a.roll_tau_s, 1e-3, 10.0)?;
+        off_or_within(
+            "aircraft.roll_rate_max_rad_s",
+            a.roll_rate_max_rad_s,
+            1e-3,
+            100.0,
+        )?;
+        off_or_within("aircraft.roll_delay_s", a.roll_delay_s, 1e-4, 10.0)?;
+        let c = &self.controller;
+        within("controller.horizon_s", c.horizon_s, 0.01, 3600.0)?;
+        count_within("controller.prediction_steps", c.prediction_steps, 1, 1000)?;
+        count_within(
+            "controller.samples_per_horizon",
+            c.samples_per_horizon,
+            10,
+            100_000,
+        )?;
+        for q in c.q_diag {
+            within("controller.q_diag", q, 0.0, 1e12)?;
+        }
+        within("controller.omega", c.omega, 0.0, 1e15)?;
+        within("controller.d_safe_m", c.d_safe_m, 1e-3, 1e6)?;
+        within("controller.d_com_m", c.d_com_m, 1e-3, 1e7)?;
+        within("controller.d_safe_margin_m", c.d_safe_margin_m, 0.0, 1e6)?;
+        within(
+            "controller.roll_change_weight",
+            c.roll_change_weight,
+            0.0,
+            1e12,
+        )?;
+        if let Some(v) = c.speed_floor_mps {
+            within("controller.speed_floor_mps", v, 0.01, 1e4)?;
+        }
+        if let Some(v) = c.speed_ceiling_mps {
+            within("controller.speed_ceiling_mps", v, 0.01, 1e4)?;
+        }
+        let s = &self.solver;
+        count_within("solver.population", s.population, 0, 100_000)?;
+        count_within("solver.generations", s.generations, 0, 1_000_000)?;
+        if let Some(t) = s.target_fitness {
+            within("solver.target_fitness", t, 0.0, 1e300)?;
+        }
+        let t = &self.tolerance;
+        within("tolerance.tolerance_m", t.tolerance_m, 1e-6, 1e7)?;
+        within(
+            "tolerance.speed_tolerance_mps",
+            t.speed_tolerance_mps,
+            1e-6,
+            1e4,
+        )?;
+        within(
+            "tolerance.heading_tolerance_rad",
+            t.heading_tolerance_rad,
+            1e-6,
+            std::f64::consts::PI,
+        )?;
+        count_within("tolerance.max_horizons", t.max_horizons, 1, 1_000_000)?;
+        Ok(())
+    }
+
     /// The planner's parameters (call after [`validate`](Self::validate)).
     pub fn planner_params(&self) -> Result<PlannerParams, Invalid> {
         self.validate()?;
@@ -585,20 +712,20 @@ impl FleetSection {
             ));
         }
         for (i, s) in self.initial_states.iter().enumerate() {
-            if s.iter().any(|v| !v.is_finite()) {
+            if s.iter().any(|v| !(v.is_finite() && v.abs() <= 1e7)) {
                 return Err(Invalid::new(
                     &format!("fleet.initial_states[{i}]"),
                     s,
-                    "must be finite",
+                    "must be finite, each |value| <= 1e7",
                 ));
             }
         }
         for (i, s) in self.slots.iter().enumerate() {
-            if s.iter().any(|v| !v.is_finite()) {
+            if s.iter().any(|v| !(v.is_finite() && v.abs() <= 1e7)) {
                 return Err(Invalid::new(
                     &format!("fleet.slots[{i}]"),
                     s,
-                    "must be finite",
+                    "must be finite, each |value| <= 1e7",
                 ));
             }
         }

@@ -234,11 +234,13 @@ impl MissionConfig {
                         "each vehicle needs a slot unless formation.shape places it",
                     ))
                 }
-                (Shape::Custom, Some(slot)) if slot.iter().any(|x| !x.is_finite()) => {
+                (Shape::Custom, Some(slot))
+                    if slot.iter().any(|x| !(x.is_finite() && x.abs() <= 1e7)) =>
+                {
                     return Err(Invalid::new(
                         &format!("vehicle[{i}].slot"),
                         slot,
-                        "must be finite",
+                        "must be finite, each |value| <= 1e7",
                     ))
                 }
                 (shape, Some(slot)) if shape != Shape::Custom => {
@@ -268,13 +270,7 @@ impl MissionConfig {
                 ));
             }
         }
-        if !(f.spacing_m.is_finite() && f.spacing_m > 0.0) {
-            return Err(Invalid::new(
-                "formation.spacing_m",
-                f.spacing_m,
-                "must be a finite number > 0",
-            ));
-        }
+        crate::config::within("formation.spacing_m", f.spacing_m, 1e-3, 1e6)?;
         if !(f.angle_deg.is_finite() && f.angle_deg >= 0.0 && f.angle_deg <= 90.0) {
             return Err(Invalid::new(
                 "formation.angle_deg",
@@ -288,18 +284,12 @@ impl MissionConfig {
                 let key = if f.shape == Shape::Custom {
                     "vehicle.slot"
                 } else {
-                    "formation.spacing_m"
+                    "formation.spacing_m / formation.angle_deg"
                 };
                 Invalid::new(key, f.spacing_m, &e)
             })?;
         let m = &self.mission;
-        if !(m.time_scale.is_finite() && m.time_scale > 0.0 && m.time_scale <= 10_000.0) {
-            return Err(Invalid::new(
-                "mission.time_scale",
-                m.time_scale,
-                "must be in (0, 10000]",
-            ));
-        }
+        crate::config::within("mission.time_scale", m.time_scale, 1e-3, 10_000.0)?;
         if !(m.solve_deadline_fraction > 0.0 && m.solve_deadline_fraction < 1.0) {
             return Err(Invalid::new(
                 "mission.solve_deadline_fraction",
@@ -307,20 +297,13 @@ impl MissionConfig {
                 "must be in (0, 1)",
             ));
         }
-        if !(m.pre_stream_s.is_finite() && m.pre_stream_s >= 0.0) {
-            return Err(Invalid::new(
-                "mission.pre_stream_s",
-                m.pre_stream_s,
-                "must be >= 0",
-            ));
-        }
-        if !(m.startup_timeout_s.is_finite() && m.startup_timeout_s > 0.0) {
-            return Err(Invalid::new(
-                "mission.startup_timeout_s",
-                m.startup_timeout_s,
-                "must be > 0",
-            ));
-        }
+        crate::config::within("mission.pre_stream_s", m.pre_stream_s, 0.0, 3600.0)?;
+        crate::config::within(
+            "mission.startup_timeout_s",
+            m.startup_timeout_s,
+            0.01,
+            86_400.0,
+        )?;
         self.link
             .validate(&self.vehicle_links())
             .map_err(|e| Invalid::new("link", "", &e.to_string()))?;

@@ -203,11 +203,16 @@ pub struct VehicleLink {
     pub roll_max_rad: f64,
 }
 
-fn positive(field: &str, v: f64) -> Result<(), LinkError> {
-    if v.is_finite() && v > 0.0 {
+/// `v` finite and in `[lo, hi]` (no subnormal rate, no 1e20 timeout).
+fn within(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), LinkError> {
+    if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(LinkError::config(field, v, "must be finite and > 0"))
+        Err(LinkError::config(
+            field,
+            v,
+            &format!("must be in [{lo}, {hi}]"),
+        ))
     }
 }
 
@@ -217,28 +222,40 @@ impl LinkConfig {
         if self.companion_sys_id == 0 {
             return Err(LinkError::config("companion_sys_id", 0, "must be 1..=255"));
         }
-        positive("heartbeat_rate_hz", self.heartbeat_rate_hz)?;
-        positive("setpoint_rate_hz", self.setpoint_rate_hz)?;
-        positive(
+        within("heartbeat_rate_hz", self.heartbeat_rate_hz, 0.01, 100.0)?;
+        within("setpoint_rate_hz", self.setpoint_rate_hz, 0.1, 1000.0)?;
+        within(
             "telemetry_rates_hz.global_position_int_hz",
             self.telemetry_rates_hz.global_position_int_hz,
+            0.01,
+            1000.0,
         )?;
-        positive(
+        within(
             "telemetry_rates_hz.attitude_hz",
             self.telemetry_rates_hz.attitude_hz,
+            0.01,
+            1000.0,
         )?;
-        positive("max_speed_mps", self.max_speed_mps)?;
-        positive("telemetry_timeout_s", self.telemetry_timeout_s)?;
-        positive("command_ack_timeout_s", self.command_ack_timeout_s)?;
-        if !(self.min_course_speed_mps.is_finite() && self.min_course_speed_mps >= 0.0) {
+        within("max_speed_mps", self.max_speed_mps, 0.1, 1e4)?;
+        within(
+            "telemetry_timeout_s",
+            self.telemetry_timeout_s,
+            0.01,
+            3600.0,
+        )?;
+        within(
+            "command_ack_timeout_s",
+            self.command_ack_timeout_s,
+            1e-3,
+            3600.0,
+        )?;
+        within("min_course_speed_mps", self.min_course_speed_mps, 0.0, 1e4)?;
+        if !(1..=100).contains(&self.command_attempts) {
             return Err(LinkError::config(
-                "min_course_speed_mps",
-                self.min_course_speed_mps,
-                "must be finite and >= 0",
+                "command_attempts",
+                self.command_attempts,
+                "must be in [1, 100]",
             ));
-        }
-        if self.command_attempts == 0 {
-            return Err(LinkError::config("command_attempts", 0, "must be >= 1"));
         }
         if let Some(o) = &self.origin {
             if !(o.lat_deg.is_finite() && o.lat_deg.abs() <= 90.0) {
@@ -255,9 +272,7 @@ impl LinkConfig {
                     "must be in [-180, 180]",
                 ));
             }
-            if !o.alt_m.is_finite() {
-                return Err(LinkError::config("origin.alt_m", o.alt_m, "must be finite"));
-            }
+            within("origin.alt_m", o.alt_m, -1e5, 1e6)?;
         }
         if let Some(sg) = &self.signing {
             sg.secret_key()?;
@@ -286,9 +301,9 @@ impl LinkConfig {
                     "duplicate system id",
                 ));
             }
-            positive(&f("thrust_max_n"), v.thrust_max_n)?;
+            within(&f("thrust_max_n"), v.thrust_max_n, 1e-3, 1e9)?;
             if !(v.roll_max_rad.is_finite()
-                && v.roll_max_rad > 0.0
+                && v.roll_max_rad >= 1e-3
                 && v.roll_max_rad < std::f64::consts::FRAC_PI_2)
             {
                 return Err(LinkError::config(
