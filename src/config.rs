@@ -613,17 +613,19 @@ impl ControllerConfig {
             within("solver.target_fitness", t, 0.0, 1e300)?;
         }
         let t = &self.tolerance;
-        within("tolerance.tolerance_m", t.tolerance_m, 1e-6, 1e7)?;
+        // Tiny tolerances are allowed (a test runs an exact number of horizons with 1e-9);
+        // subnormal ones are not.
+        within("tolerance.tolerance_m", t.tolerance_m, 1e-12, 1e7)?;
         within(
             "tolerance.speed_tolerance_mps",
             t.speed_tolerance_mps,
-            1e-6,
+            1e-12,
             1e4,
         )?;
         within(
             "tolerance.heading_tolerance_rad",
             t.heading_tolerance_rad,
-            1e-6,
+            1e-12,
             std::f64::consts::PI,
         )?;
         count_within("tolerance.max_horizons", t.max_horizons, 1, 1_000_000)?;
