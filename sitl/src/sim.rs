@@ -56,6 +56,8 @@ pub struct VehicleSim {
     boot_mode: Mode,
     /// The configured stream rates (restored by a reboot).
     rates: crate::config::RatesConfig,
+    /// Per-kind budget of warning lines ([`crate::warn`]).
+    pub(crate) warns: wingman_common::WarnLimiter<&'static str>,
 }
 
 fn normal(std: f64) -> Option<Normal<f64>> {
@@ -114,6 +116,7 @@ impl VehicleSim {
             boot_at_s: 0.0,
             boot_mode: initial_mode,
             rates: fleet.rates_hz,
+            warns: wingman_common::WarnLimiter::default(),
         };
         sim.apply_mode_command();
         if let Some(a) = sim.ardu.as_mut() {
@@ -442,7 +445,9 @@ impl VehicleSim {
                 }
                 Err(e) => {
                     self.stats.setpoints_rejected += 1;
-                    tracing::warn!(sys_id = self.sys_id, error = %e, "SET_ATTITUDE_TARGET rejected, keeping last targets");
+                    if let Some(suppressed) = self.warn_budget("setpoint") {
+                        tracing::warn!(sys_id = self.sys_id, error = %e, suppressed, "SET_ATTITUDE_TARGET rejected, keeping last targets");
+                    }
                 }
             }
             return;
@@ -480,7 +485,9 @@ impl VehicleSim {
             }
             Err(e) => {
                 self.stats.setpoints_rejected += 1;
-                tracing::warn!(sys_id = self.sys_id, error = %e, "SET_ATTITUDE_TARGET rejected, keeping last setpoint");
+                if let Some(suppressed) = self.warn_budget("setpoint") {
+                    tracing::warn!(sys_id = self.sys_id, error = %e, suppressed, "SET_ATTITUDE_TARGET rejected, keeping last setpoint");
+                }
             }
         }
     }

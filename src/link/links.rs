@@ -121,11 +121,21 @@ impl Inner {
 struct Core(Arc<Inner>);
 
 impl Inbound for Core {
-    fn on_decoded(&self, link: usize, name: &str, d: Decoded) {
+    fn on_decoded(&self, link: usize, name: &str, d: &Decoded) -> bool {
         self.0.with(|o, now, out| match d {
-            Decoded::Frame(f) => o.protocol.on_frame(link, name, &f, now, out),
-            Decoded::Discard(d) => o.protocol.on_discard(name, &d, out),
-        });
+            Decoded::Frame(f) => {
+                // The protocol reports every frame it refuses as a `Rejected` event.
+                let before = out.len();
+                o.protocol.on_frame(link, name, f, now, out);
+                !out[before..]
+                    .iter()
+                    .any(|x| matches!(x, Output::Event(LinkEvent::Rejected { .. })))
+            }
+            Decoded::Discard(d) => {
+                o.protocol.on_discard(name, d, now, out);
+                false
+            }
+        })
     }
 }
 
@@ -195,7 +205,7 @@ impl Links {
             tlog: tlog.clone(),
         };
         let key = match &cfg.signing {
-            Some(sg) => Some((sg.secret_key()?, sg.link_id, sg.allow_unsigned_in)),
+            Some(sg) => Some((*sg.secret_key()?.expose(), sg.link_id, sg.allow_unsigned_in)),
             None => None,
         };
         for (i, (conn, rx)) in conns.into_iter().zip(rxs).enumerate() {

@@ -14,6 +14,7 @@ use mavlink::dialects::common::{
     COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, TIMESYNC_DATA,
 };
 use mavlink::Message;
+use wingman_common::ratelimit::{Verdict, WarnLimiter};
 
 use super::config::{LinkConfig, VehicleLink};
 use super::error::LinkError;
@@ -29,6 +30,19 @@ use crate::vehicle::{Setpoint, SysId};
 
 const MSG_ID_GLOBAL_POSITION_INT: u32 = 33;
 const MSG_ID_ATTITUDE: u32 = 30;
+
+/// Whose bad input a warning is about (each has its own budget of lines).
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum WarnSource {
+    /// Bytes a link (port) could not believe.
+    Link(String),
+    /// Telemetry of a vehicle that was refused.
+    Vehicle(SysId),
+    /// A vehicle's clock went backwards (a reboot, or a forged frame).
+    Reboot(SysId),
+    /// A vehicle went stale.
+    Stale(SysId),
+}
 
 /// Names a command started with [`Protocol::command`].
 pub type CommandId = u64;
@@ -88,6 +102,10 @@ pub struct Protocol {
     links: usize,
     /// Repeats of the same persistent condition, to thin out its warnings.
     repeats: HashMap<(SysId, &'static str), u64>,
+    /// Budget of warning lines per link and per vehicle for bad input.
+    warns: WarnLimiter<WarnSource>,
+    /// The time of the frame being handled (for the warning budget).
+    frame_now_s: f64,
     commands: Vec<Pending>,
     next_id: CommandId,
     /// TIMESYNC: when the next request goes out, and the stamps (ns) of those in flight.
@@ -135,6 +153,8 @@ impl Protocol {
             origin: cfg.origin.map(|o| TangentPlane::new(o.lat_deg, o.lon_deg)),
             links,
             repeats: HashMap::new(),
+            warns: WarnLimiter::default(),
+            frame_now_s: 0.0,
             commands: Vec::new(),
             next_id: 0,
             next_timesync_s: 0.0,
@@ -373,8 +393,12 @@ impl Protocol {
             if stale && !st.health.stale {
                 st.health.connected = false;
                 let last = st.health.last_telemetry_s;
-                tracing::warn!(sys_id, last_telemetry_s = ?last, timeout_s = self.cfg.telemetry_timeout_s,
-                    "vehicle {sys_id} is stale: no telemetry; setpoints stopped");
+                if let Verdict::Write { suppressed } =
+                    self.warns.check(&WarnSource::Stale(sys_id), now)
+                {
+                    tracing::warn!(sys_id, last_telemetry_s = ?last, timeout_s = self.cfg.telemetry_timeout_s, suppressed,
+                        "vehicle {sys_id} is stale: no telemetry; setpoints stopped");
+                }
                 out.push(Output::Event(LinkEvent::Stale {
                     sys_id,
                     last_telemetry_s: last,
@@ -401,6 +425,7 @@ impl Protocol {
         now: f64,
         out: &mut Vec<Output>,
     ) {
+        self.frame_now_s = now;
         if f.sys_id == self.cfg.companion_sys_id {
             return;
         }
@@ -448,7 +473,7 @@ impl Protocol {
     }
 
     /// Bytes a link could not believe (already decoded as a [`Discard`]).
-    pub fn on_discard(&mut self, name: &str, d: &Discard, out: &mut Vec<Output>) {
+    pub fn on_discard(&mut self, name: &str, d: &Discard, now: f64, out: &mut Vec<Output>) {
         let sys_id = match &d.kind {
             DiscardKind::Malformed { sys_id, .. } | DiscardKind::Unauthenticated { sys_id, .. } => {
                 Some(*sys_id)
@@ -459,7 +484,12 @@ impl Protocol {
             tracing::debug!(link = name, "{d}");
             return;
         }
-        tracing::warn!(link = name, sys_id = ?sys_id, "link {name}: {d}");
+        // Rate-limited per link (port): a flood of bad datagrams gives a few lines per interval,
+        // each saying how many were suppressed before it.
+        if let Verdict::Write { suppressed } = self.warns.check(&WarnSource::Link(name.into()), now)
+        {
+            tracing::warn!(link = name, sys_id = ?sys_id, suppressed, "link {name}: {d}");
+        }
         if let Some(st) = sys_id.and_then(|s| self.state.get_mut(&s)) {
             st.health.rejected += 1;
         }
@@ -508,7 +538,14 @@ impl Protocol {
 
     fn reject(&mut self, sys_id: SysId, r: &Reject, out: &mut Vec<Output>) {
         if !r.benign {
-            tracing::warn!(sys_id, field = r.field, value = %r.value, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
+            // Rate-limited per vehicle, on the time of the frame being judged; each line says
+            // how many were suppressed before it.
+            if let Verdict::Write { suppressed } = self
+                .warns
+                .check(&WarnSource::Vehicle(sys_id), self.frame_now_s)
+            {
+                tracing::warn!(sys_id, field = r.field, value = %r.value, reason = %r.reason, suppressed, "vehicle {sys_id}: telemetry rejected");
+            }
         } else {
             tracing::debug!(sys_id, field = r.field, reason = %r.reason, "vehicle {sys_id}: telemetry rejected");
         }
@@ -522,10 +559,13 @@ impl Protocol {
     }
 
     fn on_reboot(&mut self, sys_id: SysId, now: f64, out: &mut Vec<Output>) {
-        tracing::warn!(
-            sys_id,
-            "vehicle {sys_id} rebooted (time_boot_ms went backwards); track reset"
-        );
+        if let Verdict::Write { suppressed } = self.warns.check(&WarnSource::Reboot(sys_id), now) {
+            tracing::warn!(
+                sys_id,
+                suppressed,
+                "vehicle {sys_id} rebooted (time_boot_ms went backwards); track reset"
+            );
+        }
         if let Some(st) = self.state.get_mut(&sys_id) {
             st.health.connected = false;
             st.own.on_reboot(now);
