@@ -681,6 +681,15 @@ impl ControllerConfig {
         let s = &self.solver;
         count_within("solver.population", s.population, 0, 100_000)?;
         count_within("solver.generations", s.generations, 0, 1_000_000)?;
+        count_within("solver.sweeps", s.sweeps, 0, 100)?;
+        count_within("solver.sweep_population", s.sweep_population, 0, 100_000)?;
+        count_within(
+            "solver.sweep_generations",
+            s.sweep_generations,
+            0,
+            1_000_000,
+        )?;
+        count_within("solver.threads", s.threads, 1, 256)?;
         if let Some(t) = s.target_fitness {
             within("solver.target_fitness", t, 0.0, 1e300)?;
         }

@@ -154,6 +154,8 @@ fn plan_judge(text: &str) -> Result<(), String> {
     // code, less time).
     cfg.tolerance.max_horizons = 1;
     cfg.solver.generations = cfg.solver.generations.min(3);
+    cfg.solver.sweeps = cfg.solver.sweeps.min(1);
+    cfg.solver.sweep_generations = cfg.solver.sweep_generations.min(3);
     wingman::plan::run(&cfg, &mut |_| {}).map_err(|e| format!("validated but failed: {e}"))?;
     Ok(())
 }
