@@ -123,9 +123,11 @@ async fn twenty_aircraft_fly_through_loss_without_a_missed_horizon() {
     let h = &record.horizons;
     let deadline = h.iter().filter(|r| r.stop_reason == "deadline").count();
     let longest = h.iter().map(|r| r.solve_ms).fold(0.0, f64::max);
-    let expected = (flight_s / m.controller.horizon_s) as usize;
+    // Horizons follow each other from the first one (start-up takes a few seconds first).
+    let first_s = h.first().map_or(0.0, |r| r.t_start_s);
+    let expected = ((flight_s - first_s) / m.controller.horizon_s) as usize;
     eprintln!(
-        "soak: 20 aircraft, {flight_s} simulated s, {LOSS} loss each way: {} horizons (expected about {expected}), {deadline} stopped by the deadline, longest solve {longest:.1} ms (not asserted); closest true pair {closest:.2} m; RSS {} KiB at 10 %, {} KiB at the end; verdict: {}",
+        "soak: 20 aircraft, {flight_s} simulated s, {LOSS} loss each way: {} horizons from {first_s:.1} s (expected {expected}), {deadline} stopped by the deadline, longest solve {longest:.1} ms (not asserted); closest true pair {closest:.2} m; RSS {} KiB at 10 %, {} KiB at the end; verdict: {}",
         h.len(),
         rss.0,
         rss.1,

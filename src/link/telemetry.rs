@@ -9,6 +9,7 @@ use super::latency::{LinkDelay, MAX_RTT_S};
 use crate::frames::{speed_course, unwrap_near, wrap_pi, TangentPlane};
 use crate::model::State;
 use crate::vehicle::{SysId, Telemetry};
+use wingman_common::{ratelimit::Verdict, WarnLimiter};
 
 /// Why a message was rejected: the field, its value and the reason.
 #[derive(Debug, Clone, PartialEq)]
@@ -117,6 +118,7 @@ impl TimeSync {
         boot_ms: u32,
         arrival_s: f64,
         bound_s: f64,
+        warns: &mut WarnLimiter<&'static str>,
     ) -> Result<f64, Reject> {
         let boot_s = f64::from(boot_ms) / 1000.0;
         let sample = arrival_s - boot_s;
@@ -137,7 +139,12 @@ impl TimeSync {
                     format!("dated {ahead:.3} s after it arrived (a forward jump of the vehicle's clock)"),
                 ));
             }
-            tracing::warn!("{RECOVER_AFTER} samples in a row agree on a later clock; the time base restarts from them");
+            if let Verdict::Write { suppressed } = warns.check(&"time base", arrival_s) {
+                tracing::warn!(
+                    suppressed,
+                    "{RECOVER_AFTER} samples in a row agree on a later clock; the time base restarts from them"
+                );
+            }
             self.arrival_offset_s = Some(sample);
             self.delay.reset();
         }
@@ -298,6 +305,8 @@ pub struct Track {
     yaw_rad: Option<f64>,
     /// `time_boot_ms` of the last ATTITUDE taken.
     attitude_ms: Option<u32>,
+    /// Budget of this vehicle's warning lines (kept through a reboot).
+    warns: WarnLimiter<&'static str>,
 }
 
 impl Track {
@@ -325,8 +334,10 @@ impl Track {
     fn check_reboot(&mut self, boot_ms: u32) -> bool {
         if self.sync.is_reboot(boot_ms) {
             let before_reboot = self.last_fix.or(self.before_reboot);
+            let warns = std::mem::take(&mut self.warns);
             *self = Self {
                 before_reboot,
+                warns,
                 ..Self::default()
             };
             true
@@ -361,6 +372,7 @@ impl Track {
             att.time_boot_ms,
             arrival_s,
             limits.latency_bound_s,
+            &mut self.warns,
         )?;
         if self.attitude_ms.is_some_and(|m| att.time_boot_ms < m) {
             return Err(Reject {
@@ -433,6 +445,7 @@ impl Track {
             gp.time_boot_ms,
             arrival_s,
             limits.latency_bound_s,
+            &mut self.warns,
         )?;
         if let Some(prev) = self.last_fix {
             let dt = elapsed_s(&prev, &fix);
@@ -453,10 +466,13 @@ impl Track {
                 if run < RECOVER_AFTER {
                     return Err(jump);
                 }
-                tracing::warn!(
-                    sys_id,
-                    "vehicle {sys_id}: {RECOVER_AFTER} consistent fixes disagree with the last accepted one; that one was wrong, the track restarts from them"
-                );
+                if let Verdict::Write { suppressed } = self.warns.check(&"track", arrival_s) {
+                    tracing::warn!(
+                        sys_id,
+                        suppressed,
+                        "vehicle {sys_id}: {RECOVER_AFTER} consistent fixes disagree with the last accepted one; that one was wrong, the track restarts from them"
+                    );
+                }
             }
         } else if let Some(prev) = self.before_reboot {
             // First fix after a reboot: the vehicle's clock restarted, ours did not.

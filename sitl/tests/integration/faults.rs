@@ -102,7 +102,16 @@ async fn jitter_duplicates_and_reorders_each_way() {
     for _ in 0..20 {
         c.command(1, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]).await;
     }
-    let st = fleet.stats(1).unwrap_or_default();
+    // The duplicates come up to latency + jitter + reorder delay later: wait for them (a
+    // loaded machine can delay them further), giving up after a few seconds.
+    let mut st = fleet.stats(1).unwrap_or_default();
+    for _ in 0..50 {
+        if st.commands - st0.commands > 20 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        st = fleet.stats(1).unwrap_or_default();
+    }
     assert!(st.commands - st0.commands > 20, "{st:?}");
     fleet.shutdown().await;
 }
