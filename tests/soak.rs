@@ -133,6 +133,18 @@ async fn twenty_aircraft_fly_through_loss_without_a_missed_horizon() {
         rss.1,
         record.verdict
     );
+    // After the V first forms: how often a horizon ends out of tolerance, and the worst then.
+    let formed = h.iter().position(|r| r.within_tolerance).unwrap_or(h.len());
+    let out: Vec<(usize, f64, usize)> = h[formed..]
+        .iter()
+        .filter(|r| !r.within_tolerance)
+        .map(|r| (r.k, r.max_slot_error_m, r.excluded.len()))
+        .collect();
+    eprintln!(
+        "formed at horizon {formed}; {} later horizons ended out of tolerance (k, largest slot error m, vehicles left out): {:?}",
+        out.len(),
+        &out[..out.len().min(20)]
+    );
     for (i, r) in h.iter().enumerate() {
         assert_eq!(r.k, i, "horizon indices run without a gap");
     }
