@@ -6,14 +6,14 @@
 //! simulated time. The same scenario against real ArduPlane SITL is `tests/arduplane_sitl.rs`.
 
 mod common;
-use common::root;
+use common::{judge_leader_frame as judge, root};
 
 use std::time::Duration;
 
 use wingman::companion::{self, RunOptions};
 use wingman::formation::Shape;
 use wingman::mission::MissionConfig;
-use wingman_sitl::{Fleet, FleetConfig};
+use wingman_sitl::FleetConfig;
 
 const SPEEDUP: f64 = 20.0;
 /// When the formation change is written, and when the flight ends, simulated s after start.
@@ -23,42 +23,6 @@ const END_AT_S: f64 = 240.0;
 /// One ground-truth sample: time, largest slot error (wingmen in their best order), closest
 /// pair, slowest aircraft.
 type Row = (f64, f64, f64, f64);
-
-/// Largest slot error of the best matching of wingmen to `slots` (fleet order, leader frame;
-/// the leader keeps its own), closest pair, slowest speed.
-fn judge(fleet: &Fleet, m: &MissionConfig, slots: &[[f64; 4]]) -> (f64, f64, f64) {
-    let truth: Vec<_> = m
-        .vehicles
-        .iter()
-        .map(|v| fleet.true_state(v.sys_id).expect("state"))
-        .collect();
-    let leader = m.index_of(m.formation.leader).expect("leader");
-    let l = truth[leader];
-    let (sn, cs) = l.psi_rad.sin_cos();
-    let err = |i: usize, s: &[f64; 4]| {
-        let want = (l.x_m + s[2] * cs - s[3] * sn, l.y_m + s[2] * sn + s[3] * cs);
-        (truth[i].x_m - want.0).hypot(truth[i].y_m - want.1)
-    };
-    let wing: Vec<usize> = (0..truth.len()).filter(|&i| i != leader).collect();
-    let cost: Vec<Vec<f64>> = wing
-        .iter()
-        .map(|&i| wing.iter().map(|&j| err(i, &slots[j]).powi(2)).collect())
-        .collect();
-    let pick = wingman::formation::hungarian(&cost);
-    let worst = wing
-        .iter()
-        .enumerate()
-        .map(|(r, &i)| err(i, &slots[wing[pick[r]]]))
-        .fold(0.0, f64::max);
-    let mut closest = f64::INFINITY;
-    for a in 0..truth.len() {
-        for b in a + 1..truth.len() {
-            closest = closest.min((truth[a].x_m - truth[b].x_m).hypot(truth[a].y_m - truth[b].y_m));
-        }
-    }
-    let slowest = truth.iter().map(|t| t.v_mps).fold(f64::INFINITY, f64::min);
-    (worst, closest, slowest)
-}
 
 fn p95(mut xs: Vec<f64>) -> f64 {
     xs.sort_by(f64::total_cmp);

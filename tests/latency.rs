@@ -6,7 +6,7 @@
 //! seeds; the same with 0 ms and 50 ms. Lock-step simulated time, as `tests/companion_e2e.rs`.
 
 mod common;
-use common::root;
+use common::{judge_leader_frame, root};
 
 use std::cell::RefCell;
 use std::time::Duration;
@@ -220,41 +220,6 @@ fn experiment_1_forms_with_no_latency() {
     judge_seeds("0 ms", clean(0.0));
 }
 
-/// Largest slot error of the best matching of wingmen to the leader-frame `slots`, and the
-/// closest pair (as `tests/ardupilot_personality.rs` judges).
-fn judge_leader_frame(fleet: &Fleet, m: &MissionConfig, slots: &[[f64; 4]]) -> (f64, f64) {
-    let truth: Vec<_> = m
-        .vehicles
-        .iter()
-        .map(|v| fleet.true_state(v.sys_id).expect("state"))
-        .collect();
-    let leader = m.index_of(m.formation.leader).expect("leader");
-    let l = truth[leader];
-    let (sn, cs) = l.psi_rad.sin_cos();
-    let err = |i: usize, s: &[f64; 4]| {
-        let want = (l.x_m + s[2] * cs - s[3] * sn, l.y_m + s[2] * sn + s[3] * cs);
-        (truth[i].x_m - want.0).hypot(truth[i].y_m - want.1)
-    };
-    let wing: Vec<usize> = (0..truth.len()).filter(|&i| i != leader).collect();
-    let cost: Vec<Vec<f64>> = wing
-        .iter()
-        .map(|&i| wing.iter().map(|&j| err(i, &slots[j]).powi(2)).collect())
-        .collect();
-    let pick = wingman::formation::hungarian(&cost);
-    let worst = wing
-        .iter()
-        .enumerate()
-        .map(|(r, &i)| err(i, &slots[wing[pick[r]]]))
-        .fold(0.0, f64::max);
-    let mut closest = f64::INFINITY;
-    for a in 0..truth.len() {
-        for b in a + 1..truth.len() {
-            closest = closest.min((truth[a].x_m - truth[b].x_m).hypot(truth[a].y_m - truth[b].y_m));
-        }
-    }
-    (worst, closest)
-}
-
 /// The realistic aircraft: `configs/mission_ardupilot_5.toml` against five fake ArduPlanes,
 /// for `END_S` simulated s: (when the V was first within tolerance, p95 of the slot error over
 /// the 60 s after, closest true pair).
@@ -298,7 +263,7 @@ async fn fly_arduplanes(seed: u64, link: Link) -> (Option<f64>, f64, f64) {
     let watch = async {
         let start = fleet.sim_time_s();
         while fleet.sim_time_s() - start < END_S {
-            let (e, c) = judge_leader_frame(&fleet, &m, &slots);
+            let (e, c, _) = judge_leader_frame(&fleet, &m, &slots);
             rows.borrow_mut().push((fleet.sim_time_s() - start, e, c));
             tokio::time::sleep(Duration::from_secs_f64(0.1 / SPEEDUP_AP)).await;
         }
