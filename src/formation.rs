@@ -8,7 +8,14 @@
 //!
 //! [`Assignment::Optimal`] instead gives the wingmen the slots that minimise the sum of squared
 //! distances from where they are to where they go (the leader keeps its own), solved exactly
-//! by the Hungarian algorithm ([`assign`], O(n^3)).
+//! by the Hungarian algorithm ([`assign`], O(n^3)), and then uncrossed: while two wingmen's
+//! straight paths to their slots cross, they swap slots. Least squares alone can tie a
+//! crossing with a side-by-side move, and the V to echelon change of five aircraft is such a
+//! tie (the left arm's two wingmen either slide across together or swap across each other);
+//! a real flight that swapped came within 3.6 m. Each swap shortens the paths' total length
+//! (triangle inequality), so uncrossing ends. Paths count as crossing only when each one's
+//! ends lie clearly on both sides of the other ([`CROSSING_MARGIN_M`]), so arms of a formation
+//! sliding along one line stay as least squares dealt them.
 
 use serde::{Deserialize, Serialize};
 
@@ -45,7 +52,8 @@ pub enum Assignment {
 
 /// `slots` re-dealt to the vehicles at `offsets` (their (forward/north, right/east) offsets from
 /// the leader `leader`, in the slots' frame) so that the sum of squared distances to the slots
-/// is smallest; the leader keeps its slot.
+/// is smallest, then with any two wingmen whose straight paths cross swapped (see the module
+/// docs); the leader keeps its slot.
 pub fn assign(offsets: &[(f64, f64)], slots: &[[f64; 4]], leader: usize) -> Vec<[f64; 4]> {
     let wingmen: Vec<usize> = (0..slots.len()).filter(|&i| i != leader).collect();
     let cost: Vec<Vec<f64>> = wingmen
@@ -65,6 +73,7 @@ pub fn assign(offsets: &[(f64, f64)], slots: &[[f64; 4]], leader: usize) -> Vec<
     for (row, &v) in wingmen.iter().enumerate() {
         out[v] = slots[wingmen[pick[row]]];
     }
+    uncross(offsets, &mut out, &wingmen);
     out
 }
 
@@ -88,6 +97,46 @@ pub fn assign_states(
         })
         .collect();
     assign(&offsets, slots, leader)
+}
+
+/// How far (m) each end of a path must lie on its side of the other path for the two to count
+/// as crossing. Paths along one line (a V's arm sliding back into an echelon) are not
+/// crossings however the aircraft's few metres of position noise fall; a crossing that
+/// matters is many metres from both lines.
+pub const CROSSING_MARGIN_M: f64 = 3.0;
+
+/// Swap the slots of wingmen whose straight paths from `offsets` cross until none do. Every
+/// swap strictly shortens the total path length, so this ends; the bound on rounds only
+/// guards against rounding.
+fn uncross(offsets: &[(f64, f64)], dealt: &mut [[f64; 4]], wingmen: &[usize]) {
+    let goal = |d: &[[f64; 4]], i: usize| (d[i][2], d[i][3]);
+    for _ in 0..wingmen.len() * wingmen.len() {
+        let crossing = wingmen.iter().enumerate().find_map(|(n, &i)| {
+            wingmen[n + 1..]
+                .iter()
+                .find(|&&j| paths_cross(offsets[i], goal(dealt, i), offsets[j], goal(dealt, j)))
+                .map(|&j| (i, j))
+        });
+        match crossing {
+            Some((i, j)) => dealt.swap(i, j),
+            None => return,
+        }
+    }
+}
+
+/// Whether the paths a-b and c-d cross: c and d lie on opposite sides of the line a-b, and a
+/// and b on opposite sides of c-d, each at least [`CROSSING_MARGIN_M`] from the line.
+pub fn paths_cross(a: (f64, f64), b: (f64, f64), c: (f64, f64), d: (f64, f64)) -> bool {
+    // Signed distance of r from the line through p and q (0 for a point path).
+    let side = |p: (f64, f64), q: (f64, f64), r: (f64, f64)| {
+        let len = (q.0 - p.0).hypot(q.1 - p.1);
+        if len == 0.0 {
+            return 0.0;
+        }
+        ((q.0 - p.0) * (r.1 - p.1) - (q.1 - p.1) * (r.0 - p.0)) / len
+    };
+    let apart = |s: f64, t: f64| s * t < 0.0 && s.abs().min(t.abs()) >= CROSSING_MARGIN_M;
+    apart(side(a, b, c), side(a, b, d)) && apart(side(c, d, a), side(c, d, b))
 }
 
 /// The minimum-cost perfect matching of a square cost matrix: `result[row] = column`
@@ -291,6 +340,111 @@ mod tests {
         // The leader keeps its slot even when another vehicle is nearer to it.
         let offsets = [(0.0, 0.0), (0.0, 1.0), (0.0, 40.0)];
         assert_eq!(assign(&offsets, &slots, 0)[0], slots[0]);
+    }
+
+    fn crossings(offsets: &[(f64, f64)], dealt: &[[f64; 4]]) -> usize {
+        let n = offsets.len();
+        let goal = |i: usize| (dealt[i][2], dealt[i][3]);
+        (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .filter(|&(i, j)| paths_cross(offsets[i], goal(i), offsets[j], goal(j)))
+            .count()
+    }
+
+    /// The change the ArduPlane flight makes: five aircraft in a V (spacing 35 m, 45 degrees)
+    /// told to form an echelon right. The left arm's two wingmen move to the right; sliding
+    /// across side by side or swapping across each other cost the same sum of squares, so the
+    /// aircraft's few metres off their slots decided, and one real flight swapped them and
+    /// came within 3.6 m. Uncrossed, every jittered V slides; without the uncrossing some of
+    /// these 40 swap.
+    #[test]
+    fn v_to_echelon_wingmen_slide_across_without_crossing() {
+        use rand::{Rng, SeedableRng};
+        let v = slots(Shape::V, 5, 35.0, 45.0).expect("v");
+        let e = slots(Shape::EchelonRight, 5, 35.0, 45.0).expect("echelon");
+        // V positions 1, 3 are the right arm, 2, 4 the left; the right arm moves back along
+        // its own line to echelon places 3 and 4, the left arm slides to places 1 and 2.
+        let slide = vec![e[0], e[3], e[1], e[4], e[2]];
+        let offsets: Vec<(f64, f64)> = v.iter().map(|s| (s[2], s[3])).collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for case in 0..40 {
+            let noise = if case == 0 { 0.0 } else { 2.0 };
+            let at: Vec<(f64, f64)> = offsets
+                .iter()
+                .map(|o| {
+                    (
+                        o.0 + noise * rng.random_range(-1.0..1.0),
+                        o.1 + noise * rng.random_range(-1.0..1.0),
+                    )
+                })
+                .collect();
+            let dealt = assign(&at, &e, 0);
+            assert_eq!(crossings(&at, &dealt), 0, "case {case}: {dealt:?}");
+            assert_eq!(dealt, slide, "case {case}: {at:?}");
+        }
+    }
+
+    #[test]
+    fn optimal_assignments_never_cross() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut swapped = 0;
+        for _ in 0..500 {
+            let n = rng.random_range(3..8);
+            let mut point = || {
+                (
+                    rng.random_range(-100.0..100.0),
+                    rng.random_range(-100.0..100.0),
+                )
+            };
+            let offsets: Vec<(f64, f64)> = (0..n).map(|_| point()).collect();
+            let slots: Vec<[f64; 4]> = (0..n)
+                .map(|_| {
+                    let (f, r) = point();
+                    [0.0, 0.0, f, r]
+                })
+                .collect();
+            let dealt = assign(&offsets, &slots, 0);
+            assert_eq!(dealt[0], slots[0], "the leader keeps its slot");
+            // The leader's own path may cross; the wingmen's never do.
+            assert_eq!(
+                crossings(&offsets[1..], &dealt[1..]),
+                0,
+                "{offsets:?} {dealt:?}"
+            );
+            let mut sorted = dealt[1..].to_vec();
+            let mut want = slots[1..].to_vec();
+            sorted.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
+            want.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
+            assert_eq!(sorted, want, "every wingman slot dealt once");
+            let squares = |d: &[[f64; 4]]| -> f64 {
+                (1..n)
+                    .map(|i| (offsets[i].0 - d[i][2]).powi(2) + (offsets[i].1 - d[i][3]).powi(2))
+                    .sum()
+            };
+            let mut plain = slots.clone();
+            let wingmen: Vec<usize> = (1..n).collect();
+            let cost: Vec<Vec<f64>> = wingmen
+                .iter()
+                .map(|&v| {
+                    wingmen
+                        .iter()
+                        .map(|&s| {
+                            (offsets[v].0 - slots[s][2]).powi(2)
+                                + (offsets[v].1 - slots[s][3]).powi(2)
+                        })
+                        .collect()
+                })
+                .collect();
+            for (row, k) in hungarian(&cost).into_iter().enumerate() {
+                plain[row + 1] = slots[k + 1];
+            }
+            if squares(&plain) < squares(&dealt) - 1e-9 {
+                swapped += 1;
+            }
+        }
+        eprintln!("{swapped} of 500 least-squares assignments crossed and were uncrossed");
+        assert!(swapped > 0, "the sample never exercised uncrossing");
     }
 
     #[test]

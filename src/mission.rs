@@ -62,7 +62,8 @@ pub struct FormationSection {
     pub angle_deg: f64,
     /// `"fixed"` (default: slots in config order) or `"optimal"`: at the first horizon with
     /// every vehicle live, and after each formation change, the wingmen take the slots that
-    /// are nearest all together (an exact assignment).
+    /// are nearest all together (an exact assignment), and no two wingmen's straight paths
+    /// to their slots cross.
     #[serde(default)]
     pub assignment: Assignment,
     /// A file watched in flight for a new formation (see [`crate::reform`]); default none.
