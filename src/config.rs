@@ -190,16 +190,18 @@ impl Default for LeaderSection {
 }
 
 impl LeaderSection {
-    /// The reference `t_s` seconds after the start of the run (`None` unless commanded).
+    /// The reference `t_s` seconds after the start of the run (`None` unless commanded). Once
+    /// a leg's turn is flown, the reference already holds the next leg's turn, starting when
+    /// that leg does, so a prediction that reaches past the leg's end sees it coming.
     pub fn reference_at(&self, t_s: f64) -> Option<LeaderReference> {
         if self.mode != LeaderMode::Commanded {
             return None;
         }
         // The leg flown at t_s, when it began, and the course it turns from.
         let first = self.legs.first()?;
-        let (mut start, mut from, mut leg) = (0.0, first.course_deg, first);
+        let (mut start, mut from, mut index) = (0.0, first.course_deg, 0);
         for (i, l) in self.legs.iter().enumerate() {
-            leg = l;
+            index = i;
             if i > 0 {
                 from = self.legs[i - 1].course_deg;
             }
@@ -208,11 +210,20 @@ impl LeaderSection {
             }
             start += l.duration_s;
         }
+        let leg = &self.legs[index];
         // Turn from the last leg's course by the shorter way, at most turn_rate_max_deg_s.
-        let turn = (leg.course_deg - from + 540.0).rem_euclid(360.0) - 180.0;
+        let shorter = |from: f64, to: f64| (to - from + 540.0).rem_euclid(360.0) - 180.0;
+        let turn = shorter(from, leg.course_deg);
         let most = self.turn_rate_max_deg_s * (t_s - start).max(0.0);
         let course_deg = from + turn.clamp(-most, most);
-        let left = turn - turn.clamp(-most, most);
+        let mut left = turn - turn.clamp(-most, most);
+        let mut turn_in_s = 0.0;
+        if left == 0.0 {
+            if let Some(next) = self.legs.get(index + 1) {
+                left = shorter(leg.course_deg, next.course_deg);
+                turn_in_s = (start + leg.duration_s - t_s).max(0.0);
+            }
+        }
         Some(LeaderReference {
             speed_mps: self.airspeed_mps,
             course_rad: course_deg.to_radians(),
@@ -222,6 +233,7 @@ impl LeaderSection {
                 self.turn_rate_max_deg_s.to_radians() * left.signum()
             },
             course_turn_left_rad: left.to_radians(),
+            turn_in_s,
             speed_weight: self.speed_weight,
             course_weight: self.course_weight,
             roll_max_rad: self.roll_max_rad,
@@ -910,6 +922,39 @@ pub fn read_config(path: &std::path::Path) -> Result<(String, String), ConfigErr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_leader_reference_sees_the_next_legs_turn_coming() {
+        let leader = LeaderSection {
+            mode: LeaderMode::Commanded,
+            airspeed_mps: 25.0,
+            legs: vec![
+                Leg {
+                    course_deg: 350.0,
+                    duration_s: 100.0,
+                },
+                Leg {
+                    course_deg: 80.0,
+                    duration_s: 200.0,
+                },
+            ],
+            ..LeaderSection::default()
+        };
+        let deg = |r: &LeaderReference, t: f64| r.course_at(t).to_degrees();
+        // 1 s before the leg ends: straight for 1 s, then 3 deg/s to the right (across North).
+        let r = leader.reference_at(99.0).expect("commanded");
+        assert!((deg(&r, 0.0) - 350.0).abs() < 1e-9);
+        assert!((deg(&r, 1.0) - 350.0).abs() < 1e-9);
+        assert!((deg(&r, 3.0) - 356.0).abs() < 1e-9);
+        // Halfway through the turn, and past its end (90 deg at 3 deg/s is 30 s).
+        let r = leader.reference_at(110.0).expect("commanded");
+        assert!((deg(&r, 0.0) - 380.0).abs() < 1e-9, "{r:?}");
+        assert!((deg(&r, 100.0) - 440.0).abs() < 1e-9, "{r:?}");
+        // On the last leg, turned: nothing comes.
+        let r = leader.reference_at(150.0).expect("commanded");
+        assert!((deg(&r, 0.0) - deg(&r, 50.0)).abs() < 1e-9);
+        assert!((deg(&r, 0.0).rem_euclid(360.0) - 80.0).abs() < 1e-9);
+    }
 
     const BASE: &str = r#"
 [fleet]

@@ -72,8 +72,11 @@ pub struct LeaderReference {
     pub course_rad: f64,
     /// The commanded course turns at this rate, rad/s (signed) ...
     pub course_rate_rad_s: f64,
-    /// ... until it is this far from `course_rad`, rad (signed like the rate).
+    /// ... until it is this far from `course_rad`, rad (signed like the rate) ...
     pub course_turn_left_rad: f64,
+    /// ... from this long after the start of the prediction on, s (0: turning now; more: the
+    /// next leg's turn, seen ahead).
+    pub turn_in_s: f64,
     pub speed_weight: f64,
     pub course_weight: f64,
     /// The leader's own roll bound, rad (at most the aircraft's): a gentler turn that the
@@ -85,7 +88,7 @@ impl LeaderReference {
     /// The commanded course `t_s` after the start of the prediction.
     #[inline(always)]
     pub fn course_at(&self, t_s: f64) -> f64 {
-        let turned = self.course_rate_rad_s * t_s;
+        let turned = self.course_rate_rad_s * (t_s - self.turn_in_s).max(0.0);
         let most = self.course_turn_left_rad.abs();
         self.course_rad + turned.clamp(-most, most)
     }
