@@ -31,8 +31,9 @@
 
 use crate::comm::{comm_pairs, CommMode};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::Mutex;
 
-use crate::de::Problem;
+use crate::de::{Problem, SharedCost};
 use crate::fastmath::sin_cos;
 use crate::model::lanes::{resample_lane, sample_lanes, Lanes, LANES};
 use crate::model::{lagged, wrap_pi, AircraftParams, Control, State};
@@ -301,8 +302,9 @@ struct Core {
 /// The formation cost of one horizon: the fleet's current states, slots and leader.
 pub struct FormationCost {
     core: Core,
-    /// One per thread of [`CostParams::threads`].
-    scratch: Vec<Scratch>,
+    /// One per thread of [`CostParams::threads`] (locked only by [`SharedCost::cost_rows`],
+    /// one thread per worker index, so never contended).
+    scratch: Vec<Mutex<Scratch>>,
     isa: Isa,
     /// Skip pairs that cannot contribute (on by default; bit-identical costs either way).
     prune: bool,
@@ -395,7 +397,9 @@ impl FormationCost {
                 all_pairs,
                 pruned,
             },
-            scratch: vec![scratch; params.threads.max(1)],
+            scratch: (0..params.threads.max(1))
+                .map(|_| Mutex::new(scratch.clone()))
+                .collect(),
             isa: Isa::detect(),
             prune: true,
             pool: if params.threads > 1 {
@@ -503,7 +507,7 @@ impl FormationCost {
         let [tracking, pen, min2, max2] = dispatch(
             self.isa,
             &self.core,
-            &mut self.scratch[0],
+            scratch(&mut self.scratch[0]),
             &[x; LANES],
             &self.core.all_pairs,
             true,
@@ -846,9 +850,40 @@ fn evaluate_lanes<const STATS: bool>(
     [tracking, penalty, min2, max2]
 }
 
+/// A thread's working memory (a poisoned lock only means a panic elsewhere mid-evaluation;
+/// the scratch is overwritten before it is read).
+fn scratch(m: &mut Mutex<Scratch>) -> &mut Scratch {
+    m.get_mut().unwrap_or_else(|e| e.into_inner())
+}
+
+impl FormationCost {
+    fn pairs(&self) -> &[PairCheck] {
+        if self.prune {
+            &self.core.pruned
+        } else {
+            &self.core.all_pairs
+        }
+    }
+}
+
+impl SharedCost for FormationCost {
+    fn cost_rows(&self, worker: usize, rows: &[f64], out: &mut [f64]) {
+        let mut s = self.scratch[worker]
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        evaluate_rows(self.isa, &self.core, &mut s, self.pairs(), rows, out);
+    }
+}
+
 impl Problem for FormationCost {
     fn bounds(&self) -> (&[f64], &[f64]) {
         (&self.core.lo, &self.core.hi)
+    }
+
+    /// With [`CostParams::threads`] > 1, DE/rand/1/bin runs every generation on that many
+    /// threads, each with its own scratch; the same bits as one.
+    fn shared(&self) -> Option<(&dyn SharedCost, usize)> {
+        Some((self, self.scratch.len()))
     }
 
     fn cost(&mut self, x: &[f64]) -> f64 {
@@ -872,7 +907,14 @@ impl Problem for FormationCost {
         let tasks = self.scratch.len().min(groups).max(1);
         let pool = self.pool.as_deref().filter(|_| tasks > 1);
         let Some(pool) = pool else {
-            evaluate_rows(isa, core, &mut self.scratch[0], pairs, population, out);
+            evaluate_rows(
+                isa,
+                core,
+                scratch(&mut self.scratch[0]),
+                pairs,
+                population,
+                out,
+            );
             return;
         };
         if self.results.len() < out.len() {
@@ -900,9 +942,9 @@ impl Problem for FormationCost {
         };
         pool.in_place_scope(|scope| {
             for s in rest.iter_mut().take(tasks - 1) {
-                scope.spawn(move |_| work(s));
+                scope.spawn(move |_| work(scratch(s)));
             }
-            work(first);
+            work(scratch(first));
         });
         // The scope has waited for every worker: their stores are visible here.
         for (o, r) in out.iter_mut().zip(results) {
@@ -1135,7 +1177,7 @@ mod simd_tests {
                     dispatch(
                         isa,
                         &cost.core,
-                        &mut cost.scratch[0],
+                        scratch(&mut cost.scratch[0]),
                         refs,
                         &cost.core.all_pairs,
                         stats,

@@ -4,8 +4,15 @@
 //!
 //! Each generation builds one trial per target: mutant `v = x_r1 + F (x_r2 - x_r3)` with r1, r2,
 //! r3 and the target index mutually distinct, binomial crossover with rate CR and one forced index,
-//! then evaluates all trials in one [`Problem::cost_population`] call and keeps each trial that is
-//! no worse than its target (greedy selection).
+//! evaluates the trials and keeps each trial that is no worse than its target (greedy selection).
+//!
+//! Randomness of the paper's variant: one number drawn from the injected RNG keys the run; each
+//! trial's indices, crossover coins and bounces come from its own SplitMix64 stream keyed by
+//! (run key, generation, member). A generation's trials are therefore made, evaluated and
+//! selected in chunks in any order and on any number of threads ([`Problem::shared`]: the
+//! calling thread and workers kept spinning for the whole run, `team`), with the same result
+//! bits. jDE and SHADE draw from the injected RNG in order and evaluate whole generations
+//! through [`Problem::cost_population`].
 //!
 //! Bounds: a mutant coordinate outside `[lo, hi]` is "bounced back" to a uniformly random point
 //! between the base vector's coordinate and the violated bound (`x_r1 + U(0,1) (lo - x_r1)`), as
@@ -14,11 +21,14 @@
 //! away the base's information (as a uniform re-draw does). On the paper's experiment 1 it gave
 //! the smallest worst-case slot error of the three (see the note of issue 2).
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use rand::Rng;
 use thiserror::Error;
 
 mod jde;
 mod shade;
+mod team;
 
 /// Which DE variant [`minimize`] runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -51,6 +61,22 @@ pub trait Problem {
             *o = self.cost(row);
         }
     }
+
+    /// A cost that several threads may evaluate at once, and how many the problem asks for
+    /// (DE/rand/1/bin then runs each generation on that many threads; the result is the same
+    /// bits for any count). `None` (the default): every cost through
+    /// [`cost_population`](Self::cost_population) on the calling thread.
+    fn shared(&self) -> Option<(&dyn SharedCost, usize)> {
+        None
+    }
+}
+
+/// A cost evaluated by several threads at once (see [`Problem::shared`]).
+pub trait SharedCost: Sync {
+    /// Costs of `rows` (row-major, `out.len()` rows) into `out`, as worker `worker` (below the
+    /// thread count of [`Problem::shared`]; one thread at a time per worker index). The same
+    /// bits as [`Problem::cost_population`] of the same rows.
+    fn cost_rows(&self, worker: usize, rows: &[f64], out: &mut [f64]);
 }
 
 /// Why a solver run ended.
@@ -244,7 +270,194 @@ struct Start {
     evaluations: usize,
 }
 
-/// The paper's DE/rand/1/bin from the initial population.
+/// Rows generated, evaluated and selected together: one SIMD lane group of the formation cost
+/// ([`crate::model::lanes::LANES`]), and the unit of work a thread claims.
+const CHUNK: usize = 8;
+
+/// The SplitMix64 finalizer (Steele, Lea & Flood, "Fast splittable pseudorandom number
+/// generators", OOPSLA 2014; the constants are Vigna's): a bijection of `u64` whose outputs
+/// for consecutive inputs pass BigCrush.
+#[inline(always)]
+fn mix64(z: u64) -> u64 {
+    let z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    let z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The random numbers of one trial: SplitMix64 outputs at counters `0, 1, ...` of a stream
+/// keyed by (run key, generation, member), so any thread can make any trial and the run's
+/// result does not depend on which did, or on how many there are. Counters are fixed per use
+/// (`word(k)`), so a number drawn only sometimes (a bounce) shifts no other.
+#[derive(Clone, Copy)]
+struct TrialStream(u64);
+
+impl TrialStream {
+    const GAMMA: u64 = 0x9e37_79b9_7f4a_7c15;
+
+    #[inline(always)]
+    fn new(key: u64, generation: u64, member: usize) -> Self {
+        Self(mix64(key ^ mix64((generation << 32) ^ member as u64)))
+    }
+
+    #[inline(always)]
+    fn word(self, k: u64) -> u64 {
+        mix64(self.0.wrapping_add((k + 1).wrapping_mul(Self::GAMMA)))
+    }
+}
+
+/// An index in `0..n` from 32 random bits (Lemire's multiply-shift; bias below `n / 2^32`).
+#[inline(always)]
+fn below(bits: u64, n: usize) -> usize {
+    (((bits & 0xffff_ffff) * n as u64) >> 32) as usize
+}
+
+/// `a` if `m`, else `b`, by a conditional move of the bits (LLVM turns a select of floats
+/// into a branch, mispredicted half the time on these coin flips).
+#[inline(always)]
+fn pick(m: bool, a: f64, b: f64) -> f64 {
+    f64::from_bits(std::hint::select_unpredictable(m, a.to_bits(), b.to_bits()))
+}
+
+/// A uniform `[0, 1)` from the top 53 bits.
+#[inline(always)]
+fn unit(bits: u64) -> f64 {
+    (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// The population and costs of two generations (the one read, the one written, by round
+/// parity) as bits, so that several threads may fill disjoint rows without locks; a round's
+/// rows are read only after the round is over.
+struct Generations {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    dim: usize,
+    np: usize,
+    f: f64,
+    /// Crossover when the 32 random bits are below this (`cr * 2^32`).
+    cr_below: u64,
+    key: u64,
+    pop: [Vec<AtomicU64>; 2],
+    cost: [Vec<AtomicU64>; 2],
+}
+
+impl Generations {
+    #[inline(always)]
+    fn load(v: &AtomicU64) -> f64 {
+        f64::from_bits(v.load(Ordering::Relaxed))
+    }
+
+    /// The trial of `member` in round `round` (which reads generation `round - 1`) into `out`.
+    #[inline(always)]
+    fn trial(&self, round: u64, member: usize, out: &mut [f64]) {
+        let (np, dim) = (self.np, self.dim);
+        let src = &self.pop[(round as usize + 1) % 2];
+        let s = TrialStream::new(self.key, round, member);
+        let (w0, w1) = (s.word(0), s.word(1));
+        // r1, r2, r3 uniform among the others, distinct: each drawn from what is left and
+        // mapped past the excluded indices in increasing order.
+        let mut r1 = below(w0 >> 32, np - 1);
+        r1 += (r1 >= member) as usize;
+        let (a, b) = (member.min(r1), member.max(r1));
+        let mut r2 = below(w0, np - 2);
+        r2 += (r2 >= a) as usize;
+        r2 += (r2 >= b) as usize;
+        let (mut e0, mut e1, mut e2) = (a, b, r2);
+        if e2 < e1 {
+            (e1, e2) = (e2, e1);
+            if e1 < e0 {
+                (e0, e1) = (e1, e0);
+            }
+        }
+        let mut r3 = below(w1 >> 32, np - 3);
+        r3 += (r3 >= e0) as usize;
+        r3 += (r3 >= e1) as usize;
+        r3 += (r3 >= e2) as usize;
+        let forced = below(w1, dim);
+        let row = |r: usize| &src[r * dim..(r + 1) * dim];
+        let (x, x1, x2, x3) = (row(member), row(r1), row(r2), row(r3));
+        let (lo, hi) = (&self.lo[..dim], &self.hi[..dim]);
+        let (x, x1, x2, x3) = (&x[..dim], &x1[..dim], &x2[..dim], &x3[..dim]);
+        let out = &mut out[..dim];
+        let mut bits = 0;
+        for d in 0..dim {
+            if d % 2 == 0 {
+                bits = s.word(2 + d as u64 / 2);
+            } else {
+                bits >>= 32;
+            }
+            // Every coordinate's mutant is computed and the crossover only selects (a branch
+            // on a coin flip would be mispredicted half the time).
+            let cross = (d == forced) | ((bits & 0xffff_ffff) < self.cr_below);
+            let base = Self::load(&x1[d]);
+            let v = base + self.f * (Self::load(&x2[d]) - Self::load(&x3[d]));
+            let (below_lo, above_hi) = (v < lo[d], v > hi[d]);
+            // The bounce too is computed for every coordinate and selected (mutants leave
+            // the box often, unpredictably).
+            let bound = pick(below_lo, lo[d], hi[d]);
+            let u = unit(s.word(2 + dim.div_ceil(2) as u64 + d as u64));
+            let bounced = base + u * (bound - base);
+            let v = pick(below_lo | above_hi, bounced, v);
+            out[d] = pick(cross, v, Self::load(&x[d]));
+        }
+    }
+
+    /// Round `round`'s chunk `chunk`: its trials, their costs by `eval`, and selection into
+    /// the generation it writes. `trials` holds [`CHUNK`] rows.
+    fn chunk(
+        &self,
+        round: u64,
+        chunk: usize,
+        trials: &mut [f64],
+        eval: &mut impl FnMut(&[f64], &mut [f64]),
+    ) {
+        let dim = self.dim;
+        let first = chunk * CHUNK;
+        let count = CHUNK.min(self.np - first);
+        for (k, out) in trials.chunks_exact_mut(dim).take(count).enumerate() {
+            self.trial(round, first + k, out);
+        }
+        let mut costs = [0.0; CHUNK];
+        eval(&trials[..count * dim], &mut costs[..count]);
+        let (src, dst) = ((round as usize + 1) % 2, round as usize % 2);
+        for (k, &c) in costs[..count].iter().enumerate() {
+            let i = first + k;
+            let old = Self::load(&self.cost[src][i]);
+            // NaN costs never win: `<=` is false for NaN.
+            let (row, c) = if c <= old || old.is_nan() {
+                (&trials[k * dim..(k + 1) * dim], c)
+            } else {
+                for d in 0..dim {
+                    let v = self.pop[src][i * dim + d].load(Ordering::Relaxed);
+                    self.pop[dst][i * dim + d].store(v, Ordering::Relaxed);
+                }
+                self.cost[dst][i].store(old.to_bits(), Ordering::Relaxed);
+                continue;
+            };
+            for (d, v) in row.iter().enumerate() {
+                self.pop[dst][i * dim + d].store(v.to_bits(), Ordering::Relaxed);
+            }
+            self.cost[dst][i].store(c.to_bits(), Ordering::Relaxed);
+        }
+    }
+
+    /// Costs of generation `round` (0 = the initial population).
+    fn costs(&self, round: usize) -> Vec<f64> {
+        self.cost[round % 2].iter().map(Self::load).collect()
+    }
+
+    fn member(&self, round: usize, i: usize) -> Vec<f64> {
+        self.pop[round % 2][i * self.dim..(i + 1) * self.dim]
+            .iter()
+            .map(Self::load)
+            .collect()
+    }
+}
+
+/// The paper's DE/rand/1/bin from the initial population. Each trial's random numbers come
+/// from its own stream ([`TrialStream`]) keyed by one number drawn from `rng`, and the
+/// generation's trials are made, evaluated and selected in chunks: on the calling thread
+/// alone, or with workers when the problem is [`Problem::shared`] with more than one thread.
+/// The result is the same bits either way.
 fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
     params: &DeParams,
     problem: &mut P,
@@ -256,66 +469,119 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         lo,
         hi,
         dim,
-        mut pop,
-        mut cost,
+        pop,
+        cost,
         mut evaluations,
     } = start;
     let np = params.np;
+    let atomics =
+        |v: &[f64]| -> Vec<AtomicU64> { v.iter().map(|x| AtomicU64::new(x.to_bits())).collect() };
+    let g = Generations {
+        lo,
+        hi,
+        dim,
+        np,
+        f: params.f,
+        cr_below: (params.cr * 4_294_967_296.0) as u64,
+        key: rng.next_u64(),
+        pop: [atomics(&pop), atomics(&pop)],
+        cost: [atomics(&cost), atomics(&cost)],
+    };
+    let chunks = np.div_ceil(CHUNK);
     let mut best = argmin(&cost);
     let mut history = Vec::with_capacity(params.generations + 1);
     history.push(cost[best]);
-
-    let mut trials = vec![0.0; np * dim];
-    let mut trial_cost = vec![0.0; np];
     let mut stop = StopReason::Generations;
-    for _generation in 0..params.generations {
-        if params.target_cost.is_some_and(|t| cost[best] <= t) {
-            stop = StopReason::Target;
-            break;
+    let mut round = 0;
+    // Between rounds: the best so far, and whether to go on.
+    let mut next = |round: usize, best: &mut usize, history: &mut Vec<f64>| -> Option<StopReason> {
+        if round > 0 {
+            let costs = g.costs(round);
+            *best = argmin(&costs);
+            history.push(costs[*best]);
         }
-        if should_stop() {
-            stop = StopReason::Deadline;
-            break;
+        let b = history[history.len() - 1];
+        if round == params.generations {
+            None
+        } else if params.target_cost.is_some_and(|t| b <= t) {
+            Some(StopReason::Target)
+        } else if should_stop() {
+            Some(StopReason::Deadline)
+        } else {
+            Some(StopReason::Generations)
         }
-        for i in 0..np {
-            let (r1, r2, r3) = distinct_three(rng, np, i);
-            let forced = rng.random_range(0..dim);
-            let trial = &mut trials[i * dim..(i + 1) * dim];
-            for d in 0..dim {
-                let x = pop[i * dim + d];
-                trial[d] = if d == forced || rng.random::<f64>() < params.cr {
-                    let base = pop[r1 * dim + d];
-                    let v = base + params.f * (pop[r2 * dim + d] - pop[r3 * dim + d]);
-                    if v < lo[d] {
-                        base + rng.random::<f64>() * (lo[d] - base)
-                    } else if v > hi[d] {
-                        base + rng.random::<f64>() * (hi[d] - base)
-                    } else {
-                        v
+    };
+    let shared = problem.shared().filter(|(_, t)| *t > 1);
+    let pool = shared.and_then(|(_, t)| crate::pool::workers(t - 1));
+    let ran = match (shared, pool) {
+        (Some((cost_fn, threads)), Some(pool)) => {
+            let rounds = team::Rounds::new(chunks);
+            let g = &g;
+            let rounds = &rounds;
+            pool.in_place_scope(|scope| {
+                for worker in 1..threads.min(chunks) {
+                    scope.spawn(move |_| {
+                        let mut trials = vec![0.0; CHUNK * dim];
+                        rounds.serve(&mut |r, c| {
+                            g.chunk(r, c, &mut trials, &mut |rows, out| {
+                                cost_fn.cost_rows(worker, rows, out)
+                            })
+                        });
+                    });
+                }
+                let mut trials = vec![0.0; CHUNK * dim];
+                loop {
+                    match next(round, &mut best, &mut history) {
+                        Some(StopReason::Generations) => {}
+                        Some(s) => {
+                            stop = s;
+                            break;
+                        }
+                        None => break,
                     }
-                } else {
-                    x
-                };
+                    round += 1;
+                    rounds.run(round as u64, &mut |r, c| {
+                        g.chunk(r, c, &mut trials, &mut |rows, out| {
+                            cost_fn.cost_rows(0, rows, out)
+                        })
+                    });
+                    evaluations += np;
+                }
+                rounds.stop();
+            });
+            true
+        }
+        _ => false,
+    };
+    if !ran {
+        {
+            let mut trials = vec![0.0; CHUNK * dim];
+            loop {
+                match next(round, &mut best, &mut history) {
+                    Some(StopReason::Generations) => {}
+                    Some(s) => {
+                        stop = s;
+                        break;
+                    }
+                    None => break,
+                }
+                round += 1;
+                for c in 0..chunks {
+                    g.chunk(round as u64, c, &mut trials, &mut |rows, out| {
+                        problem.cost_population(rows, out)
+                    });
+                }
+                evaluations += np;
             }
         }
-        problem.cost_population(&trials, &mut trial_cost);
-        evaluations += np;
-        for i in 0..np {
-            // NaN costs never win: `<=` is false for NaN.
-            if trial_cost[i] <= cost[i] || cost[i].is_nan() {
-                cost[i] = trial_cost[i];
-                pop[i * dim..(i + 1) * dim].copy_from_slice(&trials[i * dim..(i + 1) * dim]);
-            }
-        }
-        best = argmin(&cost);
-        history.push(cost[best]);
     }
-    if stop == StopReason::Generations && params.target_cost.is_some_and(|t| cost[best] <= t) {
+    let best_cost = history[history.len() - 1];
+    if stop == StopReason::Generations && params.target_cost.is_some_and(|t| best_cost <= t) {
         stop = StopReason::Target;
     }
     DeResult {
-        best: pop[best * dim..(best + 1) * dim].to_vec(),
-        best_cost: cost[best],
+        best: g.member(round, best),
+        best_cost,
         history,
         stop,
         evaluations,

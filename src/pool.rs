@@ -1,7 +1,8 @@
-//! The worker threads that evaluate chunks of a DE population at the same time as the calling
-//! thread ([`crate::cost::FormationCost`] with `threads` > 1): one rayon pool per worker count,
-//! built on first use and kept for the life of the process. Only where work runs; what is
-//! computed never depends on it.
+//! The worker threads that work beside the calling thread with `threads` > 1: for a whole
+//! DE/rand/1/bin run (one rayon job per worker per run, see `de::team`), or per generation for
+//! jDE and SHADE ([`crate::cost::FormationCost`]'s `cost_population`). One rayon pool per
+//! worker count, built on first use and kept for the life of the process. Only where work
+//! runs; what is computed never depends on it.
 
 use std::sync::{Arc, Mutex, OnceLock};
 
