@@ -166,8 +166,10 @@ impl CostParams {
 
 /// Which build of the cost's inner loop runs: the same source compiled for the baseline
 /// x86-64 (SSE2), for AVX2 (256-bit vectors) or for AVX-512 (512-bit, one [`LANES`]-wide
-/// vector per number), the widest the CPU has, chosen at run time. No fused multiply-add and
-/// no reassociation in any of them, so all three give the same bits.
+/// vector per number), the widest the CPU has, chosen at run time. No reassociation in any of
+/// them, and the same fused multiply-adds (`f64::mul_add` in [`crate::fastmath`]'s polynomials:
+/// one instruction in the AVX2 and AVX-512 builds, which need the CPU's FMA, libm's exact
+/// `fma` in the baseline, slow where the CPU has no FMA), so all three give the same bits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Isa {
     Baseline,
@@ -180,10 +182,11 @@ impl Isa {
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx512f") {
+            let fma = std::is_x86_feature_detected!("fma");
+            if fma && std::is_x86_feature_detected!("avx512f") {
                 return Self::Avx512;
             }
-            if std::is_x86_feature_detected!("avx2") {
+            if fma && std::is_x86_feature_detected!("avx2") {
                 return Self::Avx2;
             }
         }
@@ -561,7 +564,7 @@ fn evaluate_either(
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 unsafe fn evaluate_avx2(
     core: &Core,
     s: &mut Scratch,
@@ -573,7 +576,7 @@ unsafe fn evaluate_avx2(
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,fma")]
 unsafe fn evaluate_avx512(
     core: &Core,
     s: &mut Scratch,
@@ -1145,8 +1148,8 @@ mod simd_tests {
         v.iter().map(|x| x.to_bits()).collect()
     }
 
-    /// The baseline, AVX2 and AVX-512 builds of the cost give the same bits (no fused
-    /// multiply-add, no reassociation), so a seed means the same plan on any x86-64 CPU; and
+    /// The baseline, AVX2 and AVX-512 builds of the cost give the same bits (the same fused
+    /// multiply-adds, no reassociation), so a seed means the same plan on any x86-64 CPU; and
     /// a candidate's cost does not depend on which lane of a group holds it.
     #[test]
     fn avx2_and_baseline_paths_agree_bit_for_bit() {

@@ -318,10 +318,10 @@ fn pick(m: bool, a: f64, b: f64) -> f64 {
     f64::from_bits(std::hint::select_unpredictable(m, a.to_bits(), b.to_bits()))
 }
 
-/// A uniform `[0, 1)` from the top 53 bits.
+/// A uniform `[0, 1)` from the low 32 bits (steps of 2^-32 of the span bounced into).
 #[inline(always)]
-fn unit(bits: u64) -> f64 {
-    (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+fn unit32(bits: u64) -> f64 {
+    (bits & 0xffff_ffff) as f64 * (1.0 / 4_294_967_296.0)
 }
 
 /// The population and costs of two generations (the one read, the one written, by round
@@ -378,24 +378,26 @@ impl Generations {
         let (lo, hi) = (&self.lo[..dim], &self.hi[..dim]);
         let (x, x1, x2, x3) = (&x[..dim], &x1[..dim], &x2[..dim], &x3[..dim]);
         let out = &mut out[..dim];
-        let mut bits = 0;
+        let half = dim.div_ceil(2) as u64;
+        let (mut coins, mut bounces) = (0, 0);
         for d in 0..dim {
+            // 32 bits a number: one word holds two coordinates' crossover coins, another
+            // their bounces.
             if d % 2 == 0 {
-                bits = s.word(2 + d as u64 / 2);
+                coins = s.word(2 + d as u64 / 2);
+                bounces = s.word(2 + half + d as u64 / 2);
             } else {
-                bits >>= 32;
+                coins >>= 32;
+                bounces >>= 32;
             }
-            // Every coordinate's mutant is computed and the crossover only selects (a branch
-            // on a coin flip would be mispredicted half the time).
-            let cross = (d == forced) | ((bits & 0xffff_ffff) < self.cr_below);
+            // Every coordinate's mutant and bounce are computed and the crossover only
+            // selects: branches on these coin flips would be mispredicted half the time.
+            let cross = (d == forced) | ((coins & 0xffff_ffff) < self.cr_below);
             let base = Self::load(&x1[d]);
             let v = base + self.f * (Self::load(&x2[d]) - Self::load(&x3[d]));
             let (below_lo, above_hi) = (v < lo[d], v > hi[d]);
-            // The bounce too is computed for every coordinate and selected (mutants leave
-            // the box often, unpredictably).
             let bound = pick(below_lo, lo[d], hi[d]);
-            let u = unit(s.word(2 + dim.div_ceil(2) as u64 + d as u64));
-            let bounced = base + u * (bound - base);
+            let bounced = base + unit32(bounces) * (bound - base);
             let v = pick(below_lo | above_hi, bounced, v);
             out[d] = pick(cross, v, Self::load(&x[d]));
         }
@@ -422,21 +424,20 @@ impl Generations {
         for (k, &c) in costs[..count].iter().enumerate() {
             let i = first + k;
             let old = Self::load(&self.cost[src][i]);
-            // NaN costs never win: `<=` is false for NaN.
-            let (row, c) = if c <= old || old.is_nan() {
-                (&trials[k * dim..(k + 1) * dim], c)
-            } else {
-                for d in 0..dim {
-                    let v = self.pop[src][i * dim + d].load(Ordering::Relaxed);
-                    self.pop[dst][i * dim + d].store(v, Ordering::Relaxed);
-                }
-                self.cost[dst][i].store(old.to_bits(), Ordering::Relaxed);
-                continue;
-            };
-            for (d, v) in row.iter().enumerate() {
-                self.pop[dst][i * dim + d].store(v.to_bits(), Ordering::Relaxed);
+            // NaN costs never win: `<=` is false for NaN. Selected without a branch (who
+            // wins is a coin flip too).
+            let win = c <= old || old.is_nan();
+            let (from, to) = (
+                &self.pop[src][i * dim..(i + 1) * dim],
+                &self.pop[dst][i * dim..(i + 1) * dim],
+            );
+            for ((t, f), o) in trials[k * dim..(k + 1) * dim].iter().zip(from).zip(to) {
+                o.store(
+                    pick(win, *t, f64::from_bits(f.load(Ordering::Relaxed))).to_bits(),
+                    Ordering::Relaxed,
+                );
             }
-            self.cost[dst][i].store(c.to_bits(), Ordering::Relaxed);
+            self.cost[dst][i].store(pick(win, c, old).to_bits(), Ordering::Relaxed);
         }
     }
 

@@ -8,6 +8,11 @@
 //! for the arguments used here (positive normal `x`; `|x| < 1e5` rad), checked by the tests below.
 //! `exp` (for the roll lag of the realistic aircraft model) reduces by ln 2 in the same
 //! Cody-Waite way and sums the Taylor series of `e^r`, `|r| <= ln 2 / 2`, to degree 13.
+//!
+//! The polynomials of `ln` and `sin_cos` are evaluated with fused multiply-adds
+//! (`f64::mul_add`, exactly rounded on every target: one instruction where the caller is
+//! compiled with FMA, as the cost's AVX2 and AVX-512 builds are, libm's `fma` elsewhere), a
+//! third fewer operations than separate multiplies and adds, and the same bits in every build.
 
 // The coefficients are fdlibm's, quoted digit for digit.
 #![allow(clippy::excessive_precision)]
@@ -39,10 +44,10 @@ pub fn ln(x: f64) -> f64 {
     let s = f / (2.0 + f);
     let z = s * s;
     let w = z * z;
-    let t1 = w * (LG2 + w * (LG4 + w * LG6));
-    let t2 = z * (LG1 + w * (LG3 + w * (LG5 + w * LG7)));
+    let t1 = w * w.mul_add(w.mul_add(LG6, LG4), LG2);
+    let t2 = z * w.mul_add(w.mul_add(w.mul_add(LG7, LG5), LG3), LG1);
     let r = t2 + t1;
-    s * (hfsq + r) + dk * LN2_LO - hfsq + f + dk * LN2_HI
+    dk.mul_add(LN2_HI, s.mul_add(hfsq + r, dk * LN2_LO) - hfsq + f)
 }
 
 /// `e^x` for `x` in [-700, 700] (clamped there: the roll lag only asks for `x <= 0`).
@@ -105,8 +110,16 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     let n = shifted - SHIFTER;
     let r = (x - n * PIO2_1) - n * PIO2_1T;
     let z = r * r;
-    let sin_r = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
-    let poly_c = z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6)))));
+    let ps = z.mul_add(
+        z.mul_add(z.mul_add(z.mul_add(z.mul_add(S6, S5), S4), S3), S2),
+        S1,
+    );
+    let sin_r = (r * z).mul_add(ps, r);
+    let pc = z.mul_add(
+        z.mul_add(z.mul_add(z.mul_add(z.mul_add(C6, C5), C4), C3), C2),
+        C1,
+    );
+    let poly_c = z * z * pc;
     let hz = 0.5 * z;
     let w = 1.0 - hz;
     let cos_r = w + (((1.0 - w) - hz) + poly_c);

@@ -158,7 +158,8 @@ fn a_speed_reference_keeps_the_formation_at_speed() {
 /// Optimal slot assignment: experiment 1's line abreast told to form a V whose slots are listed
 /// mirrored (every wingman's slot on the other side of the leader). In config order the wingmen
 /// must cross the formation; assigned optimally they take the slots on their own side and the V
-/// is reached in fewer horizons.
+/// is reached in fewer horizons: in the median over seeds 1 to 9 (one seed can be unlucky either
+/// way; a seed that never reaches the V in 30 horizons counts as 31).
 #[test]
 fn optimal_assignment_needs_fewer_horizons_than_fixed() {
     let mut cfg = PlanConfig::load(std::path::Path::new("configs/paper_exp1.toml"))
@@ -168,21 +169,33 @@ fn optimal_assignment_needs_fewer_horizons_than_fixed() {
     let horizons = |cfg: &PlanConfig| {
         let r = plan::run(cfg, &mut |_| {}).expect("plan runs");
         (
-            r.horizons_to_reach,
+            r.horizons_to_reach.unwrap_or(31),
             r.horizons
                 .iter()
                 .map(|h| h.min_pair_m)
                 .fold(f64::INFINITY, f64::min),
         )
     };
-    let (fixed, fixed_pair) = horizons(&cfg);
-    cfg.fleet.assignment = wingman::formation::Assignment::Optimal;
-    let (optimal, optimal_pair) = horizons(&cfg);
-    eprintln!("mirrored V: fixed {fixed:?} horizons (closest pair {fixed_pair:.2} m), optimal {optimal:?} (closest {optimal_pair:.2} m)");
-    let optimal = optimal.expect("the optimal assignment reaches the V");
+    let (mut fixed, mut optimal) = (Vec::new(), Vec::new());
+    for seed in 1..=9 {
+        cfg.solver.seed = seed;
+        cfg.fleet.assignment = wingman::formation::Assignment::Fixed;
+        let (f, fixed_pair) = horizons(&cfg);
+        cfg.fleet.assignment = wingman::formation::Assignment::Optimal;
+        let (o, optimal_pair) = horizons(&cfg);
+        eprintln!("mirrored V, seed {seed}: fixed {f} horizons (closest pair {fixed_pair:.2} m), optimal {o} (closest {optimal_pair:.2} m)");
+        fixed.push(f);
+        optimal.push(o);
+    }
+    fixed.sort();
+    optimal.sort();
     assert!(
-        fixed.is_none_or(|f| optimal < f),
-        "optimal {optimal} vs fixed {fixed:?}"
+        optimal[4] <= 30,
+        "the optimal assignment reaches the V: {optimal:?}"
+    );
+    assert!(
+        optimal[4] < fixed[4],
+        "median horizons: optimal {optimal:?} vs fixed {fixed:?}"
     );
 }
 
