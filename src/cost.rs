@@ -35,7 +35,7 @@ use std::sync::Mutex;
 
 use crate::de::{Problem, SharedCost};
 use crate::fastmath::sin_cos;
-use crate::model::lanes::{resample_lane, sample_lanes, Lanes, LANES};
+use crate::model::lanes::{resample_lane, sample_lanes_from, Lanes, LANES};
 use crate::model::{lagged, wrap_pi, AircraftParams, Control, State};
 
 /// The frame the slots' positions are given in.
@@ -300,6 +300,8 @@ struct Core {
     all_pairs: Vec<PairCheck>,
     /// Only the pairs for which a term can be non-zero (see [`FormationCost::reach_m`]).
     pruned: Vec<PairCheck>,
+    /// `sin_cos` of every start heading (shared by every candidate's first step).
+    start_sin_cos: Vec<(f64, f64)>,
 }
 
 /// The formation cost of one horizon: the fleet's current states, slots and leader.
@@ -379,6 +381,7 @@ impl FormationCost {
             }
         }
         let (all_pairs, pruned) = pairs(&aircraft, &params, &start, leader, neighbours, n);
+        let start_sin_cos = start.iter().map(|s| sin_cos(s.psi_rad)).collect();
         let stride = params.samples_per_step + 1;
         let scratch = Scratch {
             states: vec![[State::default(); LANES]; n],
@@ -399,6 +402,7 @@ impl FormationCost {
                 hi,
                 all_pairs,
                 pruned,
+                start_sin_cos,
             },
             scratch: (0..params.threads.max(1))
                 .map(|_| Mutex::new(scratch.clone()))
@@ -630,9 +634,12 @@ fn sample_step(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES], step: usi
             ys[0][l] = start[l].y_m;
         }
         let end = if aircraft.is_paper_model() {
-            let (mut end, series) = sample_lanes(
+            // Every lane starts the first step from the same state.
+            let start_sin_cos = (step == 0).then(|| core.start_sin_cos[i]);
+            let (mut end, series) = sample_lanes_from(
                 aircraft,
                 &start,
+                start_sin_cos,
                 &u,
                 dt,
                 s_count,

@@ -7,7 +7,7 @@
 //! evaluates the trials and keeps each trial that is no worse than its target (greedy selection).
 //!
 //! Randomness of the paper's variant: one number drawn from the injected RNG keys the run; each
-//! trial's indices, crossover coins and bounces come from its own SplitMix64 stream keyed by
+//! trial's indices, crossover coins and bounces come from its own wyrand stream keyed by
 //! (run key, generation, member). A generation's trials are therefore made, evaluated and
 //! selected in chunks in any order and on any number of threads ([`Problem::shared`]: the
 //! calling thread and workers kept spinning for the whole run, `team`), with the same result
@@ -284,24 +284,28 @@ fn mix64(z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// The random numbers of one trial: SplitMix64 outputs at counters `0, 1, ...` of a stream
-/// keyed by (run key, generation, member), so any thread can make any trial and the run's
-/// result does not depend on which did, or on how many there are. Counters are fixed per use
-/// (`word(k)`), so a number drawn only sometimes (a bounce) shifts no other.
+/// The random numbers of one trial: the wyrand generator (Wang Yi's wyhash family; passes
+/// BigCrush and PractRand), whose `k`-th output is a function of its seed and `k` alone, from a
+/// seed that SplitMix64 mixes out of (run key, generation, member). So any thread can make any
+/// trial and the run's result does not depend on which did, or on how many there are.
 #[derive(Clone, Copy)]
 struct TrialStream(u64);
 
 impl TrialStream {
-    const GAMMA: u64 = 0x9e37_79b9_7f4a_7c15;
+    const P0: u64 = 0xa076_1d64_78bd_642f;
+    const P1: u64 = 0xe703_7ed1_a0b4_28db;
 
     #[inline(always)]
     fn new(key: u64, generation: u64, member: usize) -> Self {
         Self(mix64(key ^ mix64((generation << 32) ^ member as u64)))
     }
 
+    /// Output `k` (0, 1, ...).
     #[inline(always)]
     fn word(self, k: u64) -> u64 {
-        mix64(self.0.wrapping_add((k + 1).wrapping_mul(Self::GAMMA)))
+        let s = self.0.wrapping_add((k + 1).wrapping_mul(Self::P0));
+        let t = u128::from(s) * u128::from(s ^ Self::P1);
+        (t as u64) ^ ((t >> 64) as u64)
     }
 }
 
@@ -395,10 +399,13 @@ impl Generations {
             let cross = (d == forced) | ((coins & 0xffff_ffff) < self.cr_below);
             let base = Self::load(&x1[d]);
             let v = base + self.f * (Self::load(&x2[d]) - Self::load(&x3[d]));
-            let (below_lo, above_hi) = (v < lo[d], v > hi[d]);
-            let bound = pick(below_lo, lo[d], hi[d]);
-            let bounced = base + unit32(bounces) * (bound - base);
-            let v = pick(below_lo | above_hi, bounced, v);
+            // Bounce back from the violated bound, with min/max and arithmetic only (LLVM
+            // makes branches of float selects): `bound` is the bound or, inside, `v` itself,
+            // and the step from the base then `u` or 1 (a mutant inside stays, within an ulp,
+            // and the last clamp keeps that ulp inside too).
+            let bound = v.max(lo[d]).min(hi[d]);
+            let u = unit32(bounces).max(f64::from(u8::from(bound == v)));
+            let v = (base + u * (bound - base)).max(lo[d]).min(hi[d]);
             out[d] = pick(cross, v, Self::load(&x[d]));
         }
     }

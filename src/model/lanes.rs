@@ -33,6 +33,7 @@ struct SegLanes {
 /// Constants of the segment starting at (v0, psi0, x0, y0) with acceleration a and turn
 /// numerator c; `series[l]` is set where the closed form cannot be used.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn segment(
     v0: &Lanes,
     psi0: &Lanes,
@@ -40,16 +41,26 @@ fn segment(
     y0: &Lanes,
     a: &Lanes,
     c: &Lanes,
+    psi0_sin_cos: Option<(f64, f64)>,
     series: &mut [bool; LANES],
 ) -> SegLanes {
     let mut s = SegLanes::default();
+    let (mut sn0, mut cs0) = ([0.0; LANES], [0.0; LANES]);
+    match psi0_sin_cos {
+        Some((sn, cs)) => (sn0, cs0) = ([sn; LANES], [cs; LANES]),
+        None => {
+            for l in 0..LANES {
+                (sn0[l], cs0[l]) = sin_cos(psi0[l]);
+            }
+        }
+    }
     for l in 0..LANES {
         let den = 4.0 * a[l] * a[l] + c[l] * c[l];
         let tiny = den < SERIES_EPS * SERIES_EPS;
         series[l] |= tiny;
         let den = if tiny { 1.0 } else { den };
         let (i_re, i_im) = (2.0 * a[l] / den, -c[l] / den);
-        let (sn, cs) = sin_cos(psi0[l]);
+        let (sn, cs) = (sn0[l], cs0[l]);
         let w2 = v0[l] * v0[l];
         s.v0[l] = v0[l];
         s.a[l] = a[l];
@@ -177,6 +188,24 @@ pub fn sample_lanes(
     xs: &mut [Lanes],
     ys: &mut [Lanes],
 ) -> ([State; LANES], [bool; LANES]) {
+    sample_lanes_from(p, start, None, u, dt, count, xs, ys)
+}
+
+/// As [`sample_lanes`], with `start_sin_cos = Some(sin_cos(psi))` when every lane starts at
+/// the same heading `psi` (the first step of a horizon: computed once, not per call). The
+/// same bits either way.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn sample_lanes_from(
+    p: &AircraftParams,
+    start: &[State; LANES],
+    start_sin_cos: Option<(f64, f64)>,
+    u: &[Control; LANES],
+    dt: f64,
+    count: usize,
+    xs: &mut [Lanes],
+    ys: &mut [Lanes],
+) -> ([State; LANES], [bool; LANES]) {
     let (mut v0, mut psi0, mut x0, mut y0, mut a, mut c) = (
         [0.0; LANES],
         [0.0; LANES],
@@ -212,7 +241,7 @@ pub fn sample_lanes(
         };
     }
     let mut series = [false; LANES];
-    let first = segment(&v0, &psi0, &x0, &y0, &a, &c, &mut series);
+    let first = segment(&v0, &psi0, &x0, &y0, &a, &c, start_sin_cos, &mut series);
     let end_t = count as f64 * dt;
     let last = if t_floor.iter().all(|&t| t >= end_t) {
         // No lane meets the speed floor within the samples: one segment, nothing to select.
@@ -235,6 +264,7 @@ pub fn sample_lanes(
             &at_floor[3],
             &zero,
             &c,
+            None,
             &mut tail_series,
         );
         for l in 0..LANES {
