@@ -340,6 +340,9 @@ struct Generations {
     /// Crossover when the 32 random bits are below this (`cr * 2^32`).
     cr_below: u64,
     key: u64,
+    /// Make trials with the AVX-512 build (gathers, 8 trials a vector): the same
+    /// arithmetic, so the same bits.
+    avx512: bool,
     pop: [Vec<AtomicU64>; 2],
     cost: [Vec<AtomicU64>; 2],
 }
@@ -350,63 +353,101 @@ impl Generations {
         f64::from_bits(v.load(Ordering::Relaxed))
     }
 
-    /// The trial of `member` in round `round` (which reads generation `round - 1`) into `out`.
+    /// The population of generation `round` as numbers. Only for the generation a round
+    /// reads: nobody writes it during the round.
+    fn view(&self, round: usize) -> &[f64] {
+        let v = &self.pop[round % 2];
+        // SAFETY: `AtomicU64` has the size and alignment of `u64`, and so of `f64`. Rows of
+        // generation g are written only in round g (selection writes the round's own
+        // generation) and read in round g + 1, after the round's end has been synchronized
+        // (team::Rounds: the workers' Release increments of `done`, the caller's Acquire
+        // loads, then its Release store of the next round that the workers Acquire), so
+        // these non-atomic reads never race with a write.
+        unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<f64>(), v.len()) }
+    }
+
+    /// The trials of `count` members from `first` in round `round` (which reads generation
+    /// `round - 1`) into `out` (rows of `dim`): random indices per trial, then every
+    /// coordinate for all of them at once (the loops over trials are what vectorizes).
     #[inline(always)]
-    fn trial(&self, round: u64, member: usize, out: &mut [f64]) {
+    fn trials(&self, round: u64, first: usize, count: usize, out: &mut [f64]) {
         let (np, dim) = (self.np, self.dim);
-        let src = &self.pop[(round as usize + 1) % 2];
-        let s = TrialStream::new(self.key, round, member);
-        let (w0, w1) = (s.word(0), s.word(1));
-        // r1, r2, r3 uniform among the others, distinct: each drawn from what is left and
-        // mapped past the excluded indices in increasing order.
-        let mut r1 = below(w0 >> 32, np - 1);
-        r1 += (r1 >= member) as usize;
-        let (a, b) = (member.min(r1), member.max(r1));
-        let mut r2 = below(w0, np - 2);
-        r2 += (r2 >= a) as usize;
-        r2 += (r2 >= b) as usize;
-        let (mut e0, mut e1, mut e2) = (a, b, r2);
-        if e2 < e1 {
-            (e1, e2) = (e2, e1);
-            if e1 < e0 {
-                (e0, e1) = (e1, e0);
+        let src = self.view(round as usize + 1);
+        let mut streams = [TrialStream(0); CHUNK];
+        // Row offsets of the target and of r1, r2, r3, and the forced coordinate. Lanes past
+        // `count` repeat the last trial (computed, not stored).
+        let (mut x0, mut x1, mut x2, mut x3) = ([0; CHUNK], [0; CHUNK], [0; CHUNK], [0; CHUNK]);
+        let mut forced = [0; CHUNK];
+        for l in 0..CHUNK {
+            let member = first + l.min(count - 1);
+            let s = TrialStream::new(self.key, round, member);
+            streams[l] = s;
+            let (w0, w1) = (s.word(0), s.word(1));
+            // r1, r2, r3 uniform among the others, distinct: each drawn from what is left and
+            // mapped past the excluded indices in increasing order.
+            let mut r1 = below(w0 >> 32, np - 1);
+            r1 += (r1 >= member) as usize;
+            let (a, b) = (member.min(r1), member.max(r1));
+            let mut r2 = below(w0, np - 2);
+            r2 += (r2 >= a) as usize;
+            r2 += (r2 >= b) as usize;
+            let (mut e0, mut e1, mut e2) = (a, b, r2);
+            if e2 < e1 {
+                (e1, e2) = (e2, e1);
+                if e1 < e0 {
+                    (e0, e1) = (e1, e0);
+                }
             }
+            let mut r3 = below(w1 >> 32, np - 3);
+            r3 += (r3 >= e0) as usize;
+            r3 += (r3 >= e1) as usize;
+            r3 += (r3 >= e2) as usize;
+            forced[l] = below(w1, dim);
+            (x0[l], x1[l], x2[l], x3[l]) = (member * dim, r1 * dim, r2 * dim, r3 * dim);
         }
-        let mut r3 = below(w1 >> 32, np - 3);
-        r3 += (r3 >= e0) as usize;
-        r3 += (r3 >= e1) as usize;
-        r3 += (r3 >= e2) as usize;
-        let forced = below(w1, dim);
-        let row = |r: usize| &src[r * dim..(r + 1) * dim];
-        let (x, x1, x2, x3) = (row(member), row(r1), row(r2), row(r3));
-        let (lo, hi) = (&self.lo[..dim], &self.hi[..dim]);
-        let (x, x1, x2, x3) = (&x[..dim], &x1[..dim], &x2[..dim], &x3[..dim]);
-        let out = &mut out[..dim];
         let half = dim.div_ceil(2) as u64;
-        let (mut coins, mut bounces) = (0, 0);
+        let (mut coins, mut bounces) = ([0u64; CHUNK], [0u64; CHUNK]);
         for d in 0..dim {
             // 32 bits a number: one word holds two coordinates' crossover coins, another
             // their bounces.
-            if d % 2 == 0 {
-                coins = s.word(2 + d as u64 / 2);
-                bounces = s.word(2 + half + d as u64 / 2);
-            } else {
-                coins >>= 32;
-                bounces >>= 32;
+            for l in 0..CHUNK {
+                if d % 2 == 0 {
+                    coins[l] = streams[l].word(2 + d as u64 / 2);
+                    bounces[l] = streams[l].word(2 + half + d as u64 / 2);
+                } else {
+                    coins[l] >>= 32;
+                    bounces[l] >>= 32;
+                }
             }
-            // Every coordinate's mutant and bounce are computed and the crossover only
-            // selects: branches on these coin flips would be mispredicted half the time.
-            let cross = (d == forced) | ((coins & 0xffff_ffff) < self.cr_below);
-            let base = Self::load(&x1[d]);
-            let v = base + self.f * (Self::load(&x2[d]) - Self::load(&x3[d]));
-            // Bounce back from the violated bound, with min/max and arithmetic only (LLVM
-            // makes branches of float selects): `bound` is the bound or, inside, `v` itself,
-            // and the step from the base then `u` or 1 (a mutant inside stays, within an ulp,
-            // and the last clamp keeps that ulp inside too).
-            let bound = v.max(lo[d]).min(hi[d]);
-            let u = unit32(bounces).max(f64::from(u8::from(bound == v)));
-            let v = (base + u * (bound - base)).max(lo[d]).min(hi[d]);
-            out[d] = pick(cross, v, Self::load(&x[d]));
+            let (lo, hi) = (self.lo[d], self.hi[d]);
+            // Loaded first (checked), so that the arithmetic below is one vector per step.
+            let at = |rows: &[usize; CHUNK]| -> [f64; CHUNK] {
+                let mut v = [0.0; CHUNK];
+                for l in 0..CHUNK {
+                    v[l] = src[rows[l] + d];
+                }
+                v
+            };
+            let (t0, t1, t2, t3) = (at(&x0), at(&x1), at(&x2), at(&x3));
+            let mut row = [0.0; CHUNK];
+            for l in 0..CHUNK {
+                // Every coordinate's mutant and bounce are computed and the crossover only
+                // selects: branches on these coin flips would be mispredicted half the time.
+                let cross = (d == forced[l]) | ((coins[l] & 0xffff_ffff) < self.cr_below);
+                let base = t1[l];
+                let v = base + self.f * (t2[l] - t3[l]);
+                // Bounce back from the violated bound, with min/max and arithmetic only (LLVM
+                // makes branches of float selects): `bound` is the bound or, inside, `v`
+                // itself, and the step from the base then `u` or 1 (a mutant inside stays,
+                // within an ulp, and the last clamp keeps that ulp inside too).
+                let bound = v.max(lo).min(hi);
+                let u = unit32(bounces[l]).max(f64::from(u8::from(bound == v)));
+                let v = (base + u * (bound - base)).max(lo).min(hi);
+                row[l] = pick(cross, v, t0[l]);
+            }
+            for (l, v) in row.iter().take(count).enumerate() {
+                out[l * dim + d] = *v;
+            }
         }
     }
 
@@ -422,9 +463,15 @@ impl Generations {
         let dim = self.dim;
         let first = chunk * CHUNK;
         let count = CHUNK.min(self.np - first);
-        for (k, out) in trials.chunks_exact_mut(dim).take(count).enumerate() {
-            self.trial(round, first + k, out);
+        #[cfg(target_arch = "x86_64")]
+        if self.avx512 {
+            // SAFETY: `avx512` is set only where the CPU has AVX-512F.
+            unsafe { trials_avx512(self, round, first, count, trials) };
+        } else {
+            self.trials(round, first, count, trials);
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.trials(round, first, count, trials);
         let mut costs = [0.0; CHUNK];
         eval(&trials[..count * dim], &mut costs[..count]);
         let (src, dst) = ((round as usize + 1) % 2, round as usize % 2);
@@ -461,6 +508,12 @@ impl Generations {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn trials_avx512(g: &Generations, round: u64, first: usize, count: usize, out: &mut [f64]) {
+    g.trials(round, first, count, out);
+}
+
 /// The paper's DE/rand/1/bin from the initial population. Each trial's random numbers come
 /// from its own stream ([`TrialStream`]) keyed by one number drawn from `rng`, and the
 /// generation's trials are made, evaluated and selected in chunks: on the calling thread
@@ -492,6 +545,10 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         f: params.f,
         cr_below: (params.cr * 4_294_967_296.0) as u64,
         key: rng.next_u64(),
+        #[cfg(target_arch = "x86_64")]
+        avx512: std::is_x86_feature_detected!("avx512f"),
+        #[cfg(not(target_arch = "x86_64"))]
+        avx512: false,
         pop: [atomics(&pop), atomics(&pop)],
         cost: [atomics(&cost), atomics(&cost)],
     };
@@ -801,6 +858,59 @@ mod tests {
                 dim: 2
             })
         ));
+    }
+
+    /// The paper's variant on a problem evaluated by 1, 2 or 3 threads: the same bits, and
+    /// every member inside the bounds.
+    #[test]
+    fn any_thread_count_gives_the_same_bits() {
+        struct Shared {
+            lo: Vec<f64>,
+            hi: Vec<f64>,
+            threads: usize,
+        }
+        impl SharedCost for Shared {
+            fn cost_rows(&self, _worker: usize, rows: &[f64], out: &mut [f64]) {
+                for (row, o) in rows.chunks_exact(self.lo.len()).zip(out.iter_mut()) {
+                    *o = row.iter().map(|x| (x - 0.3) * (x - 0.3)).sum();
+                }
+            }
+        }
+        impl Problem for Shared {
+            fn bounds(&self) -> (&[f64], &[f64]) {
+                (&self.lo, &self.hi)
+            }
+            fn cost(&mut self, x: &[f64]) -> f64 {
+                let mut out = [0.0];
+                self.cost_rows(0, x, &mut out);
+                out[0]
+            }
+            fn shared(&self) -> Option<(&dyn SharedCost, usize)> {
+                Some((self, self.threads))
+            }
+        }
+        let run = |threads| {
+            let mut p = Shared {
+                lo: vec![0.0; 7],
+                hi: vec![1.0; 7],
+                threads,
+            };
+            let params = DeParams::new(37, 0.9, 0.5, 60).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(11);
+            minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap()
+        };
+        let one = run(1);
+        assert!(one.best.iter().all(|x| (0.0..=1.0).contains(x)));
+        assert!(one.best_cost < 1e-2, "{one:?}");
+        for threads in [2, 3] {
+            let r = run(threads);
+            assert_eq!(
+                r.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                one.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+            );
+            assert_eq!(r.history, one.history);
+            assert_eq!(r.evaluations, one.evaluations);
+        }
     }
 
     /// jDE and SHADE find the sphere's and Rosenbrock's optima, stop on target and deadline
