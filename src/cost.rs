@@ -31,10 +31,11 @@
 
 use crate::comm::{comm_pairs, CommMode};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::Mutex;
 
-use crate::de::Problem;
+use crate::de::{Problem, SharedCost};
 use crate::fastmath::sin_cos;
-use crate::model::lanes::{resample_lane, sample_lanes, Lanes, LANES};
+use crate::model::lanes::{resample_lane, sample_lanes_from, Lanes, LANES};
 use crate::model::{lagged, wrap_pi, AircraftParams, Control, State};
 
 /// The frame the slots' positions are given in.
@@ -168,8 +169,10 @@ impl CostParams {
 
 /// Which build of the cost's inner loop runs: the same source compiled for the baseline
 /// x86-64 (SSE2), for AVX2 (256-bit vectors) or for AVX-512 (512-bit, one [`LANES`]-wide
-/// vector per number), the widest the CPU has, chosen at run time. No fused multiply-add and
-/// no reassociation in any of them, so all three give the same bits.
+/// vector per number), the widest the CPU has, chosen at run time. No reassociation in any of
+/// them, and the same fused multiply-adds (`f64::mul_add` in [`crate::fastmath`]'s polynomials:
+/// one instruction in the AVX2 and AVX-512 builds, which need the CPU's FMA, libm's exact
+/// `fma` in the baseline, slow where the CPU has no FMA), so all three give the same bits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Isa {
     Baseline,
@@ -182,10 +185,11 @@ impl Isa {
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx512f") {
+            let fma = std::is_x86_feature_detected!("fma");
+            if fma && std::is_x86_feature_detected!("avx512f") {
                 return Self::Avx512;
             }
-            if std::is_x86_feature_detected!("avx2") {
+            if fma && std::is_x86_feature_detected!("avx2") {
                 return Self::Avx2;
             }
         }
@@ -299,13 +303,16 @@ struct Core {
     all_pairs: Vec<PairCheck>,
     /// Only the pairs for which a term can be non-zero (see [`FormationCost::reach_m`]).
     pruned: Vec<PairCheck>,
+    /// `sin_cos` of every start heading (shared by every candidate's first step).
+    start_sin_cos: Vec<(f64, f64)>,
 }
 
 /// The formation cost of one horizon: the fleet's current states, slots and leader.
 pub struct FormationCost {
     core: Core,
-    /// One per thread of [`CostParams::threads`].
-    scratch: Vec<Scratch>,
+    /// One per thread of [`CostParams::threads`] (locked only by [`SharedCost::cost_rows`],
+    /// one thread per worker index, so never contended).
+    scratch: Vec<Mutex<Scratch>>,
     isa: Isa,
     /// Skip pairs that cannot contribute (on by default; bit-identical costs either way).
     prune: bool,
@@ -377,6 +384,7 @@ impl FormationCost {
             }
         }
         let (all_pairs, pruned) = pairs(&aircraft, &params, &start, leader, neighbours, n);
+        let start_sin_cos = start.iter().map(|s| sin_cos(s.psi_rad)).collect();
         let stride = params.samples_per_step + 1;
         let scratch = Scratch {
             states: vec![[State::default(); LANES]; n],
@@ -397,8 +405,11 @@ impl FormationCost {
                 hi,
                 all_pairs,
                 pruned,
+                start_sin_cos,
             },
-            scratch: vec![scratch; params.threads.max(1)],
+            scratch: (0..params.threads.max(1))
+                .map(|_| Mutex::new(scratch.clone()))
+                .collect(),
             isa: Isa::detect(),
             prune: true,
             pool: if params.threads > 1 {
@@ -506,7 +517,7 @@ impl FormationCost {
         let [tracking, pen, min2, max2] = dispatch(
             self.isa,
             &self.core,
-            &mut self.scratch[0],
+            scratch(&mut self.scratch[0]),
             &[x; LANES],
             &self.core.all_pairs,
             true,
@@ -560,7 +571,7 @@ fn evaluate_either(
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 unsafe fn evaluate_avx2(
     core: &Core,
     s: &mut Scratch,
@@ -572,7 +583,7 @@ unsafe fn evaluate_avx2(
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,fma")]
 unsafe fn evaluate_avx512(
     core: &Core,
     s: &mut Scratch,
@@ -626,9 +637,12 @@ fn sample_step(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES], step: usi
             ys[0][l] = start[l].y_m;
         }
         let end = if aircraft.is_paper_model() {
-            let (mut end, series) = sample_lanes(
+            // Every lane starts the first step from the same state.
+            let start_sin_cos = (step == 0).then(|| core.start_sin_cos[i]);
+            let (mut end, series) = sample_lanes_from(
                 aircraft,
                 &start,
+                start_sin_cos,
                 &u,
                 dt,
                 s_count,
@@ -849,9 +863,40 @@ fn evaluate_lanes<const STATS: bool>(
     [tracking, penalty, min2, max2]
 }
 
+/// A thread's working memory (a poisoned lock only means a panic elsewhere mid-evaluation;
+/// the scratch is overwritten before it is read).
+fn scratch(m: &mut Mutex<Scratch>) -> &mut Scratch {
+    m.get_mut().unwrap_or_else(|e| e.into_inner())
+}
+
+impl FormationCost {
+    fn pairs(&self) -> &[PairCheck] {
+        if self.prune {
+            &self.core.pruned
+        } else {
+            &self.core.all_pairs
+        }
+    }
+}
+
+impl SharedCost for FormationCost {
+    fn cost_rows(&self, worker: usize, rows: &[f64], out: &mut [f64]) {
+        let mut s = self.scratch[worker]
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        evaluate_rows(self.isa, &self.core, &mut s, self.pairs(), rows, out);
+    }
+}
+
 impl Problem for FormationCost {
     fn bounds(&self) -> (&[f64], &[f64]) {
         (&self.core.lo, &self.core.hi)
+    }
+
+    /// With [`CostParams::threads`] > 1, DE/rand/1/bin runs every generation on that many
+    /// threads, each with its own scratch; the same bits as one.
+    fn shared(&self) -> Option<(&dyn SharedCost, usize)> {
+        Some((self, self.scratch.len()))
     }
 
     fn cost(&mut self, x: &[f64]) -> f64 {
@@ -875,7 +920,14 @@ impl Problem for FormationCost {
         let tasks = self.scratch.len().min(groups).max(1);
         let pool = self.pool.as_deref().filter(|_| tasks > 1);
         let Some(pool) = pool else {
-            evaluate_rows(isa, core, &mut self.scratch[0], pairs, population, out);
+            evaluate_rows(
+                isa,
+                core,
+                scratch(&mut self.scratch[0]),
+                pairs,
+                population,
+                out,
+            );
             return;
         };
         if self.results.len() < out.len() {
@@ -903,9 +955,9 @@ impl Problem for FormationCost {
         };
         pool.in_place_scope(|scope| {
             for s in rest.iter_mut().take(tasks - 1) {
-                scope.spawn(move |_| work(s));
+                scope.spawn(move |_| work(scratch(s)));
             }
-            work(first);
+            work(scratch(first));
         });
         // The scope has waited for every worker: their stores are visible here.
         for (o, r) in out.iter_mut().zip(results) {
@@ -1106,8 +1158,8 @@ mod simd_tests {
         v.iter().map(|x| x.to_bits()).collect()
     }
 
-    /// The baseline, AVX2 and AVX-512 builds of the cost give the same bits (no fused
-    /// multiply-add, no reassociation), so a seed means the same plan on any x86-64 CPU; and
+    /// The baseline, AVX2 and AVX-512 builds of the cost give the same bits (the same fused
+    /// multiply-adds, no reassociation), so a seed means the same plan on any x86-64 CPU; and
     /// a candidate's cost does not depend on which lane of a group holds it.
     #[test]
     fn avx2_and_baseline_paths_agree_bit_for_bit() {
@@ -1138,7 +1190,7 @@ mod simd_tests {
                     dispatch(
                         isa,
                         &cost.core,
-                        &mut cost.scratch[0],
+                        scratch(&mut cost.scratch[0]),
                         refs,
                         &cost.core.all_pairs,
                         stats,
