@@ -26,6 +26,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use rand::Rng;
 use thiserror::Error;
 
+mod evolve;
 mod jde;
 mod shade;
 mod team;

@@ -55,6 +55,15 @@ pub enum Assignment {
 /// is smallest, then with any two wingmen whose straight paths cross swapped (see the module
 /// docs); the leader keeps its slot.
 pub fn assign(offsets: &[(f64, f64)], slots: &[[f64; 4]], leader: usize) -> Vec<[f64; 4]> {
+    let mut out = least_squares(offsets, slots, leader);
+    let wingmen: Vec<usize> = (0..slots.len()).filter(|&i| i != leader).collect();
+    uncross(offsets, &mut out, &wingmen);
+    out
+}
+
+/// `slots` re-dealt so that the wingmen's sum of squared distances to them is smallest (the
+/// Hungarian algorithm); the leader keeps its slot.
+fn least_squares(offsets: &[(f64, f64)], slots: &[[f64; 4]], leader: usize) -> Vec<[f64; 4]> {
     let wingmen: Vec<usize> = (0..slots.len()).filter(|&i| i != leader).collect();
     let cost: Vec<Vec<f64>> = wingmen
         .iter()
@@ -73,7 +82,6 @@ pub fn assign(offsets: &[(f64, f64)], slots: &[[f64; 4]], leader: usize) -> Vec<
     for (row, &v) in wingmen.iter().enumerate() {
         out[v] = slots[wingmen[pick[row]]];
     }
-    uncross(offsets, &mut out, &wingmen);
     out
 }
 
@@ -422,23 +430,7 @@ mod tests {
                     .map(|i| (offsets[i].0 - d[i][2]).powi(2) + (offsets[i].1 - d[i][3]).powi(2))
                     .sum()
             };
-            let mut plain = slots.clone();
-            let wingmen: Vec<usize> = (1..n).collect();
-            let cost: Vec<Vec<f64>> = wingmen
-                .iter()
-                .map(|&v| {
-                    wingmen
-                        .iter()
-                        .map(|&s| {
-                            (offsets[v].0 - slots[s][2]).powi(2)
-                                + (offsets[v].1 - slots[s][3]).powi(2)
-                        })
-                        .collect()
-                })
-                .collect();
-            for (row, k) in hungarian(&cost).into_iter().enumerate() {
-                plain[row + 1] = slots[k + 1];
-            }
+            let plain = least_squares(&offsets, &slots, 0);
             if squares(&plain) < squares(&dealt) - 1e-9 {
                 swapped += 1;
             }

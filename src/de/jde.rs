@@ -3,12 +3,14 @@
 //! own F and CR. Before each trial, with probability 0.1 each, F is re-drawn uniformly from
 //! [0.1, 1.0] and CR from [0, 1]; the trial is built with them, and they replace the member's
 //! own only if the trial wins selection. The configured F and CR are every member's starting
-//! values. Bounds, selection and stop rules are the paper variant's (see [`super`]). It is not
-//! a different cost or a different stop rule: only the mutation and crossover rates adapt.
+//! values. Bounds, selection and stop rules are the paper variant's (see [`super`]); the loop is
+//! [`super::evolve`]'s. It is not a different cost or a different stop rule: only the mutation
+//! and crossover rates adapt.
 
 use rand::Rng;
 
-use super::{argmin, distinct_three, DeParams, DeResult, Problem, Start, StopReason};
+use super::evolve::{evolve, Variant};
+use super::{distinct_three, DeParams, DeResult, Problem, Start};
 
 /// Probability of re-drawing F, and of re-drawing CR, per trial (the paper's tau1 = tau2).
 const TAU: f64 = 0.1;
@@ -16,59 +18,46 @@ const TAU: f64 = 0.1;
 const F_LOW: f64 = 0.1;
 const F_SPAN: f64 = 0.9;
 
-pub(super) fn run<P: Problem + ?Sized, R: Rng + ?Sized>(
-    params: &DeParams,
-    problem: &mut P,
-    rng: &mut R,
-    start: Start,
-    should_stop: &mut dyn FnMut() -> bool,
-) -> DeResult {
-    let Start {
-        lo,
-        hi,
-        dim,
-        mut pop,
-        mut cost,
-        mut evaluations,
-    } = start;
-    let np = params.np;
-    let mut f = vec![params.f; np];
-    let mut cr = vec![params.cr; np];
-    let mut trial_f = vec![0.0; np];
-    let mut trial_cr = vec![0.0; np];
-    let mut best = argmin(&cost);
-    let mut history = Vec::with_capacity(params.generations + 1);
-    history.push(cost[best]);
-    let mut trials = vec![0.0; np * dim];
-    let mut trial_cost = vec![0.0; np];
-    let mut stop = StopReason::Generations;
-    for _generation in 0..params.generations {
-        if params.target_cost.is_some_and(|t| cost[best] <= t) {
-            stop = StopReason::Target;
-            break;
-        }
-        if should_stop() {
-            stop = StopReason::Deadline;
-            break;
-        }
+struct Jde {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    dim: usize,
+    /// Each member's own F and CR, and those its current trial was made with.
+    f: Vec<f64>,
+    cr: Vec<f64>,
+    trial_f: Vec<f64>,
+    trial_cr: Vec<f64>,
+}
+
+impl Variant for Jde {
+    fn make_trials<R: Rng + ?Sized>(
+        &mut self,
+        pop: &[f64],
+        _cost: &[f64],
+        trials: &mut [f64],
+        rng: &mut R,
+    ) {
+        let (dim, np) = (self.dim, self.f.len());
+        let (lo, hi) = (&self.lo, &self.hi);
         for i in 0..np {
-            trial_f[i] = if rng.random::<f64>() < TAU {
+            self.trial_f[i] = if rng.random::<f64>() < TAU {
                 F_LOW + F_SPAN * rng.random::<f64>()
             } else {
-                f[i]
+                self.f[i]
             };
-            trial_cr[i] = if rng.random::<f64>() < TAU {
+            self.trial_cr[i] = if rng.random::<f64>() < TAU {
                 rng.random::<f64>()
             } else {
-                cr[i]
+                self.cr[i]
             };
+            let (fi, cri) = (self.trial_f[i], self.trial_cr[i]);
             let (r1, r2, r3) = distinct_three(rng, np, i);
             let forced = rng.random_range(0..dim);
             let trial = &mut trials[i * dim..(i + 1) * dim];
             for d in 0..dim {
-                trial[d] = if d == forced || rng.random::<f64>() < trial_cr[i] {
+                trial[d] = if d == forced || rng.random::<f64>() < cri {
                     let base = pop[r1 * dim + d];
-                    let v = base + trial_f[i] * (pop[r2 * dim + d] - pop[r3 * dim + d]);
+                    let v = base + fi * (pop[r2 * dim + d] - pop[r3 * dim + d]);
                     if v < lo[d] {
                         base + rng.random::<f64>() * (lo[d] - base)
                     } else if v > hi[d] {
@@ -81,27 +70,30 @@ pub(super) fn run<P: Problem + ?Sized, R: Rng + ?Sized>(
                 };
             }
         }
-        problem.cost_population(&trials, &mut trial_cost);
-        evaluations += np;
-        for i in 0..np {
-            if trial_cost[i] <= cost[i] || cost[i].is_nan() {
-                cost[i] = trial_cost[i];
-                pop[i * dim..(i + 1) * dim].copy_from_slice(&trials[i * dim..(i + 1) * dim]);
-                f[i] = trial_f[i];
-                cr[i] = trial_cr[i];
-            }
-        }
-        best = argmin(&cost);
-        history.push(cost[best]);
     }
-    if stop == StopReason::Generations && params.target_cost.is_some_and(|t| cost[best] <= t) {
-        stop = StopReason::Target;
+
+    fn replacing<R: Rng + ?Sized>(&mut self, i: usize, _: &[f64], _: f64, _: f64, _: &mut R) {
+        self.f[i] = self.trial_f[i];
+        self.cr[i] = self.trial_cr[i];
     }
-    DeResult {
-        best: pop[best * dim..(best + 1) * dim].to_vec(),
-        best_cost: cost[best],
-        history,
-        stop,
-        evaluations,
-    }
+}
+
+pub(super) fn run<P: Problem + ?Sized, R: Rng + ?Sized>(
+    params: &DeParams,
+    problem: &mut P,
+    rng: &mut R,
+    start: Start,
+    should_stop: &mut dyn FnMut() -> bool,
+) -> DeResult {
+    let np = params.np;
+    let mut jde = Jde {
+        lo: start.lo.clone(),
+        hi: start.hi.clone(),
+        dim: start.dim,
+        f: vec![params.f; np],
+        cr: vec![params.cr; np],
+        trial_f: vec![0.0; np],
+        trial_cr: vec![0.0; np],
+    };
+    evolve(params, problem, rng, start, should_stop, &mut jde)
 }

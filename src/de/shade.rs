@@ -9,11 +9,13 @@
 //! (weighted Lehmer mean for F, weighted mean for CR). Memory size H = 6, every slot starting
 //! at the configured F (at most 1) and CR (the paper's SHADE starts at 0.5 and 0.5); archive
 //! size NP. Selection and stop rules are those of
-//! [`super`]; this module is only the variant's mutation, crossover and adaptation.
+//! [`super`], the loop [`super::evolve`]'s; this module is only the variant's mutation,
+//! crossover and adaptation.
 
 use rand::Rng;
 
-use super::{argmin, DeParams, DeResult, Problem, Start, StopReason};
+use super::evolve::{evolve, Variant};
+use super::{DeParams, DeResult, Problem, Start};
 
 const MEMORY: usize = 6;
 const P_MAX: f64 = 0.2;
@@ -25,60 +27,53 @@ fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
-pub(super) fn run<P: Problem + ?Sized, R: Rng + ?Sized>(
-    params: &DeParams,
-    problem: &mut P,
-    rng: &mut R,
-    start: Start,
-    should_stop: &mut dyn FnMut() -> bool,
-) -> DeResult {
-    let Start {
-        lo,
-        hi,
-        dim,
-        mut pop,
-        mut cost,
-        mut evaluations,
-    } = start;
-    let np = params.np;
-    let mut m_cr = [params.cr; MEMORY];
-    let mut m_f = [params.f.min(1.0); MEMORY];
-    let mut slot = 0;
-    let mut archive: Vec<f64> = Vec::with_capacity(np * dim);
-    let mut trial_f = vec![0.0; np];
-    let mut trial_cr = vec![0.0; np];
-    let mut order: Vec<usize> = (0..np).collect();
-    let mut best = argmin(&cost);
-    let mut history = Vec::with_capacity(params.generations + 1);
-    history.push(cost[best]);
-    let mut trials = vec![0.0; np * dim];
-    let mut trial_cost = vec![0.0; np];
-    let (mut s_f, mut s_cr, mut s_w) = (Vec::new(), Vec::new(), Vec::new());
-    let mut stop = StopReason::Generations;
-    for _generation in 0..params.generations {
-        if params.target_cost.is_some_and(|t| cost[best] <= t) {
-            stop = StopReason::Target;
-            break;
-        }
-        if should_stop() {
-            stop = StopReason::Deadline;
-            break;
-        }
-        order.sort_by(|&a, &b| cost[a].total_cmp(&cost[b]));
+struct Shade {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    dim: usize,
+    np: usize,
+    m_cr: [f64; MEMORY],
+    m_f: [f64; MEMORY],
+    /// The memory slot the next update goes to.
+    slot: usize,
+    /// Replaced targets, `dim` numbers each, at most `np` of them.
+    archive: Vec<f64>,
+    /// The F and CR each current trial was made with.
+    trial_f: Vec<f64>,
+    trial_cr: Vec<f64>,
+    /// Member indices, best first (sorted each generation).
+    order: Vec<usize>,
+    /// This generation's successful F, CR and improvement weights.
+    s_f: Vec<f64>,
+    s_cr: Vec<f64>,
+    s_w: Vec<f64>,
+}
+
+impl Variant for Shade {
+    fn make_trials<R: Rng + ?Sized>(
+        &mut self,
+        pop: &[f64],
+        cost: &[f64],
+        trials: &mut [f64],
+        rng: &mut R,
+    ) {
+        let (dim, np) = (self.dim, self.np);
+        let (lo, hi, archive) = (&self.lo, &self.hi, &self.archive);
+        self.order.sort_by(|&a, &b| cost[a].total_cmp(&cost[b]));
         let archived = archive.len() / dim;
         for i in 0..np {
             let r = rng.random_range(0..MEMORY);
-            trial_cr[i] = (m_cr[r] + 0.1 * normal(rng)).clamp(0.0, 1.0);
-            trial_f[i] = loop {
+            self.trial_cr[i] = (self.m_cr[r] + 0.1 * normal(rng)).clamp(0.0, 1.0);
+            self.trial_f[i] = loop {
                 let u: f64 = rng.random();
-                let f = m_f[r] + 0.1 * (std::f64::consts::PI * (u - 0.5)).tan();
+                let f = self.m_f[r] + 0.1 * (std::f64::consts::PI * (u - 0.5)).tan();
                 if f > 0.0 {
                     break f.min(1.0);
                 }
             };
             let p = 2.0 / np as f64 + rng.random::<f64>() * (P_MAX - 2.0 / np as f64).max(0.0);
             let top = ((p * np as f64).round() as usize).clamp(1, np);
-            let pbest = order[rng.random_range(0..top)];
+            let pbest = self.order[rng.random_range(0..top)];
             let r1 = loop {
                 let r = rng.random_range(0..np);
                 if r != i {
@@ -99,10 +94,10 @@ pub(super) fn run<P: Problem + ?Sized, R: Rng + ?Sized>(
                 }
             };
             let forced = rng.random_range(0..dim);
-            let fi = trial_f[i];
+            let (fi, cri) = (self.trial_f[i], self.trial_cr[i]);
             for d in 0..dim {
                 let x = pop[i * dim + d];
-                trials[i * dim + d] = if d == forced || rng.random::<f64>() < trial_cr[i] {
+                trials[i * dim + d] = if d == forced || rng.random::<f64>() < cri {
                     let v = x + fi * (pop[pbest * dim + d] - x) + fi * (pop[r1 * dim + d] - x2(d));
                     if v < lo[d] {
                         0.5 * (lo[d] + x)
@@ -116,53 +111,76 @@ pub(super) fn run<P: Problem + ?Sized, R: Rng + ?Sized>(
                 };
             }
         }
-        problem.cost_population(&trials, &mut trial_cost);
-        evaluations += np;
-        s_f.clear();
-        s_cr.clear();
-        s_w.clear();
-        for i in 0..np {
-            if trial_cost[i] <= cost[i] || cost[i].is_nan() {
-                if trial_cost[i] < cost[i] {
-                    s_f.push(trial_f[i]);
-                    s_cr.push(trial_cr[i]);
-                    let gain = cost[i] - trial_cost[i];
-                    s_w.push(if gain.is_finite() { gain } else { f64::MAX });
-                    // The replaced target goes to the archive (a random one leaves when full).
-                    if archive.len() / dim < np {
-                        archive.extend_from_slice(&pop[i * dim..(i + 1) * dim]);
-                    } else {
-                        let k = rng.random_range(0..np);
-                        archive[k * dim..(k + 1) * dim]
-                            .copy_from_slice(&pop[i * dim..(i + 1) * dim]);
-                    }
-                }
-                cost[i] = trial_cost[i];
-                pop[i * dim..(i + 1) * dim].copy_from_slice(&trials[i * dim..(i + 1) * dim]);
-            }
+        self.s_f.clear();
+        self.s_cr.clear();
+        self.s_w.clear();
+    }
+
+    fn replacing<R: Rng + ?Sized>(
+        &mut self,
+        i: usize,
+        old: &[f64],
+        old_cost: f64,
+        trial_cost: f64,
+        rng: &mut R,
+    ) {
+        if trial_cost >= old_cost || old_cost.is_nan() {
+            return; // an equal trial replaces its target but teaches nothing
         }
+        self.s_f.push(self.trial_f[i]);
+        self.s_cr.push(self.trial_cr[i]);
+        let gain = old_cost - trial_cost;
+        self.s_w
+            .push(if gain.is_finite() { gain } else { f64::MAX });
+        // The replaced target goes to the archive (a random one leaves when full).
+        let dim = self.dim;
+        if self.archive.len() / dim < self.np {
+            self.archive.extend_from_slice(old);
+        } else {
+            let k = rng.random_range(0..self.np);
+            self.archive[k * dim..(k + 1) * dim].copy_from_slice(old);
+        }
+    }
+
+    fn generation_done(&mut self) {
+        let (s_f, s_cr, s_w) = (&self.s_f, &self.s_cr, &self.s_w);
         let total: f64 = s_w.iter().sum();
         if !s_f.is_empty() && total > 0.0 && total.is_finite() {
             let w = |k: usize| s_w[k] / total;
-            m_cr[slot] = (0..s_cr.len()).map(|k| w(k) * s_cr[k]).sum();
+            self.m_cr[self.slot] = (0..s_cr.len()).map(|k| w(k) * s_cr[k]).sum();
             let num: f64 = (0..s_f.len()).map(|k| w(k) * s_f[k] * s_f[k]).sum();
             let den: f64 = (0..s_f.len()).map(|k| w(k) * s_f[k]).sum();
             if den > 0.0 {
-                m_f[slot] = num / den;
+                self.m_f[self.slot] = num / den;
             }
-            slot = (slot + 1) % MEMORY;
+            self.slot = (self.slot + 1) % MEMORY;
         }
-        best = argmin(&cost);
-        history.push(cost[best]);
     }
-    if stop == StopReason::Generations && params.target_cost.is_some_and(|t| cost[best] <= t) {
-        stop = StopReason::Target;
-    }
-    DeResult {
-        best: pop[best * dim..(best + 1) * dim].to_vec(),
-        best_cost: cost[best],
-        history,
-        stop,
-        evaluations,
-    }
+}
+
+pub(super) fn run<P: Problem + ?Sized, R: Rng + ?Sized>(
+    params: &DeParams,
+    problem: &mut P,
+    rng: &mut R,
+    start: Start,
+    should_stop: &mut dyn FnMut() -> bool,
+) -> DeResult {
+    let np = params.np;
+    let mut shade = Shade {
+        lo: start.lo.clone(),
+        hi: start.hi.clone(),
+        dim: start.dim,
+        np,
+        m_cr: [params.cr; MEMORY],
+        m_f: [params.f.min(1.0); MEMORY],
+        slot: 0,
+        archive: Vec::with_capacity(np * start.dim),
+        trial_f: vec![0.0; np],
+        trial_cr: vec![0.0; np],
+        order: (0..np).collect(),
+        s_f: Vec::new(),
+        s_cr: Vec::new(),
+        s_w: Vec::new(),
+    };
+    evolve(params, problem, rng, start, should_stop, &mut shade)
 }
