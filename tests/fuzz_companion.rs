@@ -15,7 +15,6 @@
 #[path = "common/mutate.rs"]
 mod mutate;
 
-use std::io::Write;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -139,27 +138,12 @@ fn check_telemetry(t: &Telemetry, context: &str) {
     );
 }
 
-/// Counts the lines a `tracing` subscriber writes.
-#[derive(Clone)]
-struct Lines(Arc<AtomicUsize>);
-
-impl Write for Lines {
-    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
-        let n = b.iter().filter(|&&c| c == b'\n').count();
-        self.0.fetch_add(n, Ordering::Relaxed);
-        Ok(b.len())
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
 #[test]
 fn decoder_and_protocol_survive_fuzzed_input() {
     let cases = mutate::cases(50_000);
     let seed = mutate::seed(8);
     let lines = Arc::new(AtomicUsize::new(0));
-    let writer = Lines(Arc::clone(&lines));
+    let writer = mutate::Lines(Arc::clone(&lines));
     let subscriber = tracing_subscriber::fmt()
         .with_max_level(tracing::Level::WARN)
         .with_writer(move || writer.clone())

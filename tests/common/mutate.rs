@@ -12,6 +12,9 @@ use mavlink::dialects::common::MavMessage;
 use mavlink::Message;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::io::Write;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 
 /// Inputs per harness: `WINGMAN_FUZZ_CASES` if set (and a number), else `default`.
 pub fn cases(default: u64) -> u64 {
@@ -216,5 +219,20 @@ impl Mutator {
             };
         }
         v
+    }
+}
+
+/// Counts the lines (the harnesses bound how many warnings a bad input may cost) a `tracing` subscriber writes.
+#[derive(Clone)]
+pub struct Lines(pub Arc<AtomicUsize>);
+
+impl Write for Lines {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        let n = b.iter().filter(|&&c| c == b'\n').count();
+        self.0.fetch_add(n, Ordering::Relaxed);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
     }
 }
