@@ -486,6 +486,23 @@ impl FormationCost {
         self
     }
 
+    /// Mark obstacles as shadows (after [`FormationCost::with_obstacles`]): `shadows[o] =
+    /// Some(m)` when obstacle `o` is where member `m` flies if it has stopped hearing us (see
+    /// [`crate::obstacle`]). The others keep Dsafe from it; `m` itself is not held apart from
+    /// its own shadow.
+    pub fn with_shadows(mut self, shadows: &[Option<usize>]) -> Self {
+        let c = &mut self.core;
+        let skip = |pc: &PairCheck| {
+            shadows
+                .iter()
+                .enumerate()
+                .any(|(o, m)| *m == Some(pc.a) && pc.b == c.members + o)
+        };
+        c.all_pairs.retain(|pc| !skip(pc));
+        c.pruned.retain(|pc| !skip(pc));
+        self
+    }
+
     /// UAVs flying the formation (the first ones; the rest are obstacles).
     pub fn members(&self) -> usize {
         self.core.members
@@ -1289,6 +1306,36 @@ mod simd_tests {
             "Dsafe from the obstacle: {close} vs {far}"
         );
         assert_eq!(with(State::new(2.0, 0.0, 500.0, 500.0)).pair_counts().1, 3);
+    }
+
+    #[test]
+    fn a_shadow_keeps_the_others_clear_but_not_its_own_vehicle() {
+        let params = CostParams::paper(1.0, 1, 10, [1.0; 4], 1e10, 5.0, 50.0);
+        let a = AircraftParams::default();
+        let trim = Control::new(a.trim_thrust_n(), 0.0);
+        // Members 0 and 1 at (0, y0) and (0, y1), 20 m apart; an obstacle at (0, 0), maybe a
+        // member's shadow (where it goes if it stopped hearing us).
+        let cost = |y0: f64, y1: f64, shadows: &[Option<usize>]| {
+            let st = vec![
+                State::new(2.0, 0.0, 0.0, y0),
+                State::new(2.0, 0.0, 0.0, y1),
+                State::new(2.0, 0.0, 0.0, 0.0),
+            ];
+            let sl = vec![[0.0; 4], [0.0, 0.0, 0.0, y1 - y0], [0.0; 4]];
+            let x = FormationCost::encode(&[vec![trim, trim, trim]]);
+            FormationCost::new(a, params, st, sl, 0)
+                .with_obstacles(2, &[trim])
+                .with_shadows(shadows)
+                .cost(&x)
+        };
+        assert!(cost(0.0, 20.0, &[None]) > 1e9, "an obstacle on member 0");
+        assert!(cost(0.0, 20.0, &[Some(0)]) < 1.0, "its own shadow");
+        assert!(cost(0.0, 20.0, &[Some(1)]) > 1e9, "member 1's shadow");
+        assert!(
+            cost(-18.0, 2.0, &[Some(0)]) > 1e9,
+            "member 0's shadow, 2 m from member 1"
+        );
+        assert!(cost(-18.0, 8.0, &[Some(0)]) < 1.0, "8 m from it");
     }
 
     #[test]

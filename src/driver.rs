@@ -137,6 +137,9 @@ pub struct Driver {
     missing: Vec<usize>,
     /// Fleet indices of the obstacles of the horizon being flown.
     obstacles: Vec<usize>,
+    /// The controls sent to each vehicle (fleet order) with when each took effect, s: for
+    /// predicting one that stops hearing us ([`crate::obstacle`]).
+    commanded: Vec<Vec<(f64, Control)>>,
 }
 
 /// Default of [`Driver::set_obstacle_prediction_s`], s.
@@ -159,6 +162,7 @@ impl Driver {
             names: (0..fleet_size).map(|i| format!("#{i}")).collect(),
             missing: Vec::new(),
             obstacles: Vec::new(),
+            commanded: vec![Vec::new(); fleet_size],
         }
     }
 
@@ -296,16 +300,25 @@ impl Driver {
         for &i in &snap.excluded {
             self.planner.forget(i);
         }
+        let commanded = &self.commanded;
         let obstacles = crate::obstacle::obstacles(
             self.aircraft(),
             views,
             &snap.ids,
             now_s,
             self.obstacle_prediction_s,
+            &|i, t| {
+                let sent = commanded.get(i)?;
+                sent.iter().rev().find(|(at, _)| *at <= t).map(|(_, u)| *u)
+            },
         );
-        self.obstacles = obstacles.iter().map(|o| o.id).collect();
-        self.planner
-            .set_obstacles(obstacles.iter().map(|o| (o.state, o.control)).collect());
+        self.obstacles = obstacles
+            .iter()
+            .filter(|o| !o.shadow)
+            .map(|o| o.id)
+            .collect();
+        self.obstacles.dedup();
+        self.planner.set_obstacles(obstacles);
         let started = Instant::now();
         let plan = self.planner.solve(
             &snap.ids,
@@ -331,6 +344,7 @@ impl Driver {
                 rows[j][i] = step[pos];
             }
         }
+        self.remember_commands(now_s, &controls);
         let mut states = vec![State::default(); n];
         for (pos, &i) in snap.ids.iter().enumerate() {
             states[i] = snap.states[pos];
@@ -370,6 +384,23 @@ impl Driver {
             stop: plan.stop,
             generations,
         })
+    }
+
+    /// Keep `controls` (taking effect at `now_s`, a step each) with the ones sent before, as
+    /// far back as an obstacle's prediction reaches.
+    fn remember_commands(&mut self, now_s: f64, controls: &[Vec<Option<Control>>]) {
+        let h = self.setup.params.cost.horizon_s;
+        let keep_from = now_s - self.obstacle_prediction_s - h;
+        for (i, sent) in self.commanded.iter_mut().enumerate() {
+            // The newest one older than the cut is still in effect then: keep it too.
+            let old = sent.iter().take_while(|(at, _)| *at < keep_from).count();
+            sent.drain(..old.saturating_sub(1));
+            for (j, step) in controls.iter().enumerate() {
+                if let Some(u) = step.get(i).copied().flatten() {
+                    sent.push((now_s + j as f64 * h, u));
+                }
+            }
+        }
     }
 
     /// The pair range along the model's trajectories from `states` under `applied`.

@@ -31,6 +31,8 @@ fn views(t: f64, dy: f64, wingman_stale: bool) -> Vec<VehicleView> {
         flying: Control::new(2000.0, 0.0),
         controlled: true,
         latency_s: 0.0,
+        setpoint_hold_s: 1.0,
+        overdue_s: 0.0,
     };
     vec![v(1, 0.0, false), v(2, -10.0 + dy, wingman_stale)]
 }
@@ -175,6 +177,8 @@ fn crowded(third: Option<VehicleView>) -> (Driver, Vec<VehicleView>) {
         flying: Control::new(2000.0, 0.0),
         controlled: true,
         latency_s: 0.0,
+        setpoint_hold_s: 1.0,
+        overdue_s: 0.0,
     };
     let none = VehicleView {
         telemetry: None,

@@ -26,6 +26,12 @@ pub struct VehicleView {
     pub controlled: bool,
     /// How long after it is sent a new control takes effect (the link's delay), s.
     pub latency_s: f64,
+    /// How long its autopilot keeps flying the last setpoint once our stream stops, s
+    /// ([`crate::link::Profile::setpoint_hold_s`]).
+    pub setpoint_hold_s: f64,
+    /// How much longer than its usual interval it has now been silent, s (0 when not): a
+    /// vehicle still flown may have stopped hearing us ([`crate::obstacle`]).
+    pub overdue_s: f64,
 }
 
 /// One horizon's problem.
@@ -116,6 +122,8 @@ mod tests {
             flying: Control::new(2000.0, 0.0),
             controlled: true,
             latency_s: 0.0,
+            setpoint_hold_s: 1.0,
+            overdue_s: 0.0,
         }
     }
 
@@ -163,6 +171,8 @@ mod tests {
             flying: Control::default(),
             controlled: true,
             latency_s: 0.0,
+            setpoint_hold_s: 1.0,
+            overdue_s: 0.0,
         }];
         assert!(prepare(&p, &none, &SLOTS[..1], &[0], 0.0).is_none());
     }

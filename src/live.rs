@@ -92,6 +92,8 @@ impl LiveFleet {
                     flying: health.and_then(|h| h.setpoint).unwrap_or(self.trim),
                     controlled: health.is_none_or(|h| h.control.controlled()),
                     latency_s: health.map_or(0.0, |h| h.latency_s),
+                    overdue_s: health.map_or(0.0, |h| h.overdue_s),
+                    setpoint_hold_s: self.links.profile(s).unwrap_or_default().setpoint_hold_s(),
                 }
             })
             .collect()

@@ -2,7 +2,11 @@
 //! someone else's), and one whose telemetry is stale for as long as its prediction is
 //! meaningful (`obstacle_prediction_s`). Each is predicted from its last report at its reported
 //! speed (the thrust that holds it) and roll, like an autonomous leader, and has no freedom in
-//! the solve: the others keep Dsafe from where it probably is. Pure, no I/O.
+//! the solve: the others keep Dsafe from where it probably is. One whose link is lost may
+//! instead be flying its autopilot's fallback (our last command, then wings level), so it is
+//! an obstacle on that track too; and a vehicle still flown whose telemetry is overdue may have
+//! lost its link without us knowing yet, so the others keep clear of those two tracks of it
+//! (its shadows) while it is planned as usual. Pure, no I/O.
 //!
 //! It is not the choice of who flies ([`crate::horizon::prepare`]) nor the solve: the driver
 //! hands these to [`crate::rhc::Planner::set_obstacles`].
@@ -19,34 +23,75 @@ pub struct Obstacle {
     pub state: State,
     /// What it is predicted to fly over the whole horizon.
     pub control: Control,
+    /// A vehicle still flown, on the track it flies if it has stopped hearing us: the others
+    /// keep clear of it, the vehicle itself is planned as usual.
+    pub shadow: bool,
 }
 
-/// The obstacles at `apply_at_s` among the vehicles not flown (`flown` fleet indices):
-/// every one with telemetry no older than `prediction_s` at `apply_at_s`.
+/// A flown vehicle this much later than its usual telemetry interval may have lost its link
+/// (it is stale only after the link's telemetry timeout): it gets shadows, s.
+pub const SHADOW_AFTER_S: f64 = 0.25;
+
+/// The obstacles at `apply_at_s`: every vehicle not flown (`flown` fleet indices) with
+/// telemetry no older than `prediction_s` at `apply_at_s`, and shadows of the flown ones
+/// overdue by more than [`SHADOW_AFTER_S`].
+///
+/// One whose link may be lost (stale, or overdue) may be flying either of two tracks, and is
+/// an obstacle on both: its reported roll held at the thrust that holds its speed (about what
+/// its last setpoint does, if it still has one), and the fallback of an autopilot whose
+/// stream of setpoints stopped at its last report: the command then in effect
+/// (`commanded_at(id, t)`, when we commanded it) held for [`VehicleView::setpoint_hold_s`],
+/// then wings level at the speed reached. A bank held long is a tight circle near where it
+/// was lost; the fallback flies straight on, away from it. One out of our control with fresh
+/// telemetry is predicted on the first track only.
 pub fn obstacles(
     aircraft: &AircraftParams,
     views: &[VehicleView],
     flown: &[usize],
     apply_at_s: f64,
     prediction_s: f64,
+    commanded_at: &dyn Fn(usize, f64) -> Option<Control>,
 ) -> Vec<Obstacle> {
-    views
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| !flown.contains(i))
-        .filter_map(|(id, v)| {
-            let t = v.telemetry?;
-            let age = apply_at_s - t.time_s;
-            if age.is_nan() || age > prediction_s {
-                return None;
+    let mut out = Vec::new();
+    for (id, v) in views.iter().enumerate() {
+        let shadow = flown.contains(&id);
+        if shadow && v.overdue_s <= SHADOW_AFTER_S {
+            continue;
+        }
+        let Some(t) = v.telemetry else { continue };
+        let age = apply_at_s - t.time_s;
+        if age.is_nan() || age > prediction_s {
+            continue;
+        }
+        let age = age.max(0.0);
+        let roll = t.roll_rad.unwrap_or(0.0);
+        let hold = aircraft.clamp(Control::new(aircraft.drag_at(t.state.v_mps), roll));
+        let start = t.state.with_roll(roll);
+        let mut push = |state, control| {
+            out.push(Obstacle {
+                id,
+                state,
+                control,
+                shadow,
+            })
+        };
+        push(Arc::new(aircraft, &start, &hold).at(age), hold);
+        if v.stale || shadow {
+            // Held until its own fallback, then level (from now on if that is still to come).
+            let last = aircraft.clamp(commanded_at(id, t.time_s).unwrap_or(hold));
+            let held_s = age.min(v.setpoint_hold_s.max(0.0));
+            let at_fallback = Arc::new(aircraft, &start, &last).at(held_s);
+            let level = aircraft.clamp(Control::new(aircraft.drag_at(at_fallback.v_mps), 0.0));
+            // Wings level at its speed all along is the first track again.
+            if last != hold || roll != 0.0 {
+                push(
+                    Arc::new(aircraft, &at_fallback, &level).at(age - held_s),
+                    level,
+                );
             }
-            let roll = t.roll_rad.unwrap_or(0.0);
-            let control = aircraft.clamp(Control::new(aircraft.drag_at(t.state.v_mps), roll));
-            let start = t.state.with_roll(roll);
-            let state = Arc::new(aircraft, &start, &control).at(age.max(0.0));
-            Some(Obstacle { id, state, control })
-        })
-        .collect()
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -66,6 +111,8 @@ mod tests {
             flying: Control::new(6000.0, -0.5),
             controlled,
             latency_s: 0.0,
+            setpoint_hold_s: 1.0,
+            overdue_s: 0.0,
         }
     }
 
@@ -78,7 +125,7 @@ mod tests {
             view(1.0, None, true, true),
             view(9.5, Some(0.3), false, false),
         ];
-        let o = obstacles(&p, &views, &[0], 10.0, 5.0);
+        let o = obstacles(&p, &views, &[0], 10.0, 5.0, &|_, _| None);
         assert_eq!(o.iter().map(|o| o.id).collect::<Vec<_>>(), vec![1, 3]);
         // Straight on at 2 m/s for its 2 s of age, whatever it was last commanded.
         assert!((o[0].state.x_m - 4.0).abs() < 1e-9 && o[0].state.y_m.abs() < 1e-9);
@@ -87,5 +134,49 @@ mod tests {
         // The uncontrolled one turns at its reported roll.
         assert_eq!(o[1].control.roll_rad, 0.3);
         assert!(o[1].state.psi_rad > 0.0);
+    }
+
+    #[test]
+    fn a_lost_vehicle_is_on_its_held_bank_and_on_its_autopilots_fallback() {
+        let p = AircraftParams::default();
+        // Reported at 8 s banked 0.5 rad, under a command of full thrust and that bank since
+        // 7.5 s; stale at 10 s, its autopilot holds a setpoint for 1 s.
+        let views = [
+            view(10.0, None, false, true),
+            view(8.0, Some(0.5), true, true),
+        ];
+        let sent = Control::new(6000.0, 0.5);
+        let commanded = |i: usize, t: f64| (i == 1 && t >= 7.5).then_some(sent);
+        let o = obstacles(&p, &views, &[0], 10.0, 5.0, &commanded);
+        assert_eq!(o.len(), 2);
+        let start = State::new(2.0, 0.0, 0.0, 0.0).with_roll(0.5);
+        // Its reported bank held at the thrust that holds its speed.
+        let hold = Control::new(p.drag_at(2.0), 0.5);
+        assert_eq!(o[0].control, hold);
+        assert_eq!(o[0].state, Arc::new(&p, &start, &hold).at(2.0));
+        // The command in effect at its report, for 1 s; then wings level at the speed reached.
+        let at_fallback = Arc::new(&p, &start, &sent).at(1.0);
+        assert!(at_fallback.v_mps > 4.0, "it sped up under full thrust");
+        let level = Control::new(p.drag_at(at_fallback.v_mps), 0.0);
+        assert_eq!(o[1].control, level);
+        assert_eq!(o[1].state, Arc::new(&p, &at_fallback, &level).at(1.0));
+        assert!(!o[0].shadow && !o[1].shadow);
+    }
+
+    #[test]
+    fn a_flown_vehicle_gets_shadows_only_when_overdue() {
+        let p = AircraftParams::default();
+        let mut views = [
+            view(9.8, Some(0.5), false, true),
+            view(9.8, None, false, true),
+        ];
+        let none = |_: usize, _: f64| None;
+        assert!(obstacles(&p, &views, &[0, 1], 10.0, 5.0, &none).is_empty());
+        views[0].overdue_s = SHADOW_AFTER_S + 0.1;
+        let o = obstacles(&p, &views, &[0, 1], 10.0, 5.0, &none);
+        assert_eq!(
+            o.iter().map(|o| (o.id, o.shadow)).collect::<Vec<_>>(),
+            [(0, true); 2]
+        );
     }
 }

@@ -128,6 +128,8 @@ impl ModelPlant {
                 flying: *u,
                 controlled: true,
                 latency_s: 0.0,
+                setpoint_hold_s: 1.0,
+                overdue_s: 0.0,
             })
             .collect()
     }

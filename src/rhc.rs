@@ -14,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::cost::{CostParams, FormationCost, SlotFrame};
 use crate::de::{self, DeError, DeParams, StopReason};
 use crate::model::{wrap_pi, AircraftParams, Control, State};
+use crate::obstacle::Obstacle;
 
 /// Everything a horizon's solve needs besides the states.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,9 +53,9 @@ pub struct Planner {
     rng: ChaCha8Rng,
     /// Previous horizon's full control sequence per fleet index.
     previous: Vec<Option<Vec<Control>>>,
-    /// Vehicles nobody commands, as obstacles: their state and the control they are predicted
-    /// to fly (see [`Planner::set_obstacles`]).
-    obstacles: Vec<(State, Control)>,
+    /// Vehicles nobody commands, and shadows of flown ones, as obstacles (see
+    /// [`Planner::set_obstacles`]).
+    obstacles: Vec<Obstacle>,
 }
 
 impl Planner {
@@ -69,8 +70,9 @@ impl Planner {
     }
 
     /// From the next solve on, keep Dsafe from these vehicles (state at the apply time, and
-    /// the control each is predicted to fly throughout); they are not optimized.
-    pub fn set_obstacles(&mut self, obstacles: Vec<(State, Control)>) {
+    /// the control each is predicted to fly throughout); they are not optimized. A shadow of
+    /// a vehicle flown in the solve is kept clear of by the others only.
+    pub fn set_obstacles(&mut self, obstacles: Vec<Obstacle>) {
         self.obstacles = obstacles;
     }
 
@@ -91,11 +93,16 @@ impl Planner {
         let n = ids.len();
         let mut all_states = states.to_vec();
         let mut all_slots = slots.to_vec();
-        all_states.extend(self.obstacles.iter().map(|o| o.0));
+        all_states.extend(self.obstacles.iter().map(|o| o.state));
         all_slots.extend(self.obstacles.iter().map(|_| [0.0; 4]));
-        let fixed: Vec<Control> = self.obstacles.iter().map(|o| o.1).collect();
+        let fixed: Vec<Control> = self.obstacles.iter().map(|o| o.control).collect();
         // The neighbour pairs among the UAVs flying this horizon, by position in `ids`.
         let at = |id: usize| ids.iter().position(|&i| i == id);
+        let shadows: Vec<Option<usize>> = self
+            .obstacles
+            .iter()
+            .map(|o| o.shadow.then(|| at(o.id)).flatten())
+            .collect();
         let neighbours: Vec<(usize, usize)> = self
             .params
             .comm_neighbours
@@ -111,7 +118,7 @@ impl Planner {
             &neighbours,
         );
         if !fixed.is_empty() {
-            problem = problem.with_obstacles(n, &fixed);
+            problem = problem.with_obstacles(n, &fixed).with_shadows(&shadows);
         }
         // Warm start: the previous solution shifted by m, its last step repeated; half of the
         // population are copies of it, the other half uniform (paper, section 4 step 3).
@@ -152,6 +159,7 @@ impl Planner {
                 &crate::sweep::Fleet {
                     neighbours: &neighbours,
                     obstacles: &fixed,
+                    shadows: &shadows,
                 },
                 &result.best,
                 result.best_cost,

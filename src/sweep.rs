@@ -32,11 +32,13 @@ pub struct SweepParams {
 }
 
 /// What the whole problem has besides states and slots: the communication neighbours (by
-/// index) and the obstacles, the last `obstacles.len()` aircraft, each flying its control.
+/// index) and the obstacles, the last `obstacles.len()` aircraft, each flying its control,
+/// and which of them are members' shadows (by index; see [`FormationCost::with_shadows`]).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Fleet<'a> {
     pub neighbours: &'a [(usize, usize)],
     pub obstacles: &'a [Control],
+    pub shadows: &'a [Option<usize>],
 }
 
 impl Fleet<'_> {
@@ -55,7 +57,9 @@ impl Fleet<'_> {
         if self.obstacles.is_empty() {
             whole
         } else {
-            whole.with_obstacles(n - self.obstacles.len(), self.obstacles)
+            whole
+                .with_obstacles(n - self.obstacles.len(), self.obstacles)
+                .with_shadows(self.shadows)
         }
     }
 }
@@ -135,9 +139,18 @@ impl Block {
                 .filter(|&&i| i >= members)
                 .map(|&i| fleet.obstacles[i - members])
                 .collect();
+            let sub_shadows: Vec<Option<usize>> = subset
+                .iter()
+                .filter(|&&i| i >= members)
+                .map(|&i| {
+                    let m = fleet.shadows.get(i - members).copied().flatten()?;
+                    subset.iter().position(|&j| j == m)
+                })
+                .collect();
             Fleet {
                 neighbours: &[],
                 obstacles: &sub_fixed,
+                shadows: &sub_shadows,
             }
             .cost(
                 *aircraft,

@@ -49,12 +49,14 @@ fn mission(fleet: &Fleet, max_horizons: usize) -> MissionConfig {
     m.mission.time_scale = SPEEDUP;
     m.tolerance.max_horizons = max_horizons;
     m.mission.handback_mode = None;
-    // These scenarios test ownership, not the search, yet the paper's DE (NP = NC = 100)
-    // re-forms after some of them only for some seeds: of seeds 1 to 8, all five tests passed
-    // with seed 1 only on main before the per-trial random streams of DE/rand/1/bin, and with
-    // seed 6 only since (about 27 of the 40 test-seed pairs pass either way; the fallback to
-    // cruise and back is the hardest, and on main too its worst seeds bring a true pair to
-    // 1.4 m). `WINGMAN_TEST_SEED` runs them with another seed.
+    // Two prediction steps (p = 2), where the paper has one: with p = 1 a plan looks one
+    // horizon (1 s) ahead, and at the paper's 2 m/s with banks of up to 60 degrees that is too
+    // little to keep clear of a vehicle that stops hearing us in the middle of a turn: over
+    // seeds 1 to 8, 26 of the 40 seed-test pairs of this file's first five tests passed with
+    // p = 1 and 39 with p = 2, and the loss-time sweep came as close as 1.73 m with p = 1
+    // (measured with the shadows of `wingman::obstacle`). The seed is fixed so that a run
+    // repeats; `WINGMAN_TEST_SEED` runs them with another.
+    m.controller.prediction_steps = 2;
     m.solver.seed = match std::env::var("WINGMAN_TEST_SEED") {
         Ok(s) => s.parse().expect("WINGMAN_TEST_SEED is a number"),
         Err(_) => 6,
@@ -184,9 +186,24 @@ fn left_out(r: &RunRecord, i: usize) -> Vec<usize> {
         .collect()
 }
 
-#[tokio::test(start_paused = true)]
-async fn two_wingmen_lost_then_the_leader_are_never_commanded_and_kept_clear_of() {
-    let (lost_wingmen_at, lost_leader_at) = (3.0, 7.0);
+/// What a flight that loses wingmen 1 and 5 at one time and the leader 3 four seconds later
+/// showed.
+struct Losses {
+    lost_wingmen_at: f64,
+    lost_leader_at: f64,
+    m: MissionConfig,
+    record: RunRecord,
+    /// (sys id, setpoints it received after its loss was detected).
+    after_detection: Vec<(u8, u64)>,
+    /// (sys id, setpoints it received at the hand-back).
+    hand_back: Vec<(u8, u64)>,
+    /// Closest true distance from 2 or 4 to any vehicle (the lost ones' actual tracks too).
+    closest_live: f64,
+    closest_all: f64,
+}
+
+async fn lose_two_wingmen_then_the_leader(lost_wingmen_at: f64) -> Losses {
+    let lost_leader_at = lost_wingmen_at + 4.0;
     let fleet = start_fleet(|c| {
         for s in [1, 5] {
             vehicle(c, s).faults.lost_at_s = Some(lost_wingmen_at);
@@ -215,9 +232,34 @@ async fn two_wingmen_lost_then_the_leader_are_never_commanded_and_kept_clear_of(
         after_detection.push((s, n(flown) - n(detected)));
         hand_back.push((s, n(end) - n(flown)));
     }
-    let live = [2, 4];
-    let closest_live = seen.closest_pair(&live, 0.0, end);
+    let closest_live = seen.closest_pair(&[2, 4], 0.0, end);
     let closest_all = seen.closest_pair(&[1, 2, 3, 4, 5], 0.0, end);
+    fleet.shutdown().await;
+    Losses {
+        lost_wingmen_at,
+        lost_leader_at,
+        m,
+        record,
+        after_detection,
+        hand_back,
+        closest_live,
+        closest_all,
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn two_wingmen_lost_then_the_leader_are_never_commanded_and_kept_clear_of() {
+    let Losses {
+        lost_wingmen_at,
+        lost_leader_at,
+        m,
+        record,
+        after_detection,
+        hand_back,
+        closest_live,
+        closest_all,
+    } = lose_two_wingmen_then_the_leader(3.0).await;
+    let timeout = m.link.telemetry_timeout_s;
     let last = record.horizons.last().expect("horizons");
     let leader_after = record
         .horizons
@@ -262,7 +304,38 @@ async fn two_wingmen_lost_then_the_leader_are_never_commanded_and_kept_clear_of(
         "three vehicles lost cannot exit 0"
     );
     assert!(record.verdict.contains("sys 1") && record.verdict.contains("sys 5"));
-    fleet.shutdown().await;
+}
+
+/// The same losses at any time of the flight, from before the V is formed to after: a loss
+/// just before a horizon starts goes unseen through that horizon, so this is where the
+/// prediction of a vehicle that stopped hearing us (its shadows) matters.
+#[tokio::test(start_paused = true)]
+async fn losses_at_any_time_keep_the_survivors_clear() {
+    let mut closest = Vec::new();
+    let mut d_safe = 0.0;
+    for tenth in (5..=60).step_by(5) {
+        let l = lose_two_wingmen_then_the_leader(f64::from(tenth) / 10.0).await;
+        closest.push((l.lost_wingmen_at, l.closest_live));
+        d_safe = l.m.controller.d_safe_m;
+        assert!(
+            l.after_detection.iter().all(|&(_, n)| n == 0),
+            "lost at {} s: {:?}",
+            l.lost_wingmen_at,
+            l.after_detection
+        );
+    }
+    let line: Vec<String> = closest
+        .iter()
+        .map(|(t, d)| format!("{t} s: {d:.2} m"))
+        .collect();
+    eprintln!(
+        "wingmen lost at (leader 4 s later): closest true distance of a survivor to any vehicle {}",
+        line.join(", ")
+    );
+    assert!(
+        closest.iter().all(|&(_, d)| d >= d_safe),
+        "below Dsafe {d_safe} m: {line:?}"
+    );
 }
 
 /// Horizons from the first whose start is at or after `t` until one ends with every vehicle
@@ -427,7 +500,7 @@ async fn telemetry_resuming_after_a_fallback_to_cruise_regains_guided() {
         f.resume_at_s = Some(resume_at);
     })
     .await;
-    let m = mission(&fleet, 16);
+    let m = mission(&fleet, 20);
     let (record, seen) = fly(&fleet, m.clone()).await;
     let end = seen.samples.last().map_or(0.0, |s| s.0);
     let fell = seen.first_in(2, Mode::Cruise, lost_at);

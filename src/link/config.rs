@@ -28,6 +28,19 @@ pub enum Profile {
     ArdupilotPlane,
 }
 
+impl Profile {
+    /// How long the autopilot keeps flying the last setpoint once the stream of setpoints
+    /// stops, before its own fallback takes over, s: PX4 leaves offboard after COM_OF_LOSS_T
+    /// (default 1 s), as the bundled fleet does after its `setpoint_timeout_s` (default 1 s);
+    /// ArduPlane holds a GUIDED attitude target for 3 s (`ArduPlane/mode_guided.cpp`).
+    pub fn setpoint_hold_s(self) -> f64 {
+        match self {
+            Profile::Generic | Profile::Px4 => 1.0,
+            Profile::ArdupilotPlane => 3.0,
+        }
+    }
+}
+
 impl std::fmt::Display for Profile {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {

@@ -44,6 +44,11 @@ pub struct VehicleHealth {
     pub last_telemetry_s: Option<f64>,
     /// When the last accepted telemetry arrived, mission s.
     pub last_arrival_s: Option<f64>,
+    /// Typical time between accepted telemetry arrivals, mission s (a running mean of the
+    /// intervals, each at most `telemetry_timeout_s`; none before the second arrival).
+    pub arrival_interval_s: Option<f64>,
+    /// How much longer than that interval the vehicle has now been silent, s (0 when not).
+    pub overdue_s: f64,
     /// `(base_mode, custom_mode)` from the last HEARTBEAT.
     pub mode: Option<(u8, u32)>,
     /// Valid frames received from this vehicle.

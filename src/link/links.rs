@@ -333,7 +333,8 @@ impl Links {
             .with(|o, now, _| o.protocol.claim(sys_id, guided, reacquire, now))
     }
 
-    fn profile(&self, sys_id: SysId) -> Option<Profile> {
+    /// The configured profile of `sys_id`.
+    pub fn profile(&self, sys_id: SysId) -> Option<Profile> {
         self.inner
             .profiles
             .iter()

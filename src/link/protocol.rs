@@ -115,6 +115,8 @@ pub struct Protocol {
 
 /// TIMESYNC requests remembered for their replies.
 const TIMESYNC_IN_FLIGHT: usize = 32;
+/// Weight of each new gap in the running mean of telemetry arrival intervals.
+const INTERVAL_GAIN: f64 = 0.1;
 /// The largest acceleration assumed when the config gives none, m/s².
 const DEFAULT_MAX_ACCEL_MPS2: f64 = 50.0;
 
@@ -241,6 +243,10 @@ impl Protocol {
     pub fn health(&self, sys_id: SysId, now: f64) -> Option<VehicleHealth> {
         self.state.get(&sys_id).map(|st| VehicleHealth {
             stale: self.stale(&st.health, now),
+            overdue_s: match (st.health.last_arrival_s, st.health.arrival_interval_s) {
+                (Some(a), Some(i)) => (now - a - i).max(0.0),
+                _ => 0.0,
+            },
             control: st.own.state(),
             latency_s: st.track.sync().one_way_s(self.cfg.latency_bound_s),
             ..st.health
@@ -683,6 +689,13 @@ impl Protocol {
                 let h = &mut st.health;
                 h.telemetry = Some(tel);
                 h.last_telemetry_s = Some(tel.time_s);
+                if let Some(last) = h.last_arrival_s.filter(|_| !h.stale) {
+                    let gap = (now - last).clamp(0.0, self.cfg.telemetry_timeout_s);
+                    h.arrival_interval_s = Some(match h.arrival_interval_s {
+                        Some(mean) => mean + INTERVAL_GAIN * (gap - mean),
+                        None => gap,
+                    });
+                }
                 h.last_arrival_s = Some(now);
                 h.telemetry_accepted += 1;
                 if h.stale && h.telemetry_accepted > 1 {
