@@ -86,6 +86,7 @@ impl LiveFleet {
             .iter()
             .map(|&s| {
                 let health = self.links.health(s);
+                let profile = self.links.profile(s).unwrap_or_default();
                 VehicleView {
                     telemetry: health.and_then(|h| h.telemetry),
                     stale: health.is_none_or(|h| h.stale),
@@ -93,7 +94,8 @@ impl LiveFleet {
                     controlled: health.is_none_or(|h| h.control.controlled()),
                     latency_s: health.map_or(0.0, |h| h.latency_s),
                     overdue_s: health.map_or(0.0, |h| h.overdue_s),
-                    setpoint_hold_s: self.links.profile(s).unwrap_or_default().setpoint_hold_s(),
+                    setpoint_hold_s: profile.setpoint_hold_s(),
+                    fallback_roll_frac: profile.fallback_roll_frac(),
                 }
             })
             .collect()

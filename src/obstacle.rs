@@ -3,8 +3,8 @@
 //! meaningful (`obstacle_prediction_s`). Each is predicted from its last report at its reported
 //! speed (the thrust that holds it) and roll, like an autonomous leader, and has no freedom in
 //! the solve: the others keep Dsafe from where it probably is. One whose link is lost may
-//! instead be flying its autopilot's fallback (our last command, then wings level), so it is
-//! an obstacle on that track too; and a vehicle still flown whose telemetry is overdue may have
+//! instead be flying its autopilot's fallback (our last command, then wings level, or for
+//! ArduPlane the first turn of its loiter), so it is an obstacle on that track too; and a vehicle still flown whose telemetry is overdue may have
 //! lost its link without us knowing yet, so the others keep clear of those two tracks of it
 //! (its shadows) while it is planned as usual. Pure, no I/O.
 //!
@@ -41,7 +41,8 @@ pub const SHADOW_AFTER_S: f64 = 0.25;
 /// its last setpoint does, if it still has one), and the fallback of an autopilot whose
 /// stream of setpoints stopped at its last report: the command then in effect
 /// (`commanded_at(id, t)`, when we commanded it) held for [`VehicleView::setpoint_hold_s`],
-/// then wings level at the speed reached. A bank held long is a tight circle near where it
+/// then the fallback's roll ([`VehicleView::fallback_roll_frac`] of the limit: wings level,
+/// or ArduPlane's loiter turn) at the speed reached. A bank held long is a tight circle near where it
 /// was lost; the fallback flies straight on, away from it. One out of our control with fresh
 /// telemetry is predicted on the first track only.
 pub fn obstacles(
@@ -77,16 +78,19 @@ pub fn obstacles(
         };
         push(Arc::new(aircraft, &start, &hold).at(age), hold);
         if v.stale || shadow {
-            // Held until its own fallback, then level (from now on if that is still to come).
+            // Held until its own fallback, then that (from now on if it is still to come).
             let last = aircraft.clamp(commanded_at(id, t.time_s).unwrap_or(hold));
             let held_s = age.min(v.setpoint_hold_s.max(0.0));
             let at_fallback = Arc::new(aircraft, &start, &last).at(held_s);
-            let level = aircraft.clamp(Control::new(aircraft.drag_at(at_fallback.v_mps), 0.0));
-            // Wings level at its speed all along is the first track again.
-            if last != hold || roll != 0.0 {
+            let fallback = aircraft.clamp(Control::new(
+                aircraft.drag_at(at_fallback.v_mps),
+                v.fallback_roll_frac * aircraft.roll_max_rad,
+            ));
+            // The fallback flown all along at its speed is the first track again.
+            if last != hold || fallback != hold {
                 push(
-                    Arc::new(aircraft, &at_fallback, &level).at(age - held_s),
-                    level,
+                    Arc::new(aircraft, &at_fallback, &fallback).at(age - held_s),
+                    fallback,
                 );
             }
         }
@@ -112,6 +116,7 @@ mod tests {
             controlled,
             latency_s: 0.0,
             setpoint_hold_s: 1.0,
+            fallback_roll_frac: 0.0,
             overdue_s: 0.0,
         }
     }

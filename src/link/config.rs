@@ -39,6 +39,19 @@ impl Profile {
             Profile::ArdupilotPlane => 3.0,
         }
     }
+
+    /// The roll the autopilot's fallback then flies, as a fraction of the roll limit (positive
+    /// right): the bundled fleet and PX4's offboard loss level the wings (CRUISE; PX4's hold
+    /// is a wide loiter, about level for the seconds an obstacle is predicted); ArduPlane's
+    /// GUIDED loiters clockwise around where its roll target timed out, a loiter that starts
+    /// at its centre and so at first turns right as hard as its roll limit allows
+    /// (`sitl/src/ardupilot.rs`, fitted to ArduPlane SITL).
+    pub fn fallback_roll_frac(self) -> f64 {
+        match self {
+            Profile::Generic | Profile::Px4 => 0.0,
+            Profile::ArdupilotPlane => 1.0,
+        }
+    }
 }
 
 impl std::fmt::Display for Profile {
