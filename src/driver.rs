@@ -306,6 +306,7 @@ impl Driver {
             views,
             &snap.ids,
             now_s,
+            self.setup.params.cost.horizon_s,
             self.obstacle_prediction_s,
             &|i, t| {
                 let sent = commanded.get(i)?;

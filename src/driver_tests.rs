@@ -32,7 +32,7 @@ fn views(t: f64, dy: f64, wingman_stale: bool) -> Vec<VehicleView> {
         controlled: true,
         latency_s: 0.0,
         setpoint_hold_s: 1.0,
-        fallback_roll_frac: 0.0,
+        fallback_rolls_frac: &[0.0],
         overdue_s: 0.0,
     };
     vec![v(1, 0.0, false), v(2, -10.0 + dy, wingman_stale)]
@@ -179,7 +179,7 @@ fn crowded(third: Option<VehicleView>) -> (Driver, Vec<VehicleView>) {
         controlled: true,
         latency_s: 0.0,
         setpoint_hold_s: 1.0,
-        fallback_roll_frac: 0.0,
+        fallback_rolls_frac: &[0.0],
         overdue_s: 0.0,
     };
     let none = VehicleView {

@@ -29,9 +29,9 @@ pub struct VehicleView {
     /// How long its autopilot keeps flying the last setpoint once our stream stops, s
     /// ([`crate::link::Profile::setpoint_hold_s`]).
     pub setpoint_hold_s: f64,
-    /// The roll its autopilot's fallback then flies, a fraction of the roll limit
-    /// ([`crate::link::Profile::fallback_roll_frac`]).
-    pub fallback_roll_frac: f64,
+    /// The rolls its autopilot's fallback may then fly, fractions of the roll limit
+    /// ([`crate::link::Profile::fallback_rolls_frac`]).
+    pub fallback_rolls_frac: &'static [f64],
     /// How much longer than its usual interval it has now been silent, s (0 when not): a
     /// vehicle still flown may have stopped hearing us ([`crate::obstacle`]).
     pub overdue_s: f64,
@@ -126,7 +126,7 @@ mod tests {
             controlled: true,
             latency_s: 0.0,
             setpoint_hold_s: 1.0,
-            fallback_roll_frac: 0.0,
+            fallback_rolls_frac: &[0.0],
             overdue_s: 0.0,
         }
     }
@@ -176,7 +176,7 @@ mod tests {
             controlled: true,
             latency_s: 0.0,
             setpoint_hold_s: 1.0,
-            fallback_roll_frac: 0.0,
+            fallback_rolls_frac: &[0.0],
             overdue_s: 0.0,
         }];
         assert!(prepare(&p, &none, &SLOTS[..1], &[0], 0.0).is_none());

@@ -95,7 +95,7 @@ impl LiveFleet {
                     latency_s: health.map_or(0.0, |h| h.latency_s),
                     overdue_s: health.map_or(0.0, |h| h.overdue_s),
                     setpoint_hold_s: profile.setpoint_hold_s(),
-                    fallback_roll_frac: profile.fallback_roll_frac(),
+                    fallback_rolls_frac: profile.fallback_rolls_frac(),
                 }
             })
             .collect()

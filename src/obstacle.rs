@@ -4,7 +4,7 @@
 //! speed (the thrust that holds it) and roll, like an autonomous leader, and has no freedom in
 //! the solve: the others keep Dsafe from where it probably is. One whose link is lost may
 //! instead be flying its autopilot's fallback (our last command, then wings level, or for
-//! ArduPlane the first turn of its loiter), so it is an obstacle on that track too; and a vehicle still flown whose telemetry is overdue may have
+//! ArduPlane a hard turn back to its GUIDED loiter), so it is an obstacle on that track too; and a vehicle still flown whose telemetry is overdue may have
 //! lost its link without us knowing yet, so the others keep clear of those two tracks of it
 //! (its shadows) while it is planned as usual. Pure, no I/O.
 //!
@@ -36,13 +36,15 @@ pub const SHADOW_AFTER_S: f64 = 0.25;
 /// telemetry no older than `prediction_s` at `apply_at_s`, and shadows of the flown ones
 /// overdue by more than [`SHADOW_AFTER_S`].
 ///
-/// One whose link may be lost (stale, or overdue) may be flying either of two tracks, and is
-/// an obstacle on both: its reported roll held at the thrust that holds its speed (about what
+/// One whose link may be lost (stale, or overdue) may be flying either of two tracks (the
+/// second once its autopilot may fall back within the first step of `step_s`), and is an
+/// obstacle on both: its reported roll held at the thrust that holds its speed (about what
 /// its last setpoint does, if it still has one), and the fallback of an autopilot whose
 /// stream of setpoints stopped at its last report: the command then in effect
 /// (`commanded_at(id, t)`, when we commanded it) held for [`VehicleView::setpoint_hold_s`],
-/// then the fallback's roll ([`VehicleView::fallback_roll_frac`] of the limit: wings level,
-/// or ArduPlane's loiter turn) at the speed reached. A bank held long is a tight circle near where it
+/// then the fallback's roll at the speed reached ([`VehicleView::fallback_rolls_frac`] of the
+/// limit: wings level, or ArduPlane's turn back to its GUIDED loiter, either way: one track
+/// each). A bank held long is a tight circle near where it
 /// was lost; the fallback flies straight on, away from it. One out of our control with fresh
 /// telemetry is predicted on the first track only.
 pub fn obstacles(
@@ -50,6 +52,7 @@ pub fn obstacles(
     views: &[VehicleView],
     flown: &[usize],
     apply_at_s: f64,
+    step_s: f64,
     prediction_s: f64,
     commanded_at: &dyn Fn(usize, f64) -> Option<Control>,
 ) -> Vec<Obstacle> {
@@ -77,21 +80,25 @@ pub fn obstacles(
             })
         };
         push(Arc::new(aircraft, &start, &hold).at(age), hold);
-        if v.stale || shadow {
-            // Held until its own fallback, then that (from now on if it is still to come).
+        // An obstacle flies one control through the prediction: the fallback is a track of its
+        // own once it can begin within the first step (from then on if it is still to come).
+        let hold_s = v.setpoint_hold_s.max(0.0);
+        if (v.stale || shadow) && age + step_s >= hold_s {
             let last = aircraft.clamp(commanded_at(id, t.time_s).unwrap_or(hold));
-            let held_s = age.min(v.setpoint_hold_s.max(0.0));
+            let held_s = age.min(hold_s);
             let at_fallback = Arc::new(aircraft, &start, &last).at(held_s);
-            let fallback = aircraft.clamp(Control::new(
-                aircraft.drag_at(at_fallback.v_mps),
-                v.fallback_roll_frac * aircraft.roll_max_rad,
-            ));
-            // The fallback flown all along at its speed is the first track again.
-            if last != hold || fallback != hold {
-                push(
-                    Arc::new(aircraft, &at_fallback, &fallback).at(age - held_s),
-                    fallback,
-                );
+            for frac in v.fallback_rolls_frac {
+                let fallback = aircraft.clamp(Control::new(
+                    aircraft.drag_at(at_fallback.v_mps),
+                    frac * aircraft.roll_max_rad,
+                ));
+                // The fallback flown all along at its speed is the first track again.
+                if last != hold || fallback != hold {
+                    push(
+                        Arc::new(aircraft, &at_fallback, &fallback).at(age - held_s),
+                        fallback,
+                    );
+                }
             }
         }
     }
@@ -116,7 +123,7 @@ mod tests {
             controlled,
             latency_s: 0.0,
             setpoint_hold_s: 1.0,
-            fallback_roll_frac: 0.0,
+            fallback_rolls_frac: &[0.0],
             overdue_s: 0.0,
         }
     }
@@ -130,7 +137,7 @@ mod tests {
             view(1.0, None, true, true),
             view(9.5, Some(0.3), false, false),
         ];
-        let o = obstacles(&p, &views, &[0], 10.0, 5.0, &|_, _| None);
+        let o = obstacles(&p, &views, &[0], 10.0, 1.0, 5.0, &|_, _| None);
         assert_eq!(o.iter().map(|o| o.id).collect::<Vec<_>>(), vec![1, 3]);
         // Straight on at 2 m/s for its 2 s of age, whatever it was last commanded.
         assert!((o[0].state.x_m - 4.0).abs() < 1e-9 && o[0].state.y_m.abs() < 1e-9);
@@ -152,7 +159,7 @@ mod tests {
         ];
         let sent = Control::new(6000.0, 0.5);
         let commanded = |i: usize, t: f64| (i == 1 && t >= 7.5).then_some(sent);
-        let o = obstacles(&p, &views, &[0], 10.0, 5.0, &commanded);
+        let o = obstacles(&p, &views, &[0], 10.0, 1.0, 5.0, &commanded);
         assert_eq!(o.len(), 2);
         let start = State::new(2.0, 0.0, 0.0, 0.0).with_roll(0.5);
         // Its reported bank held at the thrust that holds its speed.
@@ -169,6 +176,23 @@ mod tests {
     }
 
     #[test]
+    fn a_lost_arduplane_may_turn_either_way_back_to_its_guided_loiter() {
+        let p = AircraftParams::default();
+        let mut lost = view(8.0, Some(0.5), true, true);
+        lost.fallback_rolls_frac = crate::link::Profile::ArdupilotPlane.fallback_rolls_frac();
+        lost.setpoint_hold_s = 3.0;
+        let views = [view(10.0, None, false, true), lost];
+        let none = |_: usize, _: f64| None;
+        let rolls = |apply_at_s: f64| -> Vec<f64> {
+            let o = obstacles(&p, &views, &[0], apply_at_s, 1.0, 5.0, &none);
+            o.iter().map(|o| o.control.roll_rad).collect()
+        };
+        // Reported at 8 s: its autopilot falls back at 11 s at the earliest.
+        assert_eq!(rolls(9.5), [0.5], "no fallback within the step from 9.5 s");
+        assert_eq!(rolls(10.0), [0.5, -p.roll_max_rad, p.roll_max_rad]);
+    }
+
+    #[test]
     fn a_flown_vehicle_gets_shadows_only_when_overdue() {
         let p = AircraftParams::default();
         let mut views = [
@@ -176,9 +200,9 @@ mod tests {
             view(9.8, None, false, true),
         ];
         let none = |_: usize, _: f64| None;
-        assert!(obstacles(&p, &views, &[0, 1], 10.0, 5.0, &none).is_empty());
+        assert!(obstacles(&p, &views, &[0, 1], 10.0, 1.0, 5.0, &none).is_empty());
         views[0].overdue_s = SHADOW_AFTER_S + 0.1;
-        let o = obstacles(&p, &views, &[0, 1], 10.0, 5.0, &none);
+        let o = obstacles(&p, &views, &[0, 1], 10.0, 1.0, 5.0, &none);
         assert_eq!(
             o.iter().map(|o| (o.id, o.shadow)).collect::<Vec<_>>(),
             [(0, true); 2]

@@ -129,7 +129,7 @@ impl ModelPlant {
                 controlled: true,
                 latency_s: 0.0,
                 setpoint_hold_s: 1.0,
-                fallback_roll_frac: 0.0,
+                fallback_rolls_frac: &[0.0],
                 overdue_s: 0.0,
             })
             .collect()

@@ -10,9 +10,12 @@
 //!   bit 7 clear: roll, pitch, yaw all from q; bit 7 set: bit 0 / 1 / 2 clear selects roll /
 //!   pitch / yaw from q; bit 6 clear: thrust (throttle = thrust · 100 %). Body rates are never
 //!   used. The plant has no pitch or yaw axis (altitude is held), so only roll and throttle act.
-//! - Each GUIDED axis falls back `guided_timeout_s` after its last target: roll to a loiter
-//!   around the point where the roll fell back, throttle to the trim throttle (TECS). The mode
-//!   stays GUIDED.
+//! - Each GUIDED axis falls back `guided_timeout_s` after its last target: roll to the GUIDED
+//!   loiter around the point where GUIDED was entered (the plane turns back to it, as hard as
+//!   its roll limit allows when far), throttle to the trim throttle (TECS). The mode stays
+//!   GUIDED. Measured on ArduPlane SITL 4.7.0-dev: 10 s banked at -20 degrees, 160 and 245 m
+//!   from where GUIDED was entered, then no more targets: -20 degrees held 3 s, then about
+//!   -55 degrees (its roll limit is 65) back towards that point, and a circle around it.
 //!
 //! Measured behaviour this follows: `/work/shared/ardupilot/README.md` (see `sitl/README.md`).
 
@@ -272,7 +275,6 @@ impl ArduPlane {
             };
             if stale(self.roll_target) {
                 self.roll_target = None;
-                self.loiter_centre = self.here();
                 fell.roll = true;
             }
             if stale(self.throttle_target) {

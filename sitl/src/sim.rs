@@ -667,7 +667,7 @@ mod tests {
         assert_eq!(sim.stats.roll_fallbacks, 1);
         assert_eq!(sim.stats.setpoint_timeouts, 2);
         assert_eq!(sim.mode, Mode::Guided, "the mode stays GUIDED");
-        // Then it loiters around the point where the roll fell back: right turn, 60 m circle.
+        // Then it loiters around the point where GUIDED was entered: right turns.
         sim.advance_to(120.0);
         let t = sim.true_state();
         assert!(t.roll_rad > 0.3 && t.mode == Mode::Guided, "{t:?}");

@@ -40,16 +40,16 @@ impl Profile {
         }
     }
 
-    /// The roll the autopilot's fallback then flies, as a fraction of the roll limit (positive
-    /// right): the bundled fleet and PX4's offboard loss level the wings (CRUISE; PX4's hold
-    /// is a wide loiter, about level for the seconds an obstacle is predicted); ArduPlane's
-    /// GUIDED loiters clockwise around where its roll target timed out, a loiter that starts
-    /// at its centre and so at first turns right as hard as its roll limit allows
-    /// (`sitl/src/ardupilot.rs`, fitted to ArduPlane SITL).
-    pub fn fallback_roll_frac(self) -> f64 {
+    /// The rolls the autopilot's fallback may then fly, as fractions of the roll limit
+    /// (positive right): the bundled fleet and PX4's offboard loss level the wings (CRUISE;
+    /// PX4's hold is a wide loiter, about level for the seconds an obstacle is predicted);
+    /// ArduPlane's GUIDED turns back to where GUIDED was entered, as hard as its roll limit
+    /// allows, to loiter there (measured on ArduPlane SITL; `sitl/src/ardupilot.rs`), a turn
+    /// to either side for all the companion knows of that point.
+    pub fn fallback_rolls_frac(self) -> &'static [f64] {
         match self {
-            Profile::Generic | Profile::Px4 => 0.0,
-            Profile::ArdupilotPlane => 1.0,
+            Profile::Generic | Profile::Px4 => &[0.0],
+            Profile::ArdupilotPlane => &[-1.0, 1.0],
         }
     }
 }

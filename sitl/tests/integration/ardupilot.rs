@@ -231,15 +231,24 @@ async fn each_axis_falls_back_after_guided_timeout_and_mode_stays_guided() {
     let st = fleet.stats(1).unwrap_or_default();
     assert_eq!((st.throttle_fallbacks, st.roll_fallbacks), (1, 0), "{st:?}");
     assert_eq!(heartbeat(&mut c).await.0, GUIDED);
-    // No targets at all: the roll falls back too, to the GUIDED loiter (a clockwise circle, so
-    // a right bank), and the mode is still GUIDED.
+    // No targets at all: the roll falls back too, to the GUIDED loiter around where GUIDED was
+    // entered (the start, about 200 m behind on the left by now): it turns back to it at its
+    // roll limit, as ArduPlane SITL does, and the mode is still GUIDED.
     let (roll, throttle, _) = stream(&mut c, None, 10.0).await;
-    assert!(roll > 0.3, "loitering right: roll {roll}");
+    assert!(roll < -0.7, "turning back left: roll {roll}");
     assert_eq!(throttle, TRIM_PCT);
     let st = fleet.stats(1).unwrap_or_default();
     assert_eq!((st.throttle_fallbacks, st.roll_fallbacks), (1, 1), "{st:?}");
     assert_eq!(heartbeat(&mut c).await.0, GUIDED);
     assert_eq!(fleet.true_state(1).map(|t| t.mode), Some(Mode::Guided));
+    // Then it circles that point clockwise (a right bank).
+    let (roll, _, _) = stream(&mut c, None, 60.0).await;
+    let t = fleet.true_state(1).expect("state");
+    let from_start = t.x_m.hypot(t.y_m);
+    assert!(
+        roll > 0.3 && from_start < 150.0,
+        "roll {roll}, {from_start:.0} m from where GUIDED was entered"
+    );
     fleet.shutdown().await;
 }
 
