@@ -130,4 +130,60 @@ fn main() {
         11,
     );
     println!("{LANES} aircraft's arcs in SIMD lanes, 10 samples each (baseline x86-64 code, no AVX2 dispatch): median {per_lanes:.0} ns");
+    // The same call compiled for the builds the cost dispatches to.
+    #[cfg(target_arch = "x86_64")]
+    {
+        type Arcs = ([State; LANES], [bool; LANES]);
+        #[target_feature(enable = "avx512f,fma")]
+        unsafe fn avx512(
+            p: &wingman::model::AircraftParams,
+            start: &[State; LANES],
+            u: &[Control; LANES],
+            xs: &mut [[f64; LANES]],
+            ys: &mut [[f64; LANES]],
+        ) -> Arcs {
+            sample_lanes(p, start, u, 0.1, 10, xs, ys)
+        }
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn avx2(
+            p: &wingman::model::AircraftParams,
+            start: &[State; LANES],
+            u: &[Control; LANES],
+            xs: &mut [[f64; LANES]],
+            ys: &mut [[f64; LANES]],
+        ) -> Arcs {
+            sample_lanes(p, start, u, 0.1, 10, xs, ys)
+        }
+        let has = |f: &str| match f {
+            "avx512f" => std::is_x86_feature_detected!("avx512f"),
+            _ => std::is_x86_feature_detected!("avx2"),
+        } && std::is_x86_feature_detected!("fma");
+        for (name, feature) in [("AVX-512", "avx512f"), ("AVX2", "avx2")] {
+            if !has(feature) {
+                continue;
+            }
+            let per_lanes = median_ns(
+                || {
+                    k = (k + 1) % candidates.len();
+                    let u: [Control; LANES] = std::array::from_fn(|l| {
+                        let c = &candidates[(k + l) % candidates.len()];
+                        Control::new(c[0], c[1])
+                    });
+                    let start: [State; LANES] = std::array::from_fn(|l| states[(k + l) % 5]);
+                    let p = &params.aircraft;
+                    // SAFETY: the CPU has the build's features (checked above).
+                    black_box(unsafe {
+                        if feature == "avx512f" {
+                            avx512(p, &start, &u, &mut xs, &mut ys)
+                        } else {
+                            avx2(p, &start, &u, &mut xs, &mut ys)
+                        }
+                    });
+                },
+                100_000,
+                11,
+            );
+            println!("{LANES} aircraft's arcs in SIMD lanes, 10 samples each ({name} build): median {per_lanes:.0} ns");
+        }
+    }
 }
