@@ -249,16 +249,11 @@ async fn lose_two_wingmen_then_the_leader(lost_wingmen_at: f64) -> Losses {
 
 #[tokio::test(start_paused = true)]
 async fn two_wingmen_lost_then_the_leader_are_never_commanded_and_kept_clear_of() {
-    let Losses {
-        lost_wingmen_at,
-        lost_leader_at,
-        m,
-        record,
-        after_detection,
-        hand_back,
-        closest_live,
-        closest_all,
-    } = lose_two_wingmen_then_the_leader(3.0).await;
+    let l = lose_two_wingmen_then_the_leader(3.0).await;
+    let (m, record) = (&l.m, &l.record);
+    let (lost_wingmen_at, lost_leader_at) = (l.lost_wingmen_at, l.lost_leader_at);
+    let (after_detection, hand_back) = (&l.after_detection, &l.hand_back);
+    let (closest_live, closest_all) = (l.closest_live, l.closest_all);
     let timeout = m.link.telemetry_timeout_s;
     let last = record.horizons.last().expect("horizons");
     let leader_after = record
@@ -271,8 +266,8 @@ async fn two_wingmen_lost_then_the_leader_are_never_commanded_and_kept_clear_of(
         "lost 1, 5 at {lost_wingmen_at} s and 3 at {lost_leader_at} s: setpoints received after detection {after_detection:?}, at the hand-back {hand_back:?}; \
          closest true distance from 2 or 4 to any vehicle (lost ones' actual tracks included) {closest_live:.2} m, any pair {closest_all:.2} m; \
          left out: 1 {:?}, 3 {:?}; leaders after the leader's loss {leader_after:?}; verdict: {}",
-        left_out(&record, 0),
-        left_out(&record, 2),
+        left_out(record, 0),
+        left_out(record, 2),
         record.verdict
     );
     assert!(
