@@ -14,7 +14,10 @@
 //! GLOBAL_POSITION_INT in the tlog.
 //!
 //! Environment: `ARDUPILOT_DIR` (required), `ARDUPLANE_SPEEDUP` (default 1), `ARDUPLANE_OUT`
-//! (keep the record there instead of a temporary directory).
+//! (keep the record there instead of a temporary directory), `ARDUPLANE_LOSE=SYS@S` (the
+//! relay of plane SYS's SERIAL1 stops carrying bytes either way S mission seconds after the
+//! companion starts: a lost link; the flight is then judged on the survivors' distance to the
+//! lost plane's own track, which the relay records as `lost.tlog`, from the loss on).
 
 mod common;
 
@@ -78,10 +81,61 @@ fn accept_within(l: &TcpListener, secs: u64, what: &str) -> TcpStream {
     }
 }
 
+/// A lost link on one relay: from `at` on it carries nothing either way, and `record` gets every
+/// frame ArduPilot sends, lost or not, as a tlog.
+struct Cut {
+    at: std::sync::Arc<std::sync::OnceLock<Instant>>,
+    record: PathBuf,
+}
+
+/// The length of the MAVLink frame (v1 or v2) that starts `buf`, or None if `buf` does not
+/// start with a start byte or holds too little to tell.
+fn frame_len(buf: &[u8]) -> Option<usize> {
+    match (buf.first(), buf.get(1), buf.get(2)) {
+        (Some(0xFD), Some(&len), Some(&flags)) => {
+            Some(12 + len as usize + if flags & 1 == 1 { 13 } else { 0 })
+        }
+        (Some(0xFE), Some(&len), _) => Some(8 + len as usize),
+        _ => None,
+    }
+}
+
+/// Complete MAVLink frames at the front of `buf` (bytes before a start byte are dropped),
+/// taken out of it.
+fn frames(buf: &mut Vec<u8>) -> Vec<Vec<u8>> {
+    let mut out = Vec::new();
+    loop {
+        let Some(start) = buf.iter().position(|&b| b == 0xFD || b == 0xFE) else {
+            buf.clear();
+            return out;
+        };
+        buf.drain(..start);
+        match frame_len(buf) {
+            Some(need) if buf.len() >= need => out.push(buf.drain(..need).collect()),
+            _ => return out,
+        }
+    }
+}
+
+/// A tlog record: microseconds since the Unix epoch (big-endian), then the frame.
+fn tlog_record(frame: &[u8]) -> Vec<u8> {
+    let us = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64);
+    let mut r = us.to_be_bytes().to_vec();
+    r.extend_from_slice(frame);
+    r
+}
+
 /// Copy bytes between ArduPilot's connection and the first client of `front`, both ways, on
 /// two threads; ends when either side closes. Until the client comes, what ArduPilot sends is
 /// read and dropped, so the client starts with current telemetry, not a buffer of old frames.
-fn relay(mut ap: TcpStream, front: TcpListener) {
+fn relay(ap: TcpStream, front: TcpListener) {
+    relay_cut(ap, front, None);
+}
+
+/// [`relay`], with a lost link from `cut.at` on when there is a `cut`.
+fn relay_cut(mut ap: TcpStream, front: TcpListener, cut: Option<Cut>) {
     std::thread::spawn(move || {
         let _ = front.set_nonblocking(true);
         let _ = ap.set_read_timeout(Some(Duration::from_millis(50)));
@@ -99,23 +153,55 @@ fn relay(mut ap: TcpStream, front: TcpListener) {
         };
         let _ = client.set_nonblocking(false);
         let _ = ap.set_read_timeout(None);
-        let pipe = |mut from: TcpStream, mut to: TcpStream| {
-            std::thread::spawn(move || {
-                let mut buf = [0u8; 4096];
-                while let Ok(n) = from.read(&mut buf) {
-                    if n == 0 || to.write_all(&buf[..n]).is_err() {
-                        break;
-                    }
-                }
-                let _ = to.shutdown(std::net::Shutdown::Both);
-            })
+        let lost = |cut: &Option<Cut>| {
+            cut.as_ref()
+                .and_then(|c| c.at.get().copied())
+                .is_some_and(|at| Instant::now() >= at)
         };
         let (a2, c2) = match (ap.try_clone(), client.try_clone()) {
             (Ok(a), Ok(c)) => (a, c),
             _ => return,
         };
-        pipe(ap, client);
-        pipe(c2, a2);
+        let mut record = cut
+            .as_ref()
+            .and_then(|c| std::fs::File::create(&c.record).ok());
+        let cut = std::sync::Arc::new(cut);
+        let up_cut = cut.clone();
+        // ArduPilot to the client, recorded when cut.
+        let (mut from, mut to) = (ap, client);
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            let mut pending = Vec::new();
+            while let Ok(n) = from.read(&mut buf) {
+                if n == 0 {
+                    break;
+                }
+                if let Some(f) = record.as_mut() {
+                    pending.extend_from_slice(&buf[..n]);
+                    for frame in frames(&mut pending) {
+                        let _ = f.write_all(&tlog_record(&frame));
+                    }
+                }
+                if !lost(&cut) && to.write_all(&buf[..n]).is_err() {
+                    break;
+                }
+            }
+            let _ = to.shutdown(std::net::Shutdown::Both);
+        });
+        // The client to ArduPilot.
+        let (mut from, mut to) = (c2, a2);
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            while let Ok(n) = from.read(&mut buf) {
+                if n == 0 {
+                    break;
+                }
+                if !lost(&up_cut) && to.write_all(&buf[..n]).is_err() {
+                    break;
+                }
+            }
+            let _ = to.shutdown(std::net::Shutdown::Both);
+        });
     });
 }
 
@@ -148,7 +234,14 @@ fn wildcard_sockets(pid: u32) -> Vec<String> {
 
 /// Start plane `i` with both serial ports connecting to this test; returns it and the relay
 /// ports for SERIAL0 (ground station) and SERIAL1 (companion).
-fn start_plane(ap: &Path, run: &Path, i: usize, n: usize, speedup: f64) -> (Child, u16, u16) {
+fn start_plane(
+    ap: &Path,
+    run: &Path,
+    i: usize,
+    n: usize,
+    speedup: f64,
+    cut: Option<Cut>,
+) -> (Child, u16, u16) {
     let (s0, s1) = (listener(), listener());
     let (p0, p1) = (
         s0.local_addr().expect("addr").port(),
@@ -183,7 +276,7 @@ fn start_plane(ap: &Path, run: &Path, i: usize, n: usize, speedup: f64) -> (Chil
         f1.local_addr().expect("addr").port(),
     );
     relay(a0, f0);
-    relay(a1, f1);
+    relay_cut(a1, f1, cut);
     (child, ports.0, ports.1)
 }
 
@@ -239,10 +332,30 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
     let _ = std::fs::remove_dir_all(&out);
     std::fs::create_dir_all(&out).expect("out dir");
     let n = 5;
+    // ARDUPLANE_LOSE=SYS@S: that plane's SERIAL1 link is lost S mission seconds in.
+    let lose: Option<(u8, f64)> = std::env::var("ARDUPLANE_LOSE").ok().map(|v| {
+        let (sys, at) = v
+            .split_once('@')
+            .unwrap_or_else(|| panic!("ARDUPLANE_LOSE={v}: expected SYS@S"));
+        (
+            sys.parse()
+                .unwrap_or_else(|_| panic!("ARDUPLANE_LOSE={v}: SYS")),
+            at.parse()
+                .unwrap_or_else(|_| panic!("ARDUPLANE_LOSE={v}: S")),
+        )
+    });
+    let cut_at = std::sync::Arc::new(std::sync::OnceLock::new());
+    let lost_tlog = out.join("lost.tlog");
     let mut planes = Planes(Vec::new());
     let mut ports = Vec::new();
     for i in 0..n {
-        let (child, p0, p1) = start_plane(&ap, &out, i, n, speedup);
+        let cut = lose
+            .filter(|&(sys, _)| usize::from(sys) == i + 1)
+            .map(|_| Cut {
+                at: cut_at.clone(),
+                record: lost_tlog.clone(),
+            });
+        let (child, p0, p1) = start_plane(&ap, &out, i, n, speedup, cut);
         let wild = wildcard_sockets(child.id());
         planes.0.push(child);
         assert!(
@@ -302,8 +415,19 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
         .stdout(Stdio::null())
         .spawn()
         .expect("start wingman run");
-    // 60 s to form, 120 s of hold with the turn at 100 s, then the echelon for 40 s.
     let wall = |s: f64| Duration::from_secs_f64(s / speedup);
+    if let Some((sys, at)) = lose {
+        let _ = cut_at.set(Instant::now() + wall(at));
+        std::thread::sleep(wall(at + 40.0));
+        let pid = run.id().to_string();
+        let _ = Command::new("kill").args(["-TERM", &pid]).status();
+        let st = run.wait().expect("wingman exits");
+        assert!(st.success(), "wingman run exited with {st}");
+        drop(planes);
+        judge_loss(&cfg, &record.join("flight.tlog"), &lost_tlog, sys, at);
+        return;
+    }
+    // 60 s to form, 120 s of hold with the turn at 100 s, then the echelon for 40 s.
     std::thread::sleep(wall(200.0));
     std::fs::write(&change, "shape = \"echelon_right\"\nspacing_m = 35.0\n").expect("change");
     std::thread::sleep(wall(40.0));
@@ -385,5 +509,55 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
     assert!(
         echelon_reached,
         "the echelon was not reached within 30 s of the change"
+    );
+}
+
+/// The flight of `tlog` with plane `sys` lost at `at` s: the survivors' fixes from the tlog and
+/// the lost plane's own, as its relay recorded them (`lost`), merged into one tlog by time;
+/// from the loss on no pair may come within Dsafe.
+fn judge_loss(cfg: &wingman::mission::MissionConfig, tlog: &Path, lost: &Path, sys: u8, at: f64) {
+    let records = |path: &Path, keep: &dyn Fn(u8) -> bool| -> Vec<(u64, Vec<u8>)> {
+        let bytes = std::fs::read(path).unwrap_or_default();
+        let (mut out, mut i) = (Vec::new(), 0);
+        // Each record is a stamp and the frame right after it (tlogs hold nothing else).
+        while let Some(len) = bytes.get(i + 8..).and_then(frame_len) {
+            let Some(frame) = bytes.get(i + 8..i + 8 + len) else {
+                break;
+            };
+            let t = u64::from_be_bytes(bytes[i..i + 8].try_into().expect("8 bytes"));
+            i += 8 + len;
+            let src = if frame[0] == 0xFD { frame[5] } else { frame[3] };
+            if keep(src) {
+                out.push((t, frame.to_vec()));
+            }
+        }
+        out
+    };
+    let mut all = records(tlog, &|src| src != sys);
+    all.extend(records(lost, &|src| src == sys));
+    all.sort_by_key(|r| r.0);
+    let merged = tlog.with_file_name("merged.tlog");
+    let bytes: Vec<u8> = all
+        .iter()
+        .flat_map(|(t, f)| t.to_be_bytes().into_iter().chain(f.iter().copied()))
+        .collect();
+    std::fs::write(&merged, bytes).expect("merged tlog");
+    let slots: Vec<(u8, [f64; 4])> = cfg
+        .vehicles
+        .iter()
+        .map(|v| v.sys_id)
+        .zip(cfg.slots().expect("slots"))
+        .collect();
+    let before = metrics(&merged, cfg.formation.leader, &slots, 0.0, at);
+    let after = metrics(&merged, cfg.formation.leader, &slots, at, at + 40.0);
+    let closest = after["closest_pair_m"].as_f64().expect("closest");
+    eprintln!(
+        "sys {sys} lost at {at} s: closest pair before {} m, from the loss on (its own track included) {closest:.2} m",
+        before["closest_pair_m"]
+    );
+    assert!(
+        closest >= cfg.controller.d_safe_m,
+        "closest pair {closest:.1} m after the loss < Dsafe {}",
+        cfg.controller.d_safe_m
     );
 }
