@@ -376,6 +376,15 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
         .status()
         .expect("run arduplane_takeoff.py");
     assert!(st.success(), "take-off failed: {st}");
+    // Again now that every plane is up: some sockets (RC input) open only after boot.
+    for (i, child) in planes.0.iter().enumerate() {
+        let wild = wildcard_sockets(child.id());
+        assert!(
+            wild.is_empty(),
+            "ArduPlane SITL instance {i} listens beyond loopback ({wild:?}); build it to bind \
+             127.0.0.1 only (README, ArduPlane SITL tier)"
+        );
+    }
 
     // The shipped mission, pointed at SERIAL1 of each plane, with a change file.
     let text = std::fs::read_to_string(common::root().join("configs/mission_ardupilot_5.toml"))
