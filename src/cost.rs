@@ -462,15 +462,28 @@ impl FormationCost {
     /// Make the last UAVs, from index `members` on, obstacles flying `controls` (one each):
     /// vehicles nobody commands (out of guided mode, or lost), predicted on their own. They
     /// have no freedom, no slot and no Dcom or speed terms; the others keep Dsafe from them.
-    pub fn with_obstacles(mut self, members: usize, controls: &[Control]) -> Self {
+    pub fn with_obstacles(self, members: usize, controls: &[Control]) -> Self {
+        let plans: Vec<Vec<Control>> = controls.iter().map(|u| vec![*u]).collect();
+        self.with_obstacle_plans(members, &plans)
+    }
+
+    /// [`FormationCost::with_obstacles`] with a control per prediction step: `plans[o][j]` is
+    /// what obstacle `o` flies in step `j` (its last one from there on). Thrust is clamped to
+    /// the aircraft's range; roll is not (it is the obstacle's autopilot's, not ours).
+    pub fn with_obstacle_plans(mut self, members: usize, plans: &[Vec<Control>]) -> Self {
         let n = self.fleet_size();
         let c = &mut self.core;
-        assert!(members >= 1 && members + controls.len() == n && c.leader < members);
+        assert!(members >= 1 && members + plans.len() == n && c.leader < members);
         for j in 0..c.params.prediction_steps {
-            for (o, u) in controls.iter().enumerate() {
-                let u = c.aircraft.clamp(*u);
+            for (o, plan) in plans.iter().enumerate() {
+                let Some(u) = plan.get(j).or(plan.last()) else {
+                    continue;
+                };
+                let thrust = u
+                    .thrust_n
+                    .clamp(c.aircraft.thrust_min_n, c.aircraft.thrust_max_n);
                 let k = 2 * (j * n + members + o);
-                (c.lo[k], c.hi[k]) = (u.thrust_n, u.thrust_n);
+                (c.lo[k], c.hi[k]) = (thrust, thrust);
                 (c.lo[k + 1], c.hi[k + 1]) = (u.roll_rad, u.roll_rad);
             }
         }

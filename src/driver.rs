@@ -131,6 +131,8 @@ pub struct Driver {
     assigned: bool,
     /// Keep a stale vehicle as an obstacle this long after its last report, s.
     obstacle_prediction_s: f64,
+    /// The bank of an autopilot's fallback turn, rad (default: the aircraft's roll limit).
+    fallback_roll_rad: Option<f64>,
     /// Vehicle names for the verdict line (fleet order).
     names: Vec<String>,
     /// Fleet indices left out at the last closed horizon.
@@ -159,6 +161,7 @@ impl Driver {
             t0_s: None,
             assigned,
             obstacle_prediction_s: OBSTACLE_PREDICTION_S,
+            fallback_roll_rad: None,
             names: (0..fleet_size).map(|i| format!("#{i}")).collect(),
             missing: Vec::new(),
             obstacles: Vec::new(),
@@ -170,6 +173,12 @@ impl Driver {
     /// (an uncontrolled one with fresh telemetry always is).
     pub fn set_obstacle_prediction_s(&mut self, s: f64) {
         self.obstacle_prediction_s = s;
+    }
+
+    /// The bank a lost vehicle's autopilot turns at in its fallback, rad
+    /// ([`crate::obstacle::Prediction::fallback_roll_rad`]); `None`: the aircraft's roll limit.
+    pub fn set_fallback_roll_rad(&mut self, roll: Option<f64>) {
+        self.fallback_roll_rad = roll;
     }
 
     /// Name the vehicles (fleet order) in the verdict line.
@@ -301,18 +310,20 @@ impl Driver {
             self.planner.forget(i);
         }
         let commanded = &self.commanded;
-        let obstacles = crate::obstacle::obstacles(
-            self.aircraft(),
-            views,
-            &snap.ids,
-            now_s,
-            self.setup.params.cost.horizon_s,
-            self.obstacle_prediction_s,
-            &|i, t| {
+        let at = crate::obstacle::Prediction {
+            apply_at_s: now_s,
+            step_s: self.setup.params.cost.horizon_s,
+            steps: self.setup.params.cost.prediction_steps,
+            keep_s: self.obstacle_prediction_s,
+            fallback_roll_rad: self
+                .fallback_roll_rad
+                .unwrap_or(self.aircraft().roll_max_rad),
+        };
+        let obstacles =
+            crate::obstacle::obstacles(self.aircraft(), views, &snap.ids, &at, &|i, t| {
                 let sent = commanded.get(i)?;
                 sent.iter().rev().find(|(at, _)| *at <= t).map(|(_, u)| *u)
-            },
-        );
+            });
         self.obstacles = obstacles
             .iter()
             .filter(|o| !o.shadow)

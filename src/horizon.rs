@@ -29,8 +29,8 @@ pub struct VehicleView {
     /// How long its autopilot keeps flying the last setpoint once our stream stops, s
     /// ([`crate::link::Profile::setpoint_hold_s`]).
     pub setpoint_hold_s: f64,
-    /// The rolls its autopilot's fallback may then fly, fractions of the roll limit
-    /// ([`crate::link::Profile::fallback_rolls_frac`]).
+    /// The rolls its autopilot's fallback may then fly, fractions of the fallback's bank
+    /// ([`crate::link::Profile::fallback_rolls_frac`], [`crate::obstacle::Prediction`]).
     pub fallback_rolls_frac: &'static [f64],
     /// How much longer than its usual interval it has now been silent, s (0 when not): a
     /// vehicle still flown may have stopped hearing us ([`crate::obstacle`]).

@@ -122,6 +122,11 @@ pub struct MissionSection {
     /// reported speed and roll) for this long after its last report, mission s (default 10);
     /// then it drops out. A vehicle out of our control with fresh telemetry always is one.
     pub obstacle_prediction_s: f64,
+    /// The bank a lost vehicle's autopilot turns at once our setpoints stop, rad: an obstacle
+    /// track each way when its profile's fallback turns (ArduPlane's turn back to its GUIDED
+    /// loiter, measured at about 55 degrees on ArduPlane SITL, whose ROLL_LIMIT_DEG is 65).
+    /// The autopilot's, so it may exceed `aircraft.roll_max_rad`. Default: `roll_max_rad`.
+    pub fallback_roll_rad: Option<f64>,
 }
 
 impl Default for MissionSection {
@@ -136,6 +141,7 @@ impl Default for MissionSection {
             handback_mode: None,
             reacquire: Reacquire::default(),
             obstacle_prediction_s: crate::driver::OBSTACLE_PREDICTION_S,
+            fallback_roll_rad: None,
         }
     }
 }
@@ -342,6 +348,9 @@ impl MissionConfig {
             0.0,
             600.0,
         )?;
+        if let Some(r) = m.fallback_roll_rad {
+            crate::config::within("mission.fallback_roll_rad", r, 0.0, 1.4)?;
+        }
         if let Err((key, value, why)) = m.reacquire.validate() {
             return Err(Invalid::new(key, value, why));
         }

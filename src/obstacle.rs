@@ -21,41 +21,77 @@ pub struct Obstacle {
     pub id: usize,
     /// Predicted to the apply time.
     pub state: State,
-    /// What it is predicted to fly over the whole horizon.
+    /// What it is predicted to fly from the apply time on.
     pub control: Control,
+    /// From step `.0` of the plan on it flies `.1` instead: its autopilot's fallback, due
+    /// within the prediction but not within the first step.
+    pub then: Option<(usize, Control)>,
     /// A vehicle still flown, on the track it flies if it has stopped hearing us: the others
     /// keep clear of it, the vehicle itself is planned as usual.
     pub shadow: bool,
+}
+
+impl Obstacle {
+    /// What it is predicted to fly during step `step` of the plan.
+    pub fn control_at(&self, step: usize) -> Control {
+        match self.then {
+            Some((from, later)) if step >= from => later,
+            _ => self.control,
+        }
+    }
 }
 
 /// A flown vehicle this much later than its usual telemetry interval may have lost its link
 /// (it is stale only after the link's telemetry timeout): it gets shadows, s.
 pub const SHADOW_AFTER_S: f64 = 0.25;
 
-/// The obstacles at `apply_at_s`: every vehicle not flown (`flown` fleet indices) with
-/// telemetry no older than `prediction_s` at `apply_at_s`, and shadows of the flown ones
-/// overdue by more than [`SHADOW_AFTER_S`].
+/// How the obstacles of one horizon are predicted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction {
+    /// When the plan's first step takes effect, s.
+    pub apply_at_s: f64,
+    /// The plan's step, s.
+    pub step_s: f64,
+    /// The plan's number of steps.
+    pub steps: usize,
+    /// A vehicle is an obstacle for this long after its last report, s.
+    pub keep_s: f64,
+    /// The bank of an autopilot's fallback turn, rad: [`VehicleView::fallback_rolls_frac`]
+    /// are fractions of it. It is the autopilot's, not ours: it may exceed the aircraft's
+    /// `roll_max_rad` (ArduPlane turns back to its loiter at up to its ROLL_LIMIT_DEG).
+    pub fallback_roll_rad: f64,
+}
+
+/// The obstacles of `at`: every vehicle not flown (`flown` fleet indices) with telemetry no
+/// older than `at.keep_s` at `at.apply_at_s`, and shadows of the flown ones overdue by more
+/// than [`SHADOW_AFTER_S`].
 ///
 /// One whose link may be lost (stale, or overdue) may be flying either of two tracks (the
-/// second once its autopilot may fall back within the first step of `step_s`), and is an
-/// obstacle on both: its reported roll held at the thrust that holds its speed (about what
-/// its last setpoint does, if it still has one), and the fallback of an autopilot whose
-/// stream of setpoints stopped at its last report: the command then in effect
-/// (`commanded_at(id, t)`, when we commanded it) held for [`VehicleView::setpoint_hold_s`],
-/// then the fallback's roll at the speed reached ([`VehicleView::fallback_rolls_frac`] of the
-/// limit: wings level, or ArduPlane's turn back to its GUIDED loiter, either way: one track
-/// each). A bank held long is a tight circle near where it
-/// was lost; the fallback flies straight on, away from it. One out of our control with fresh
+/// second once its autopilot may fall back within the plan's prediction), and is an obstacle
+/// on both: its reported roll held at the thrust that holds its speed (about what its last
+/// setpoint does, if it still has one), and the fallback of an autopilot whose stream of
+/// setpoints stopped at its last report: the command then in effect (`commanded_at(id, t)`,
+/// when we commanded it) held for [`VehicleView::setpoint_hold_s`], then the fallback's roll
+/// at the speed reached ([`VehicleView::fallback_rolls_frac`] of `at.fallback_roll_rad`:
+/// wings level, or ArduPlane's turn back to its GUIDED loiter, either way: one track each),
+/// from the step in which it begins. A bank held long is a tight circle near where it was
+/// lost; the fallback flies straight on, away from it. One out of our control with fresh
 /// telemetry is predicted on the first track only.
 pub fn obstacles(
     aircraft: &AircraftParams,
     views: &[VehicleView],
     flown: &[usize],
-    apply_at_s: f64,
-    step_s: f64,
-    prediction_s: f64,
+    at: &Prediction,
     commanded_at: &dyn Fn(usize, f64) -> Option<Control>,
 ) -> Vec<Obstacle> {
+    // An obstacle's roll is its autopilot's: bounded by the larger of the two limits.
+    let roll_bound = aircraft.roll_max_rad.max(at.fallback_roll_rad);
+    let control = |thrust: f64, roll: f64| {
+        Control::new(
+            thrust.clamp(aircraft.thrust_min_n, aircraft.thrust_max_n),
+            roll.clamp(-roll_bound, roll_bound),
+        )
+    };
     let mut out = Vec::new();
     for (id, v) in views.iter().enumerate() {
         let shadow = flown.contains(&id);
@@ -63,42 +99,59 @@ pub fn obstacles(
             continue;
         }
         let Some(t) = v.telemetry else { continue };
-        let age = apply_at_s - t.time_s;
-        if age.is_nan() || age > prediction_s {
+        let age = at.apply_at_s - t.time_s;
+        if age.is_nan() || age > at.keep_s {
             continue;
         }
         let age = age.max(0.0);
         let roll = t.roll_rad.unwrap_or(0.0);
-        let hold = aircraft.clamp(Control::new(aircraft.drag_at(t.state.v_mps), roll));
+        let hold = control(aircraft.drag_at(t.state.v_mps), roll);
         let start = t.state.with_roll(roll);
-        let mut push = |state, control| {
+        let mut push = |state, control, then| {
             out.push(Obstacle {
                 id,
                 state,
                 control,
+                then,
                 shadow,
             })
         };
-        push(Arc::new(aircraft, &start, &hold).at(age), hold);
-        // An obstacle flies one control through the prediction: the fallback is a track of its
-        // own once it can begin within the first step (from then on if it is still to come).
+        push(Arc::new(aircraft, &start, &hold).at(age), hold, None);
+        if !(v.stale || shadow) {
+            continue;
+        }
+        // The fallback begins `until` s after the apply time (at once if it has begun), in
+        // step `from` (the one it begins in, or at the end of); a track of its own if that is
+        // within the prediction.
         let hold_s = v.setpoint_hold_s.max(0.0);
-        if (v.stale || shadow) && age + step_s >= hold_s {
-            let last = aircraft.clamp(commanded_at(id, t.time_s).unwrap_or(hold));
-            let held_s = age.min(hold_s);
-            let at_fallback = Arc::new(aircraft, &start, &last).at(held_s);
-            for frac in v.fallback_rolls_frac {
-                let fallback = aircraft.clamp(Control::new(
-                    aircraft.drag_at(at_fallback.v_mps),
-                    frac * aircraft.roll_max_rad,
-                ));
-                // The fallback flown all along at its speed is the first track again.
-                if last != hold || fallback != hold {
-                    push(
-                        Arc::new(aircraft, &at_fallback, &fallback).at(age - held_s),
-                        fallback,
-                    );
-                }
+        let until = hold_s - age;
+        let from = if until <= 0.0 {
+            0
+        } else {
+            (until / at.step_s).ceil() as usize - 1
+        };
+        if from >= at.steps {
+            continue;
+        }
+        let last = aircraft.clamp(commanded_at(id, t.time_s).unwrap_or(hold));
+        let lasting = Arc::new(aircraft, &start, &last);
+        // Where the fallback begins: by the apply time if it is flown from then on.
+        let held_s = if from == 0 { age.min(hold_s) } else { hold_s };
+        let at_fallback = lasting.at(held_s);
+        for frac in v.fallback_rolls_frac {
+            let fallback = control(
+                aircraft.drag_at(at_fallback.v_mps),
+                frac * at.fallback_roll_rad,
+            );
+            // The fallback flown all along at its speed is the first track again.
+            if last == hold && fallback == hold {
+                continue;
+            }
+            if from == 0 {
+                let state = Arc::new(aircraft, &at_fallback, &fallback).at(age - held_s);
+                push(state, fallback, None);
+            } else {
+                push(lasting.at(age), last, Some((from, fallback)));
             }
         }
     }
@@ -109,6 +162,17 @@ pub fn obstacles(
 mod tests {
     use super::*;
     use crate::vehicle::Telemetry;
+
+    /// One-step plans of 1 s, obstacles kept 5 s, fallback turns at `p`'s roll limit.
+    fn at(p: &AircraftParams, apply_at_s: f64) -> Prediction {
+        Prediction {
+            apply_at_s,
+            step_s: 1.0,
+            steps: 1,
+            keep_s: 5.0,
+            fallback_roll_rad: p.roll_max_rad,
+        }
+    }
 
     fn view(time_s: f64, roll: Option<f64>, stale: bool, controlled: bool) -> VehicleView {
         VehicleView {
@@ -137,7 +201,7 @@ mod tests {
             view(1.0, None, true, true),
             view(9.5, Some(0.3), false, false),
         ];
-        let o = obstacles(&p, &views, &[0], 10.0, 1.0, 5.0, &|_, _| None);
+        let o = obstacles(&p, &views, &[0], &at(&p, 10.0), &|_, _| None);
         assert_eq!(o.iter().map(|o| o.id).collect::<Vec<_>>(), vec![1, 3]);
         // Straight on at 2 m/s for its 2 s of age, whatever it was last commanded.
         assert!((o[0].state.x_m - 4.0).abs() < 1e-9 && o[0].state.y_m.abs() < 1e-9);
@@ -159,7 +223,7 @@ mod tests {
         ];
         let sent = Control::new(6000.0, 0.5);
         let commanded = |i: usize, t: f64| (i == 1 && t >= 7.5).then_some(sent);
-        let o = obstacles(&p, &views, &[0], 10.0, 1.0, 5.0, &commanded);
+        let o = obstacles(&p, &views, &[0], &at(&p, 10.0), &commanded);
         assert_eq!(o.len(), 2);
         let start = State::new(2.0, 0.0, 0.0, 0.0).with_roll(0.5);
         // Its reported bank held at the thrust that holds its speed.
@@ -184,12 +248,51 @@ mod tests {
         let views = [view(10.0, None, false, true), lost];
         let none = |_: usize, _: f64| None;
         let rolls = |apply_at_s: f64| -> Vec<f64> {
-            let o = obstacles(&p, &views, &[0], apply_at_s, 1.0, 5.0, &none);
+            let o = obstacles(&p, &views, &[0], &at(&p, apply_at_s), &none);
             o.iter().map(|o| o.control.roll_rad).collect()
         };
         // Reported at 8 s: its autopilot falls back at 11 s at the earliest.
         assert_eq!(rolls(9.5), [0.5], "no fallback within the step from 9.5 s");
         assert_eq!(rolls(10.0), [0.5, -p.roll_max_rad, p.roll_max_rad]);
+    }
+
+    #[test]
+    fn a_fallback_due_later_in_the_prediction_is_flown_from_its_step_at_the_autopilots_bank() {
+        let p = AircraftParams::default();
+        let mut lost = view(8.0, Some(0.5), true, true);
+        lost.fallback_rolls_frac = crate::link::Profile::ArdupilotPlane.fallback_rolls_frac();
+        lost.setpoint_hold_s = 3.0;
+        let views = [view(10.0, None, false, true), lost];
+        let none = |_: usize, _: f64| None;
+        // Three steps of 1 s from 9.5 s; its autopilot banks 1.2 rad, beyond our 1.047.
+        let bank = 1.2;
+        let three = Prediction {
+            steps: 3,
+            fallback_roll_rad: bank,
+            ..at(&p, 9.5)
+        };
+        let o = obstacles(&p, &views, &[0], &three, &none);
+        assert_eq!(o.len(), 3);
+        // The fallback begins at 11 s, 1.5 s in: in step 1. Until then it flies its last
+        // report (no command of ours is known), and it is where that track is.
+        for (track, roll) in o[1..].iter().zip([-bank, bank]) {
+            assert_eq!(track.control, o[0].control);
+            assert_eq!(track.state, o[0].state);
+            assert_eq!(
+                track.then.map(|(from, u)| (from, u.roll_rad)),
+                Some((1, roll))
+            );
+            assert_eq!(track.control_at(0), o[0].control);
+            assert_eq!(track.control_at(2).roll_rad, roll);
+        }
+        // One step only: not yet a track of its own.
+        assert_eq!(obstacles(&p, &views, &[0], &at(&p, 9.5), &none).len(), 1);
+        // Due at 11 s, after a prediction of two steps from 8 s: none either.
+        let early = Prediction {
+            steps: 2,
+            ..at(&p, 8.0)
+        };
+        assert_eq!(obstacles(&p, &views, &[0], &early, &none).len(), 1);
     }
 
     #[test]
@@ -200,9 +303,9 @@ mod tests {
             view(9.8, None, false, true),
         ];
         let none = |_: usize, _: f64| None;
-        assert!(obstacles(&p, &views, &[0, 1], 10.0, 1.0, 5.0, &none).is_empty());
+        assert!(obstacles(&p, &views, &[0, 1], &at(&p, 10.0), &none).is_empty());
         views[0].overdue_s = SHADOW_AFTER_S + 0.1;
-        let o = obstacles(&p, &views, &[0, 1], 10.0, 1.0, 5.0, &none);
+        let o = obstacles(&p, &views, &[0, 1], &at(&p, 10.0), &none);
         assert_eq!(
             o.iter().map(|o| (o.id, o.shadow)).collect::<Vec<_>>(),
             [(0, true); 2]

@@ -95,7 +95,12 @@ impl Planner {
         let mut all_slots = slots.to_vec();
         all_states.extend(self.obstacles.iter().map(|o| o.state));
         all_slots.extend(self.obstacles.iter().map(|_| [0.0; 4]));
-        let fixed: Vec<Control> = self.obstacles.iter().map(|o| o.control).collect();
+        // Each obstacle's control in each step of the prediction.
+        let fixed: Vec<Vec<Control>> = self
+            .obstacles
+            .iter()
+            .map(|o| (0..p).map(|j| o.control_at(j)).collect())
+            .collect();
         // The neighbour pairs among the UAVs flying this horizon, by position in `ids`.
         let at = |id: usize| ids.iter().position(|&i| i == id);
         let shadows: Vec<Option<usize>> = self
@@ -118,7 +123,9 @@ impl Planner {
             &neighbours,
         );
         if !fixed.is_empty() {
-            problem = problem.with_obstacles(n, &fixed).with_shadows(&shadows);
+            problem = problem
+                .with_obstacle_plans(n, &fixed)
+                .with_shadows(&shadows);
         }
         // Warm start: the previous solution shifted by m, its last step repeated; half of the
         // population are copies of it, the other half uniform (paper, section 4 step 3).
@@ -134,7 +141,7 @@ impl Planner {
                             Some(seq) => seq[(j + m).min(seq.len() - 1)],
                             None => trim,
                         })
-                        .chain(fixed.iter().copied())
+                        .chain(fixed.iter().map(|plan| plan[j]))
                         .collect()
                 })
                 .collect();

@@ -32,12 +32,12 @@ pub struct SweepParams {
 }
 
 /// What the whole problem has besides states and slots: the communication neighbours (by
-/// index) and the obstacles, the last `obstacles.len()` aircraft, each flying its control,
-/// and which of them are members' shadows (by index; see [`FormationCost::with_shadows`]).
+/// index) and the obstacles, the last `obstacles.len()` aircraft, each flying its controls
+/// step by step ([`FormationCost::with_obstacle_plans`]), and which of them are members' shadows (by index; see [`FormationCost::with_shadows`]).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Fleet<'a> {
     pub neighbours: &'a [(usize, usize)],
-    pub obstacles: &'a [Control],
+    pub obstacles: &'a [Vec<Control>],
     pub shadows: &'a [Option<usize>],
 }
 
@@ -58,7 +58,7 @@ impl Fleet<'_> {
             whole
         } else {
             whole
-                .with_obstacles(n - self.obstacles.len(), self.obstacles)
+                .with_obstacle_plans(n - self.obstacles.len(), self.obstacles)
                 .with_shadows(self.shadows)
         }
     }
@@ -134,10 +134,10 @@ impl Block {
         } else {
             // The subset keeps index order, so its obstacles are its last aircraft too.
             let members = n - fleet.obstacles.len();
-            let sub_fixed: Vec<Control> = subset
+            let sub_fixed: Vec<Vec<Control>> = subset
                 .iter()
                 .filter(|&&i| i >= members)
-                .map(|&i| fleet.obstacles[i - members])
+                .map(|&i| fleet.obstacles[i - members].clone())
                 .collect();
             let sub_shadows: Vec<Option<usize>> = subset
                 .iter()

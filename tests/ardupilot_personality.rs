@@ -57,11 +57,15 @@ async fn fly(end_s: f64, lose: Option<(u8, f64)>) -> Flight {
         wingman_common::ScaledClock::starting_now(1.0),
         wingman::demo::LOCKSTEP_STEP_S,
     ));
+    let fake_roll_max_rad = fc.ardupilot_plane().roll_max_rad;
     let fleet = wingman_sitl::spawn(fc).await.expect("fleet starts");
     let mut m =
         MissionConfig::load(&root().join("configs/mission_ardupilot_5.toml")).expect("mission");
     m.mission.time_scale = SPEEDUP;
     m.mission.handback_mode = None;
+    // The fake ArduPlane turns back to its loiter at its own roll limit (45 degrees in the
+    // fleet config), not the real SITL's 55.
+    m.mission.fallback_roll_rad = Some(fake_roll_max_rad);
     let dir = std::env::temp_dir().join(format!(
         "wingman-ap-personality-{}-{}",
         std::process::id(),
