@@ -1321,6 +1321,34 @@ mod simd_tests {
         assert_eq!(with(State::new(2.0, 0.0, 500.0, 500.0)).pair_counts().1, 3);
     }
 
+    /// An obstacle's plan is fixed step by step (its last control from there on), its thrust
+    /// within the aircraft's range and its roll as given, even beyond our roll limit.
+    #[test]
+    fn an_obstacle_flies_its_plan_step_by_step() {
+        let params = CostParams::paper(1.0, 3, 10, [1.0; 4], 1e10, 5.0, 50.0);
+        let a = AircraftParams::default();
+        let st = vec![
+            State::new(2.0, 0.0, 0.0, 0.0),
+            State::new(2.0, 0.0, 0.0, 20.0),
+        ];
+        let fleet = || FormationCost::new(a, params, st.clone(), vec![[0.0; 4]; 2], 0);
+        let (u0, u1) = (Control::new(1e9, 0.2), Control::new(0.0, -1.3));
+        assert!(1.3 > a.roll_max_rad);
+        let planned = fleet().with_obstacle_plans(1, &[vec![u0, u1]]);
+        let (lo, hi) = planned.bounds();
+        // Obstacle 1's (thrust, roll) in step j is at 2 (2 j + 1).
+        let at = |j: usize| (lo[4 * j + 2], hi[4 * j + 2], lo[4 * j + 3], hi[4 * j + 3]);
+        let t_max = a.thrust_max_n;
+        assert_eq!(at(0), (t_max, t_max, 0.2, 0.2));
+        assert_eq!(at(1), (0.0, 0.0, -1.3, -1.3));
+        assert_eq!(at(2), at(1), "the last control from there on");
+        let constant = fleet().with_obstacles(1, &[u1]);
+        let (lo_c, hi_c) = constant.bounds();
+        for j in 0..3 {
+            assert_eq!((lo_c[4 * j + 3], hi_c[4 * j + 3]), (-1.3, -1.3));
+        }
+    }
+
     #[test]
     fn a_shadow_keeps_the_others_clear_but_not_its_own_vehicle() {
         let params = CostParams::paper(1.0, 1, 10, [1.0; 4], 1e10, 5.0, 50.0);
