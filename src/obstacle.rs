@@ -239,13 +239,18 @@ mod tests {
         assert!(!o[0].shadow && !o[1].shadow);
     }
 
-    #[test]
-    fn a_lost_arduplane_may_turn_either_way_back_to_its_guided_loiter() {
-        let p = AircraftParams::default();
+    /// A flown vehicle, and an ArduPlane reported at 8 s banked 0.5 rad, then lost.
+    fn lost_arduplane() -> [VehicleView; 2] {
         let mut lost = view(8.0, Some(0.5), true, true);
         lost.fallback_rolls_frac = crate::link::Profile::ArdupilotPlane.fallback_rolls_frac();
         lost.setpoint_hold_s = 3.0;
-        let views = [view(10.0, None, false, true), lost];
+        [view(10.0, None, false, true), lost]
+    }
+
+    #[test]
+    fn a_lost_arduplane_may_turn_either_way_back_to_its_guided_loiter() {
+        let p = AircraftParams::default();
+        let views = lost_arduplane();
         let none = |_: usize, _: f64| None;
         let rolls = |apply_at_s: f64| -> Vec<f64> {
             let o = obstacles(&p, &views, &[0], &at(&p, apply_at_s), &none);
@@ -259,10 +264,7 @@ mod tests {
     #[test]
     fn a_fallback_due_later_in_the_prediction_is_flown_from_its_step_at_the_autopilots_bank() {
         let p = AircraftParams::default();
-        let mut lost = view(8.0, Some(0.5), true, true);
-        lost.fallback_rolls_frac = crate::link::Profile::ArdupilotPlane.fallback_rolls_frac();
-        lost.setpoint_hold_s = 3.0;
-        let views = [view(10.0, None, false, true), lost];
+        let views = lost_arduplane();
         let none = |_: usize, _: f64| None;
         // Three steps of 1 s from 9.5 s; its autopilot banks 1.2 rad, beyond our 1.047.
         let bank = 1.2;

@@ -280,6 +280,15 @@ fn start_plane(
     (child, ports.0, ports.1)
 }
 
+/// Each vehicle's slot, by system id.
+fn slots_by_sys(cfg: &wingman::mission::MissionConfig) -> Vec<(u8, [f64; 4])> {
+    cfg.vehicles
+        .iter()
+        .map(|v| v.sys_id)
+        .zip(cfg.slots().expect("slots"))
+        .collect()
+}
+
 /// Metrics of the flight in `tlog` over [from, to] s, the wingmen in any order of the slots
 /// (the mission assigns them itself); the whole series is in the result.
 fn metrics(
@@ -447,12 +456,7 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
     drop(planes);
 
     let tlog = record.join("flight.tlog");
-    let slots: Vec<(u8, [f64; 4])> = cfg
-        .vehicles
-        .iter()
-        .map(|v| v.sys_id)
-        .zip(cfg.slots().expect("slots"))
-        .collect();
+    let slots = slots_by_sys(&cfg);
     let all = metrics(&tlog, cfg.formation.leader, &slots, 0.0, 200.0);
     eprintln!("V phase: closest pair {} m", all["closest_pair_all_m"]);
     let series = all["series"].as_array().cloned().unwrap_or_default();
@@ -551,12 +555,7 @@ fn judge_loss(cfg: &wingman::mission::MissionConfig, tlog: &Path, lost: &Path, s
         .flat_map(|(t, f)| t.to_be_bytes().into_iter().chain(f.iter().copied()))
         .collect();
     std::fs::write(&merged, bytes).expect("merged tlog");
-    let slots: Vec<(u8, [f64; 4])> = cfg
-        .vehicles
-        .iter()
-        .map(|v| v.sys_id)
-        .zip(cfg.slots().expect("slots"))
-        .collect();
+    let slots = slots_by_sys(cfg);
     let before = metrics(&merged, cfg.formation.leader, &slots, 0.0, at);
     let after = metrics(&merged, cfg.formation.leader, &slots, at, at + 40.0);
     let closest = after["closest_pair_m"].as_f64().expect("closest");
