@@ -4,9 +4,10 @@
 //! speed (the thrust that holds it) and roll, like an autonomous leader, and has no freedom in
 //! the solve: the others keep Dsafe from where it probably is. One whose link is lost may
 //! instead be flying its autopilot's fallback (our last command, then wings level, or for
-//! ArduPlane a hard turn back to its GUIDED loiter), so it is an obstacle on that track too; and a vehicle still flown whose telemetry is overdue may have
-//! lost its link without us knowing yet, so the others keep clear of those two tracks of it
-//! (its shadows) while it is planned as usual. Pure, no I/O.
+//! ArduPlane a hard turn back to its GUIDED loiter), so it is an obstacle on that track too;
+//! and a vehicle still flown whose telemetry is overdue may have lost its link without us
+//! knowing yet, so the others keep clear of those two tracks of it (its shadows) while it is
+//! planned as usual. Pure, no I/O.
 //!
 //! It is not the choice of who flies ([`crate::horizon::prepare`]) nor the solve: the driver
 //! hands these to [`crate::rhc::Planner::set_obstacles`].

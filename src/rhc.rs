@@ -70,8 +70,9 @@ impl Planner {
     }
 
     /// From the next solve on, keep Dsafe from these vehicles (state at the apply time, and
-    /// the control each is predicted to fly throughout); they are not optimized. A shadow of
-    /// a vehicle flown in the solve is kept clear of by the others only.
+    /// the control each is predicted to fly in each step, [`Obstacle::control_at`]); they are
+    /// not optimized. A shadow of a vehicle flown in the solve is kept clear of by the others
+    /// only.
     pub fn set_obstacles(&mut self, obstacles: Vec<Obstacle>) {
         self.obstacles = obstacles;
     }

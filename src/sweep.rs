@@ -33,7 +33,8 @@ pub struct SweepParams {
 
 /// What the whole problem has besides states and slots: the communication neighbours (by
 /// index) and the obstacles, the last `obstacles.len()` aircraft, each flying its controls
-/// step by step ([`FormationCost::with_obstacle_plans`]), and which of them are members' shadows (by index; see [`FormationCost::with_shadows`]).
+/// step by step ([`FormationCost::with_obstacle_plans`]), and which of them are members'
+/// shadows (by index; see [`FormationCost::with_shadows`]).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Fleet<'a> {
     pub neighbours: &'a [(usize, usize)],

@@ -10,11 +10,13 @@ use super::{argmin, DeParams, DeResult, Problem, Start, StopReason};
 
 /// How one adaptive DE makes trials and adapts.
 pub(super) trait Variant {
-    /// Fill `trials` (`np * dim`) from the population and its costs.
+    /// Fill `trials` (`np * dim`) from the population and its costs, within `bounds` (the
+    /// lower and the upper bound of each of the `dim` coordinates).
     fn make_trials<R: Rng + ?Sized>(
         &mut self,
         pop: &[f64],
         cost: &[f64],
+        bounds: (&[f64], &[f64]),
         trials: &mut [f64],
         rng: &mut R,
     );
@@ -41,11 +43,12 @@ pub(super) fn evolve<V: Variant, P: Problem + ?Sized, R: Rng + ?Sized>(
     variant: &mut V,
 ) -> DeResult {
     let Start {
+        lo,
+        hi,
         dim,
         mut pop,
         mut cost,
         mut evaluations,
-        ..
     } = start;
     let np = params.np;
     let mut best = argmin(&cost);
@@ -63,7 +66,7 @@ pub(super) fn evolve<V: Variant, P: Problem + ?Sized, R: Rng + ?Sized>(
             stop = StopReason::Deadline;
             break;
         }
-        variant.make_trials(&pop, &cost, &mut trials, rng);
+        variant.make_trials(&pop, &cost, (&lo, &hi), &mut trials, rng);
         problem.cost_population(&trials, &mut trial_cost);
         evaluations += np;
         for i in 0..np {

@@ -19,9 +19,6 @@ const F_LOW: f64 = 0.1;
 const F_SPAN: f64 = 0.9;
 
 struct Jde {
-    lo: Vec<f64>,
-    hi: Vec<f64>,
-    dim: usize,
     /// Each member's own F and CR, and those its current trial was made with.
     f: Vec<f64>,
     cr: Vec<f64>,
@@ -34,11 +31,11 @@ impl Variant for Jde {
         &mut self,
         pop: &[f64],
         _cost: &[f64],
+        (lo, hi): (&[f64], &[f64]),
         trials: &mut [f64],
         rng: &mut R,
     ) {
-        let (dim, np) = (self.dim, self.f.len());
-        let (lo, hi) = (&self.lo, &self.hi);
+        let (dim, np) = (lo.len(), self.f.len());
         for i in 0..np {
             self.trial_f[i] = if rng.random::<f64>() < TAU {
                 F_LOW + F_SPAN * rng.random::<f64>()
@@ -87,9 +84,6 @@ pub(super) fn run<P: Problem + ?Sized, R: Rng + ?Sized>(
 ) -> DeResult {
     let np = params.np;
     let mut jde = Jde {
-        lo: start.lo.clone(),
-        hi: start.hi.clone(),
-        dim: start.dim,
         f: vec![params.f; np],
         cr: vec![params.cr; np],
         trial_f: vec![0.0; np],

@@ -28,9 +28,6 @@ fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
 }
 
 struct Shade {
-    lo: Vec<f64>,
-    hi: Vec<f64>,
-    dim: usize,
     np: usize,
     m_cr: [f64; MEMORY],
     m_f: [f64; MEMORY],
@@ -54,11 +51,12 @@ impl Variant for Shade {
         &mut self,
         pop: &[f64],
         cost: &[f64],
+        (lo, hi): (&[f64], &[f64]),
         trials: &mut [f64],
         rng: &mut R,
     ) {
-        let (dim, np) = (self.dim, self.np);
-        let (lo, hi, archive) = (&self.lo, &self.hi, &self.archive);
+        let (dim, np) = (lo.len(), self.np);
+        let archive = &self.archive;
         self.order.sort_by(|&a, &b| cost[a].total_cmp(&cost[b]));
         let archived = archive.len() / dim;
         for i in 0..np {
@@ -133,7 +131,7 @@ impl Variant for Shade {
         self.s_w
             .push(if gain.is_finite() { gain } else { f64::MAX });
         // The replaced target goes to the archive (a random one leaves when full).
-        let dim = self.dim;
+        let dim = old.len();
         if self.archive.len() / dim < self.np {
             self.archive.extend_from_slice(old);
         } else {
@@ -167,9 +165,6 @@ pub(super) fn run<P: Problem + ?Sized, R: Rng + ?Sized>(
 ) -> DeResult {
     let np = params.np;
     let mut shade = Shade {
-        lo: start.lo.clone(),
-        hi: start.hi.clone(),
-        dim: start.dim,
         np,
         m_cr: [params.cr; MEMORY],
         m_f: [params.f.min(1.0); MEMORY],

@@ -41,8 +41,9 @@ impl Profile {
     }
 
     /// The rolls the autopilot's fallback may then fly, as fractions of its bank (the
-    /// mission's `fallback_roll_rad`), positive right: the bundled fleet and PX4's offboard loss level the wings (CRUISE;
-    /// PX4's hold is a wide loiter, about level for the seconds an obstacle is predicted);
+    /// mission's `fallback_roll_rad`), positive right: the bundled fleet and PX4's offboard
+    /// loss level the wings (CRUISE; PX4's hold is a wide loiter, about level for the seconds
+    /// an obstacle is predicted);
     /// ArduPlane's GUIDED turns back to where GUIDED was entered, hard (about 55 degrees on
     /// SITL, whose ROLL_LIMIT_DEG is 65), to loiter there (`sitl/src/ardupilot.rs`), a turn
     /// to either side for all the companion knows of that point.
