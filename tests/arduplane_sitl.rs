@@ -16,8 +16,9 @@
 //! Environment: `ARDUPILOT_DIR` (required), `ARDUPLANE_SPEEDUP` (default 1), `ARDUPLANE_OUT`
 //! (keep the record there instead of a temporary directory), `ARDUPLANE_LOSE=SYS@S` (the
 //! relay of plane SYS's SERIAL1 stops carrying bytes either way S mission seconds after the
-//! companion starts: a lost link; the flight is then judged on the survivors' distance to the
-//! lost plane's own track, which the relay records as `lost.tlog`, from the loss on).
+//! companion starts: a lost link; the flight is then judged on Dsafe between every two planes
+//! before and after the loss, the lost plane's own track, which the relay records as
+//! `lost.tlog`, included).
 
 mod common;
 
@@ -559,13 +560,16 @@ fn judge_loss(cfg: &wingman::mission::MissionConfig, tlog: &Path, lost: &Path, s
     let before = metrics(&merged, cfg.formation.leader, &slots, 0.0, at);
     let after = metrics(&merged, cfg.formation.leader, &slots, at, at + 40.0);
     let closest = after["closest_pair_m"].as_f64().expect("closest");
+    let closest_before = before["closest_pair_m"].as_f64().expect("closest before");
     eprintln!(
-        "sys {sys} lost at {at} s: closest pair before {} m, from the loss on (its own track included) {closest:.2} m",
-        before["closest_pair_m"]
+        "sys {sys} lost at {at} s: closest pair before {closest_before:.2} m, from the loss on (its own track included) {closest:.2} m",
     );
-    assert!(
-        closest >= cfg.controller.d_safe_m,
-        "closest pair {closest:.1} m after the loss < Dsafe {}",
-        cfg.controller.d_safe_m
-    );
+    // Dsafe holds over the whole flight, as in the flight without a loss.
+    for (when, d) in [("before", closest_before), ("after", closest)] {
+        assert!(
+            d >= cfg.controller.d_safe_m,
+            "closest pair {d:.1} m {when} the loss < Dsafe {}",
+            cfg.controller.d_safe_m
+        );
+    }
 }
