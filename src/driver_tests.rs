@@ -245,3 +245,51 @@ fn an_uncontrolled_vehicle_is_an_obstacle_the_others_keep_dsafe_from() {
         "blind {blind:.2} m, seen {seen:.2} m"
     );
 }
+
+/// A leader turning onto its first leg (heading 120 deg, commanded North) with one wingman 120 m
+/// East of it and one 120 m West: the optimal deal is made in the frame the slots will be flown
+/// in, the commanded course's, so the East wingman takes the right-hand slot. In the frame of
+/// the heading flown at the deal it sits ahead on the left, and would have been sent across
+/// the leader's track (as two ArduPlane SITL planes were, and met while crossing).
+#[test]
+fn the_optimal_deal_is_made_in_the_commanded_course_frame() {
+    let mut cc = ControllerConfig::default();
+    cc.solver.population = 20;
+    cc.solver.generations = 5;
+    cc.controller.slot_frame = SlotFrame::Leader;
+    let mut s = DriverSetup::paper(
+        cc.planner_params().expect("defaults are valid"),
+        // Leader, then right and left slots of a V (forward, right).
+        vec![[0.0; 4], [0.0, 0.0, -20.0, 20.0], [0.0, 0.0, -20.0, -20.0]],
+        vec![0, 1, 2],
+        cc.tolerance.tolerances(),
+        3,
+        false,
+    );
+    s.frame = SlotFrame::Leader;
+    s.assignment = Assignment::Optimal;
+    s.leader.mode = crate::config::LeaderMode::Commanded;
+    s.leader.airspeed_mps = 2.0;
+    s.leader.legs = vec![crate::config::Leg {
+        course_deg: 0.0,
+        duration_s: 100.0,
+    }];
+    let mut d = Driver::new(s, 3);
+    let heading = 120f64.to_radians();
+    let mut views = views(0.0, 0.0, false);
+    views.push(views[1]);
+    for (v, (id, y)) in views.iter_mut().zip([(1, 0.0), (2, 120.0), (3, -120.0)]) {
+        v.telemetry = v.telemetry.map(|t| Telemetry {
+            sys_id: id,
+            state: State::new(2.0, heading, 0.0, y),
+            ..t
+        });
+    }
+    d.step(0.0, &views, &mut stop()).expect("solves");
+    let right = |i: usize| d.setup.slots[i][3];
+    assert!(
+        right(1) > 0.0 && right(2) < 0.0,
+        "East wingman right, West wingman left: {:?}",
+        d.setup.slots
+    );
+}
