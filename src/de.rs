@@ -195,7 +195,7 @@ pub struct DeResult {
 /// Minimize `problem` with DE/rand/1/bin.
 ///
 /// `seeds` are initial members (warm start); the rest of the population is uniform in the bounds.
-/// Seeds outside the bounds are clipped into them. `should_stop` is asked once per generation
+/// Seeds outside the bounds are clipped into them, and NaN coordinates set to the lower bound. `should_stop` is asked once per generation
 /// (e.g. a wall-clock deadline kept by the caller: the solver itself never reads a clock).
 pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
     params: &DeParams,
@@ -234,7 +234,12 @@ pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
         match seeds.get(m) {
             Some(seed) => {
                 for d in 0..dim {
-                    row[d] = seed[d].clamp(lo[d], hi[d]);
+                    // A NaN coordinate takes the lower bound: the population stays finite.
+                    row[d] = if seed[d].is_nan() {
+                        lo[d]
+                    } else {
+                        seed[d].clamp(lo[d], hi[d])
+                    };
                 }
             }
             None => {
@@ -323,26 +328,49 @@ fn pick(m: bool, a: f64, b: f64) -> f64 {
     f64::from_bits(std::hint::select_unpredictable(m, a.to_bits(), b.to_bits()))
 }
 
-/// A uniform `[0, 1)` from the low 32 bits (steps of 2^-32 of the span bounced into).
+/// `a.max(b)` as one instruction, for numbers that are never NaN (the bounds are checked
+/// finite and the population is kept finite); equal operands (+0 and -0) give `a`, as
+/// `f64::max` does here.
 #[inline(always)]
-fn unit32(bits: u64) -> f64 {
-    (bits & 0xffff_ffff) as f64 * (1.0 / 4_294_967_296.0)
+fn max(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
+    }
 }
+
+/// `a.min(b)`, as [`max`].
+#[inline(always)]
+fn min(a: f64, b: f64) -> f64 {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+/// Coordinates of one trial made together (one vector of the AVX-512 build); the population's
+/// rows are padded to whole spans.
+const SPAN: usize = 8;
 
 /// The population and costs of two generations (the one read, the one written, by round
 /// parity) as bits, so that several threads may fill disjoint rows without locks; a round's
 /// rows are read only after the round is over.
 struct Generations {
+    /// Bounds, padded with zeros to `stride`.
     lo: Vec<f64>,
     hi: Vec<f64>,
     dim: usize,
+    /// Row length of `pop`: `dim` padded with zeros to whole [`SPAN`]s.
+    stride: usize,
     np: usize,
     f: f64,
     /// Crossover when the 32 random bits are below this (`cr * 2^32`).
     cr_below: u64,
     key: u64,
-    /// Make trials with the AVX-512 build (gathers, 8 trials a vector): the same
-    /// arithmetic, so the same bits.
+    /// Make trials with the AVX-512 build (a span a vector): the same arithmetic, so the
+    /// same bits.
     avx512: bool,
     pop: [Vec<AtomicU64>; 2],
     cost: [Vec<AtomicU64>; 2],
@@ -368,21 +396,17 @@ impl Generations {
     }
 
     /// The trials of `count` members from `first` in round `round` (which reads generation
-    /// `round - 1`) into `out` (rows of `dim`): random indices per trial, then every
-    /// coordinate for all of them at once (the loops over trials are what vectorizes).
+    /// `round - 1`) into `out` (rows of `dim`): each trial's random indices, then its
+    /// coordinates [`SPAN`] at a time from the four padded rows it mixes (the loop over a
+    /// span is what vectorizes).
     #[inline(always)]
     fn trials(&self, round: u64, first: usize, count: usize, out: &mut [f64]) {
-        let (np, dim) = (self.np, self.dim);
+        let (np, dim, stride) = (self.np, self.dim, self.stride);
         let src = self.view(round as usize + 1);
-        let mut streams = [TrialStream(0); CHUNK];
-        // Row offsets of the target and of r1, r2, r3, and the forced coordinate. Lanes past
-        // `count` repeat the last trial (computed, not stored).
-        let (mut x0, mut x1, mut x2, mut x3) = ([0; CHUNK], [0; CHUNK], [0; CHUNK], [0; CHUNK]);
-        let mut forced = [0; CHUNK];
-        for l in 0..CHUNK {
-            let member = first + l.min(count - 1);
+        let half = dim.div_ceil(2);
+        for (l, row) in out.chunks_exact_mut(dim).take(count).enumerate() {
+            let member = first + l;
             let s = TrialStream::new(self.key, round, member);
-            streams[l] = s;
             let (w0, w1) = (s.word(0), s.word(1));
             // r1, r2, r3 uniform among the others, distinct: each drawn from what is left and
             // mapped past the excluded indices in increasing order.
@@ -403,51 +427,55 @@ impl Generations {
             r3 += (r3 >= e0) as usize;
             r3 += (r3 >= e1) as usize;
             r3 += (r3 >= e2) as usize;
-            forced[l] = below(w1, dim);
-            (x0[l], x1[l], x2[l], x3[l]) = (member * dim, r1 * dim, r2 * dim, r3 * dim);
-        }
-        let half = dim.div_ceil(2) as u64;
-        let (mut coins, mut bounces) = ([0u64; CHUNK], [0u64; CHUNK]);
-        for d in 0..dim {
-            // 32 bits a number: one word holds two coordinates' crossover coins, another
-            // their bounces.
-            for l in 0..CHUNK {
-                if d % 2 == 0 {
-                    coins[l] = streams[l].word(2 + d as u64 / 2);
-                    bounces[l] = streams[l].word(2 + half + d as u64 / 2);
+            let forced = below(w1, dim);
+            let rows = [member, r1, r2, r3].map(|m| &src[m * stride..][..stride]);
+            for d0 in (0..dim).step_by(SPAN) {
+                // 32 bits a number: word 2 + d / 2 holds the crossover coins of coordinates d
+                // and d + 1 (d even; the low half is d's), word 2 + half + d / 2 their bounces.
+                let (mut coins, mut bounces) = ([0u32; SPAN], [0u32; SPAN]);
+                for j in 0..SPAN / 2 {
+                    let k = d0 / 2 + j;
+                    if k < half {
+                        let (c, b) = (s.word(2 + k as u64), s.word((2 + half + k) as u64));
+                        (coins[2 * j], coins[2 * j + 1]) = (c as u32, (c >> 32) as u32);
+                        (bounces[2 * j], bounces[2 * j + 1]) = (b as u32, (b >> 32) as u32);
+                    }
+                }
+                let span = |r: &[f64]| -> [f64; SPAN] {
+                    r[d0..d0 + SPAN]
+                        .try_into()
+                        .expect("rows are padded to whole spans")
+                };
+                let (t0, t1, t2, t3) = (span(rows[0]), span(rows[1]), span(rows[2]), span(rows[3]));
+                let (lo, hi) = (span(&self.lo), span(&self.hi));
+                let mut v = [0.0; SPAN];
+                for j in 0..SPAN {
+                    // Every coordinate's mutant and bounce are computed and the crossover only
+                    // selects: branches on these coin flips would be mispredicted half the time.
+                    let cross = (d0 + j == forced) | (u64::from(coins[j]) < self.cr_below);
+                    let base = t1[j];
+                    let m = base + self.f * (t2[j] - t3[j]);
+                    // Bounce back from the violated bound, with min/max and arithmetic only:
+                    // `bound` is the bound or, inside, `m` itself, and the step from the base
+                    // then `u` or 1 (a mutant inside stays, within an ulp, and the last clamp
+                    // keeps that ulp inside too).
+                    let bound = min(max(m, lo[j]), hi[j]);
+                    let u = max(
+                        // A uniform [0, 1): steps of 2^-32 of the span bounced into.
+                        f64::from(bounces[j]) * (1.0 / 4_294_967_296.0),
+                        f64::from(u8::from(bound == m)),
+                    );
+                    let m = min(max(base + u * (bound - base), lo[j]), hi[j]);
+                    v[j] = pick(cross, m, t0[j]);
+                }
+                // A whole span is one store (a copy of a variable length is a memmove call).
+                if d0 + SPAN <= dim {
+                    row[d0..d0 + SPAN].copy_from_slice(&v);
                 } else {
-                    coins[l] >>= 32;
-                    bounces[l] >>= 32;
+                    for (o, x) in row[d0..].iter_mut().zip(v) {
+                        *o = x;
+                    }
                 }
-            }
-            let (lo, hi) = (self.lo[d], self.hi[d]);
-            // Loaded first (checked), so that the arithmetic below is one vector per step.
-            let at = |rows: &[usize; CHUNK]| -> [f64; CHUNK] {
-                let mut v = [0.0; CHUNK];
-                for l in 0..CHUNK {
-                    v[l] = src[rows[l] + d];
-                }
-                v
-            };
-            let (t0, t1, t2, t3) = (at(&x0), at(&x1), at(&x2), at(&x3));
-            let mut row = [0.0; CHUNK];
-            for l in 0..CHUNK {
-                // Every coordinate's mutant and bounce are computed and the crossover only
-                // selects: branches on these coin flips would be mispredicted half the time.
-                let cross = (d == forced[l]) | ((coins[l] & 0xffff_ffff) < self.cr_below);
-                let base = t1[l];
-                let v = base + self.f * (t2[l] - t3[l]);
-                // Bounce back from the violated bound, with min/max and arithmetic only (LLVM
-                // makes branches of float selects): `bound` is the bound or, inside, `v`
-                // itself, and the step from the base then `u` or 1 (a mutant inside stays,
-                // within an ulp, and the last clamp keeps that ulp inside too).
-                let bound = v.max(lo).min(hi);
-                let u = unit32(bounces[l]).max(f64::from(u8::from(bound == v)));
-                let v = (base + u * (bound - base)).max(lo).min(hi);
-                row[l] = pick(cross, v, t0[l]);
-            }
-            for (l, v) in row.iter().take(count).enumerate() {
-                out[l * dim + d] = *v;
             }
         }
     }
@@ -483,8 +511,8 @@ impl Generations {
             // wins is a coin flip too).
             let win = c <= old || old.is_nan();
             let (from, to) = (
-                &self.pop[src][i * dim..(i + 1) * dim],
-                &self.pop[dst][i * dim..(i + 1) * dim],
+                &self.pop[src][i * self.stride..][..dim],
+                &self.pop[dst][i * self.stride..][..dim],
             );
             for ((t, f), o) in trials[k * dim..(k + 1) * dim].iter().zip(from).zip(to) {
                 o.store(
@@ -502,7 +530,7 @@ impl Generations {
     }
 
     fn member(&self, round: usize, i: usize) -> Vec<f64> {
-        self.pop[round % 2][i * self.dim..(i + 1) * self.dim]
+        self.pop[round % 2][i * self.stride..][..self.dim]
             .iter()
             .map(Self::load)
             .collect()
@@ -536,12 +564,23 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         mut evaluations,
     } = start;
     let np = params.np;
+    let stride = dim.next_multiple_of(SPAN);
+    let padded = |v: &[f64]| -> Vec<f64> {
+        v.chunks_exact(dim)
+            .flat_map(|row| {
+                row.iter()
+                    .copied()
+                    .chain(std::iter::repeat_n(0.0, stride - dim))
+            })
+            .collect()
+    };
     let atomics =
         |v: &[f64]| -> Vec<AtomicU64> { v.iter().map(|x| AtomicU64::new(x.to_bits())).collect() };
     let g = Generations {
-        lo,
-        hi,
+        lo: padded(&lo),
+        hi: padded(&hi),
         dim,
+        stride,
         np,
         f: params.f,
         cr_below: (params.cr * 4_294_967_296.0) as u64,
@@ -550,7 +589,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         avx512: std::is_x86_feature_detected!("avx512f"),
         #[cfg(not(target_arch = "x86_64"))]
         avx512: false,
-        pop: [atomics(&pop), atomics(&pop)],
+        pop: [atomics(&padded(&pop)), atomics(&padded(&pop))],
         cost: [atomics(&cost), atomics(&cost)],
     };
     let chunks = np.div_ceil(CHUNK);
@@ -833,6 +872,19 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let r = minimize(&params, &mut p, &mut rng, &[vec![1.0, 1.0]], &mut never()).unwrap();
         assert_eq!(r.best_cost, 0.0);
+        // A NaN coordinate in a seed takes the lower bound: every member stays finite.
+        let params = DeParams::new(8, 0.9, 0.5, 30).unwrap();
+        let r = minimize(
+            &params,
+            &mut p,
+            &mut rng,
+            &[vec![f64::NAN, 1.0]],
+            &mut never(),
+        )
+        .unwrap();
+        assert!(r.history.iter().all(|c| c.is_finite()) && r.best.iter().all(|x| x.is_finite()));
+        assert!(r.best_cost < 1.0, "{r:?}");
+        let params = DeParams::new(4, 0.9, 0.5, 0).unwrap();
         assert_eq!(
             DeParams::new(3, 0.9, 0.5, 1),
             Err(DeError::PopulationTooSmall(3))
