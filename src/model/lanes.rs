@@ -109,8 +109,10 @@ fn blend(m: bool, a: f64, b: f64) -> f64 {
 }
 
 /// Samples evaluated together: their long dependency chains (logarithm, then sine and
-/// cosine, then position) are independent, so the CPU overlaps them.
-const BLOCK: usize = 4;
+/// cosine, then position) are independent, so the CPU overlaps them. Five makes the default
+/// ten samples a step two whole blocks; four made three, the last half of it a repeated sample
+/// computed for nothing, and the arcs 10 % slower (`cargo bench --bench horizon`).
+const BLOCK: usize = 5;
 
 /// Evaluate [`eval`] at `t = q dt`, `q = 1..=count`, into `xs[q - 1]`, `ys[q - 1]`, on `first`
 /// or (with `TAIL`, per lane, after `t_floor`) on `tail` at local time `t - t_floor`: the same
