@@ -18,7 +18,9 @@
 //! relay of plane SYS's SERIAL1 stops carrying bytes either way S mission seconds after the
 //! companion starts: a lost link; the flight is then judged on Dsafe between every two planes
 //! before and after the loss, the lost plane's own track, which the relay records as
-//! `lost.tlog`, included).
+//! `lost.tlog`, included), `ARDUPLANE_LATENCY_MS=N` (every plane's SERIAL1 relay delays what
+//! it carries by N ms each way: a link with latency, which the companion measures with
+//! TIMESYNC; the flight is judged as without it).
 
 mod common;
 
@@ -128,15 +130,59 @@ fn tlog_record(frame: &[u8]) -> Vec<u8> {
     r
 }
 
+/// One direction of a relay: writes what it is given at once, or through a delay line (its
+/// own thread writes each chunk `delay` after it was given, in order).
+enum Out {
+    Now(TcpStream),
+    Later(std::sync::mpsc::Sender<(Instant, Vec<u8>)>, Duration),
+}
+
+impl Out {
+    fn new(mut to: TcpStream, delay: Duration) -> Self {
+        if delay.is_zero() {
+            return Self::Now(to);
+        }
+        let (tx, rx) = std::sync::mpsc::channel::<(Instant, Vec<u8>)>();
+        std::thread::spawn(move || {
+            for (due, bytes) in rx {
+                if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                    std::thread::sleep(wait);
+                }
+                if to.write_all(&bytes).is_err() {
+                    break;
+                }
+            }
+            let _ = to.shutdown(std::net::Shutdown::Both);
+        });
+        Self::Later(tx, delay)
+    }
+
+    /// False once the far side is gone.
+    fn write(&mut self, bytes: &[u8]) -> bool {
+        match self {
+            Self::Now(to) => to.write_all(bytes).is_ok(),
+            Self::Later(tx, delay) => tx.send((Instant::now() + *delay, bytes.to_vec())).is_ok(),
+        }
+    }
+
+    /// Closes the far side once everything given has been written.
+    fn close(self) {
+        if let Self::Now(to) = self {
+            let _ = to.shutdown(std::net::Shutdown::Both);
+        }
+    }
+}
+
 /// Copy bytes between ArduPilot's connection and the first client of `front`, both ways, on
 /// two threads; ends when either side closes. Until the client comes, what ArduPilot sends is
 /// read and dropped, so the client starts with current telemetry, not a buffer of old frames.
 fn relay(ap: TcpStream, front: TcpListener) {
-    relay_cut(ap, front, None);
+    relay_cut(ap, front, None, Duration::ZERO);
 }
 
-/// [`relay`], with a lost link from `cut.at` on when there is a `cut`.
-fn relay_cut(mut ap: TcpStream, front: TcpListener, cut: Option<Cut>) {
+/// [`relay`], with a lost link from `cut.at` on when there is a `cut`, and `delay` added each
+/// way.
+fn relay_cut(mut ap: TcpStream, front: TcpListener, cut: Option<Cut>, delay: Duration) {
     std::thread::spawn(move || {
         let _ = front.set_nonblocking(true);
         let _ = ap.set_read_timeout(Some(Duration::from_millis(50)));
@@ -169,7 +215,7 @@ fn relay_cut(mut ap: TcpStream, front: TcpListener, cut: Option<Cut>) {
         let cut = std::sync::Arc::new(cut);
         let up_cut = cut.clone();
         // ArduPilot to the client, recorded when cut.
-        let (mut from, mut to) = (ap, client);
+        let (mut from, mut to) = (ap, Out::new(client, delay));
         std::thread::spawn(move || {
             let mut buf = [0u8; 4096];
             let mut pending = Vec::new();
@@ -183,25 +229,25 @@ fn relay_cut(mut ap: TcpStream, front: TcpListener, cut: Option<Cut>) {
                         let _ = f.write_all(&tlog_record(&frame));
                     }
                 }
-                if !lost(&cut) && to.write_all(&buf[..n]).is_err() {
+                if !lost(&cut) && !to.write(&buf[..n]) {
                     break;
                 }
             }
-            let _ = to.shutdown(std::net::Shutdown::Both);
+            to.close();
         });
         // The client to ArduPilot.
-        let (mut from, mut to) = (c2, a2);
+        let (mut from, mut to) = (c2, Out::new(a2, delay));
         std::thread::spawn(move || {
             let mut buf = [0u8; 4096];
             while let Ok(n) = from.read(&mut buf) {
                 if n == 0 {
                     break;
                 }
-                if !lost(&up_cut) && to.write_all(&buf[..n]).is_err() {
+                if !lost(&up_cut) && !to.write(&buf[..n]) {
                     break;
                 }
             }
-            let _ = to.shutdown(std::net::Shutdown::Both);
+            to.close();
         });
     });
 }
@@ -242,6 +288,7 @@ fn start_plane(
     n: usize,
     speedup: f64,
     cut: Option<Cut>,
+    delay: Duration,
 ) -> (Child, u16, u16) {
     let (s0, s1) = (listener(), listener());
     let (p0, p1) = (
@@ -277,7 +324,7 @@ fn start_plane(
         f1.local_addr().expect("addr").port(),
     );
     relay(a0, f0);
-    relay_cut(a1, f1, cut);
+    relay_cut(a1, f1, cut, delay);
     (child, ports.0, ports.1)
 }
 
@@ -334,6 +381,12 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
         ap.display()
     );
     let speedup = env_f64("ARDUPLANE_SPEEDUP", 1.0);
+    let latency_ms = env_f64("ARDUPLANE_LATENCY_MS", 0.0);
+    assert!(
+        (0.0..=10_000.0).contains(&latency_ms),
+        "ARDUPLANE_LATENCY_MS={latency_ms}: expected 0 to 10000 ms"
+    );
+    let latency = Duration::from_secs_f64(latency_ms / 1000.0);
     let out = std::env::var_os("ARDUPLANE_OUT")
         .map(PathBuf::from)
         .unwrap_or_else(|| {
@@ -365,7 +418,7 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
                 at: cut_at.clone(),
                 record: lost_tlog.clone(),
             });
-        let (child, p0, p1) = start_plane(&ap, &out, i, n, speedup, cut);
+        let (child, p0, p1) = start_plane(&ap, &out, i, n, speedup, cut, latency);
         let wild = wildcard_sockets(child.id());
         planes.0.push(child);
         assert!(
