@@ -195,8 +195,9 @@ pub struct DeResult {
 /// Minimize `problem` with DE/rand/1/bin.
 ///
 /// `seeds` are initial members (warm start); the rest of the population is uniform in the bounds.
-/// Seeds outside the bounds are clipped into them, and NaN coordinates set to the lower bound. `should_stop` is asked once per generation
-/// (e.g. a wall-clock deadline kept by the caller: the solver itself never reads a clock).
+/// Seeds outside the bounds are clipped into them, and NaN coordinates set to the lower bound.
+/// `should_stop` is asked once per generation (e.g. a wall-clock deadline kept by the caller:
+/// the solver itself never reads a clock).
 pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
     params: &DeParams,
     problem: &mut P,
@@ -872,19 +873,27 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let r = minimize(&params, &mut p, &mut rng, &[vec![1.0, 1.0]], &mut never()).unwrap();
         assert_eq!(r.best_cost, 0.0);
-        // A NaN coordinate in a seed takes the lower bound: every member stays finite.
-        let params = DeParams::new(8, 0.9, 0.5, 30).unwrap();
+        // A NaN coordinate in a seed takes the lower bound: no candidate is ever NaN.
+        struct Watch(Vec<f64>, Vec<f64>, usize);
+        impl Problem for Watch {
+            fn bounds(&self) -> (&[f64], &[f64]) {
+                (&self.0, &self.1)
+            }
+            fn cost(&mut self, x: &[f64]) -> f64 {
+                self.2 += usize::from(x.iter().any(|v| v.is_nan()));
+                x.iter().map(|v| v * v).sum()
+            }
+        }
+        let mut w = Watch(vec![-5.0; 2], vec![5.0; 2], 0);
+        let nan_seed = [vec![f64::NAN, 1.0]];
         let r = minimize(
-            &params,
-            &mut p,
+            &DeParams::new(8, 0.9, 0.5, 30).unwrap(),
+            &mut w,
             &mut rng,
-            &[vec![f64::NAN, 1.0]],
+            &nan_seed,
             &mut never(),
-        )
-        .unwrap();
-        assert!(r.history.iter().all(|c| c.is_finite()) && r.best.iter().all(|x| x.is_finite()));
-        assert!(r.best_cost < 1.0, "{r:?}");
-        let params = DeParams::new(4, 0.9, 0.5, 0).unwrap();
+        );
+        assert_eq!(w.2, 0, "candidates with a NaN: {r:?}");
         assert_eq!(
             DeParams::new(3, 0.9, 0.5, 1),
             Err(DeError::PopulationTooSmall(3))

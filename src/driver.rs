@@ -221,14 +221,12 @@ impl Driver {
         if !self.assigned && snap.as_ref().is_some_and(|s| s.excluded.is_empty()) {
             if let Some(sn) = &snap {
                 let leader = sn.leader_id();
-                // The frame the cost will fly the slots in: the commanded course if any.
-                let course = reference.map_or(sn.states[sn.leader_pos].psi_rad, |r| r.course_rad);
                 self.setup.slots = crate::formation::assign_states(
                     self.setup.frame,
                     &sn.states,
                     &rebase_slots(&self.setup.slots, leader),
                     leader,
-                    course,
+                    reference.map(|r| r.course_rad),
                 );
                 self.assigned = true;
                 snap = self.prepare(&views, now_s);

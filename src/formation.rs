@@ -87,18 +87,19 @@ fn least_squares(offsets: &[(f64, f64)], slots: &[[f64; 4]], leader: usize) -> V
 
 /// [`assign`] for aircraft at `states` (earth frame) with slots in `frame`. With
 /// [`SlotFrame::Leader`](crate::cost::SlotFrame::Leader) the slots' forward axis points along
-/// `course_rad`: the course the cost turns them with, which is the leader's commanded course
-/// when it has one, not the heading it happens to fly now (a leader still turning onto its
-/// first leg would otherwise deal the slots in a frame that is then turned away under them).
+/// the course the cost turns them with: the leader's commanded course when it has one
+/// (`commanded_rad`), not the heading it happens to fly now (a leader still turning onto its
+/// first leg would otherwise deal the slots in a frame that is then turned away under them),
+/// else the leader's heading.
 pub fn assign_states(
     frame: crate::cost::SlotFrame,
     states: &[crate::model::State],
     slots: &[[f64; 4]],
     leader: usize,
-    course_rad: f64,
+    commanded_rad: Option<f64>,
 ) -> Vec<[f64; 4]> {
     let l = states[leader];
-    let (sn, cs) = course_rad.sin_cos();
+    let (sn, cs) = commanded_rad.unwrap_or(l.psi_rad).sin_cos();
     let offsets: Vec<(f64, f64)> = states
         .iter()
         .map(|s| {
