@@ -106,20 +106,27 @@ fn main() {
         11,
     ) / candidates.len() as f64;
     println!("one candidate's cost in a whole-population call (N = 5, p = 1, 10 samples): median {per_candidate:.0} ns");
+    // The arcs' inputs, made before timing (the modulo arithmetic that picks them would
+    // otherwise be a good part of what is timed).
+    let inputs: Vec<([State; LANES], [Control; LANES])> = (0..candidates.len())
+        .map(|k| {
+            let u = std::array::from_fn(|l| {
+                let c = &candidates[(k + l) % candidates.len()];
+                Control::new(c[0], c[1])
+            });
+            (std::array::from_fn(|l| states[(k + l) % 5]), u)
+        })
+        .collect();
     let mut k = 0;
     let (mut xs, mut ys) = ([[0.0; LANES]; 10], [[0.0; LANES]; 10]);
     let per_lanes = median_ns(
         || {
-            k = (k + 1) % candidates.len();
-            let u: [Control; LANES] = std::array::from_fn(|l| {
-                let c = &candidates[(k + l) % candidates.len()];
-                Control::new(c[0], c[1])
-            });
-            let start: [State; LANES] = std::array::from_fn(|l| states[(k + l) % 5]);
+            k = (k + 1) % inputs.len();
+            let (start, u) = &inputs[k];
             black_box(sample_lanes(
                 &params.aircraft,
-                &start,
-                &u,
+                start,
+                u,
                 0.1,
                 10,
                 &mut xs,
@@ -164,19 +171,15 @@ fn main() {
             }
             let per_lanes = median_ns(
                 || {
-                    k = (k + 1) % candidates.len();
-                    let u: [Control; LANES] = std::array::from_fn(|l| {
-                        let c = &candidates[(k + l) % candidates.len()];
-                        Control::new(c[0], c[1])
-                    });
-                    let start: [State; LANES] = std::array::from_fn(|l| states[(k + l) % 5]);
+                    k = (k + 1) % inputs.len();
+                    let (start, u) = &inputs[k];
                     let p = &params.aircraft;
                     // SAFETY: the CPU has the build's features (checked above).
                     black_box(unsafe {
                         if feature == "avx512f" {
-                            avx512(p, &start, &u, &mut xs, &mut ys)
+                            avx512(p, start, u, &mut xs, &mut ys)
                         } else {
-                            avx2(p, &start, &u, &mut xs, &mut ys)
+                            avx2(p, start, u, &mut xs, &mut ys)
                         }
                     });
                 },
