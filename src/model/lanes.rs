@@ -132,6 +132,7 @@ fn sample_blocks<const TAIL: bool>(
     let mut q0 = 1;
     while q0 <= count {
         // A short last block repeats its last sample (computed, not stored).
+        let len = BLOCK.min(count + 1 - q0);
         let t: [f64; BLOCK] = std::array::from_fn(|j| (q0 + j).min(count) as f64 * dt);
         let mut v = [[0.0; LANES]; BLOCK];
         let mut psi = [[0.0; LANES]; BLOCK];
@@ -165,10 +166,13 @@ fn sample_blocks<const TAIL: bool>(
                 x[j][l] = pick(&first.b_re, &tail.b_re) + v2 * (cs * i_re - sn * i_im);
                 y[j][l] = pick(&first.b_im, &tail.b_im) + v2 * (cs * i_im + sn * i_re);
             }
+            // Stored sample by sample: a copy of the block's first `len` samples would be a
+            // call to memmove (its length is only known at run time).
+            if j < len {
+                xs[q0 - 1 + j] = x[j];
+                ys[q0 - 1 + j] = y[j];
+            }
         }
-        let len = BLOCK.min(count + 1 - q0);
-        xs[q0 - 1..q0 - 1 + len].copy_from_slice(&x[..len]);
-        ys[q0 - 1..q0 - 1 + len].copy_from_slice(&y[..len]);
         let j = len - 1;
         last = [v[j], psi[j], x[j], y[j]];
         q0 += len;
