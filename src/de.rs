@@ -322,6 +322,22 @@ fn below(bits: u64, n: usize) -> usize {
     (((bits & 0xffff_ffff) * n as u64) >> 32) as usize
 }
 
+/// Ask for the cache lines of `row` (a hint: it changes no value).
+#[inline(always)]
+fn prefetch(row: &[f64]) {
+    #[cfg(target_arch = "x86_64")]
+    for x in row.iter().step_by(8).chain(row.last()) {
+        // SAFETY: a prefetch of a valid address; it reads nothing architecturally.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                (x as *const f64).cast::<i8>(),
+            )
+        };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = row;
+}
+
 /// `a` if `m`, else `b`, by a conditional move of the bits (LLVM turns a select of floats
 /// into a branch, mispredicted half the time on these coin flips).
 #[inline(always)]
@@ -405,7 +421,11 @@ impl Generations {
         let (np, dim, stride) = (self.np, self.dim, self.stride);
         let src = self.view(round as usize + 1);
         let half = dim.div_ceil(2);
-        for (l, row) in out.chunks_exact_mut(dim).take(count).enumerate() {
+        // Every trial's indices first, and a prefetch of the four rows each mixes: with
+        // several threads, half the rows were just written by another core, and their loads
+        // then overlap instead of waiting one trial at a time.
+        let mut picks = [(TrialStream(0), 0, 0, 0, 0, 0); CHUNK];
+        for (l, p) in picks.iter_mut().enumerate().take(count) {
             let member = first + l;
             let s = TrialStream::new(self.key, round, member);
             let (w0, w1) = (s.word(0), s.word(1));
@@ -428,7 +448,13 @@ impl Generations {
             r3 += (r3 >= e0) as usize;
             r3 += (r3 >= e1) as usize;
             r3 += (r3 >= e2) as usize;
-            let forced = below(w1, dim);
+            *p = (s, member, r1, r2, r3, below(w1, dim));
+            for m in [member, r1, r2, r3] {
+                prefetch(&src[m * stride..][..stride]);
+            }
+        }
+        for (l, row) in out.chunks_exact_mut(dim).take(count).enumerate() {
+            let (s, member, r1, r2, r3, forced) = picks[l];
             let rows = [member, r1, r2, r3].map(|m| &src[m * stride..][..stride]);
             for d0 in (0..dim).step_by(SPAN) {
                 // 32 bits a number: word 2 + d / 2 holds the crossover coins of coordinates d
