@@ -322,17 +322,18 @@ fn below(bits: u64, n: usize) -> usize {
     (((bits & 0xffff_ffff) * n as u64) >> 32) as usize
 }
 
-/// Ask for the cache lines of `row` (a hint: it changes no value).
+/// Ask for the cache lines of `row` (a hint: it changes no value): those of its first, middle
+/// and last numbers, which are all its lines when it is at most two [`SPAN`]s long (the
+/// paper's problem), and a start on longer rows.
 #[inline(always)]
 fn prefetch(row: &[f64]) {
     #[cfg(target_arch = "x86_64")]
-    for x in row.iter().step_by(8).chain(row.last()) {
-        // SAFETY: a prefetch of a valid address; it reads nothing architecturally.
-        unsafe {
-            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                (x as *const f64).cast::<i8>(),
-            )
-        };
+    if let (Some(first), Some(last)) = (row.first(), row.last()) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        for x in [first, &row[row.len() / 2], last] {
+            // SAFETY: a prefetch of a valid address; it reads nothing architecturally.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>((x as *const f64).cast::<i8>()) };
+        }
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = row;
