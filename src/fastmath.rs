@@ -494,9 +494,9 @@ pub fn exp(x: f64) -> f64 {
     p * f64::from_bits(((kb + 1023) as u64) << 52)
 }
 
-/// `sin(j pi / 32)` and `cos(j pi / 32)`, `j = 0..64`, correctly rounded (computed with mpmath at
-/// 60 digits, the zeros of sine and cosine written as exact zeros; `tables_match_libm` checks
-/// them against the standard library).
+/// `sin(j pi / 32)`, `j = 0..64`, correctly rounded (computed with mpmath at 60 digits, the
+/// zeros written as exact zeros; `tables_match_libm` checks them against the standard
+/// library). `cos(j pi / 32)` is row `j + 16` (mod 64).
 #[rustfmt::skip]
 const SIN_TABLE: [f64; 64] = [
     0.0,
@@ -564,73 +564,6 @@ const SIN_TABLE: [f64; 64] = [
     -0.19509032201612828,
     -0.0980171403295606,
 ];
-#[rustfmt::skip]
-const COS_TABLE: [f64; 64] = [
-    1.0,
-    0.9951847266721969,
-    0.9807852804032304,
-    0.9569403357322088,
-    0.9238795325112867,
-    0.881921264348355,
-    0.8314696123025452,
-    0.773010453362737,
-    0.7071067811865476,
-    0.6343932841636455,
-    0.5555702330196022,
-    0.47139673682599764,
-    0.3826834323650898,
-    0.2902846772544624,
-    0.19509032201612828,
-    0.0980171403295606,
-    0.0,
-    -0.0980171403295606,
-    -0.19509032201612828,
-    -0.2902846772544624,
-    -0.3826834323650898,
-    -0.47139673682599764,
-    -0.5555702330196022,
-    -0.6343932841636455,
-    -0.7071067811865476,
-    -0.773010453362737,
-    -0.8314696123025452,
-    -0.881921264348355,
-    -0.9238795325112867,
-    -0.9569403357322088,
-    -0.9807852804032304,
-    -0.9951847266721969,
-    -1.0,
-    -0.9951847266721969,
-    -0.9807852804032304,
-    -0.9569403357322088,
-    -0.9238795325112867,
-    -0.881921264348355,
-    -0.8314696123025452,
-    -0.773010453362737,
-    -0.7071067811865476,
-    -0.6343932841636455,
-    -0.5555702330196022,
-    -0.47139673682599764,
-    -0.3826834323650898,
-    -0.2902846772544624,
-    -0.19509032201612828,
-    -0.0980171403295606,
-    0.0,
-    0.0980171403295606,
-    0.19509032201612828,
-    0.2902846772544624,
-    0.3826834323650898,
-    0.47139673682599764,
-    0.5555702330196022,
-    0.6343932841636455,
-    0.7071067811865476,
-    0.773010453362737,
-    0.8314696123025452,
-    0.881921264348355,
-    0.9238795325112867,
-    0.9569403357322088,
-    0.9807852804032304,
-    0.9951847266721969,
-];
 
 /// 32 / pi.
 const THIRTY_TWO_OVER_PI: f64 = 10.185916357881302;
@@ -659,7 +592,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     let n = shifted - SHIFTER;
     let r = (-n).mul_add(PIO32_1T, (-n).mul_add(PIO32_1, x));
     let j = (shifted.to_bits() & 63) as usize;
-    let (st, ct) = (SIN_TABLE[j], COS_TABLE[j]);
+    let (st, ct) = (SIN_TABLE[j], SIN_TABLE[(j + 16) & 63]);
     // The series' first omitted terms, r^11 / 11! and r^10 / 10!, are below 1e-19 here.
     let z = r * r;
     let sin_r = (r * z).mul_add(z.mul_add(z.mul_add(z.mul_add(S4, S3), S2), S1), r);
@@ -726,15 +659,14 @@ mod tests {
             let a = j as f64 * std::f64::consts::PI / 32.0;
             // a itself is rounded: allow its error (below 4e-16 rad) on top of an ulp.
             assert!((SIN_TABLE[j] - a.sin()).abs() < 1e-15, "sin {j}");
-            assert!((COS_TABLE[j] - a.cos()).abs() < 1e-15, "cos {j}");
+            assert!(
+                (SIN_TABLE[(j + 16) & 63] - a.cos()).abs() < 1e-15,
+                "cos {j}"
+            );
         }
         assert_eq!(
-            (SIN_TABLE[0], COS_TABLE[0], SIN_TABLE[16], COS_TABLE[16]),
-            (0.0, 1.0, 1.0, 0.0)
-        );
-        assert_eq!(
-            (SIN_TABLE[32], COS_TABLE[32], SIN_TABLE[48], COS_TABLE[48]),
-            (0.0, -1.0, -1.0, 0.0)
+            (SIN_TABLE[0], SIN_TABLE[16], SIN_TABLE[32], SIN_TABLE[48]),
+            (0.0, 1.0, 0.0, -1.0)
         );
         assert_eq!(
             PIO32_1.to_bits() & ((1 << 20) - 1),
