@@ -387,8 +387,9 @@ struct Generations {
     /// Crossover when the 32 random bits are below this (`cr * 2^32`).
     cr_below: u64,
     key: u64,
-    /// Make trials with the AVX-512 build (a span a vector): the same arithmetic, so the
-    /// same bits.
+    /// Make trials with the AVX-512 build (F, VL, DQ and BW, which every AVX-512 CPU since
+    /// Skylake-SP has; with F alone `cargo bench`'s DE-alone line was 11 % slower): the same
+    /// arithmetic, so the same bits.
     avx512: bool,
     pop: [Vec<AtomicU64>; 2],
     cost: [Vec<AtomicU64>; 2],
@@ -522,7 +523,7 @@ impl Generations {
         let count = CHUNK.min(self.np - first);
         #[cfg(target_arch = "x86_64")]
         if self.avx512 {
-            // SAFETY: `avx512` is set only where the CPU has AVX-512F.
+            // SAFETY: `avx512` is set only where the CPU has AVX-512 F, VL, DQ and BW.
             unsafe { trials_avx512(self, round, first, count, trials) };
         } else {
             self.trials(round, first, count, trials);
@@ -566,7 +567,7 @@ impl Generations {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
 unsafe fn trials_avx512(g: &Generations, round: u64, first: usize, count: usize, out: &mut [f64]) {
     g.trials(round, first, count, out);
 }
@@ -614,7 +615,10 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         cr_below: (params.cr * 4_294_967_296.0) as u64,
         key: rng.next_u64(),
         #[cfg(target_arch = "x86_64")]
-        avx512: std::is_x86_feature_detected!("avx512f"),
+        avx512: std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512vl")
+            && std::is_x86_feature_detected!("avx512dq")
+            && std::is_x86_feature_detected!("avx512bw"),
         #[cfg(not(target_arch = "x86_64"))]
         avx512: false,
         pop: [atomics(&padded(&pop)), atomics(&padded(&pop))],
