@@ -426,7 +426,7 @@ impl Generations {
         // Every trial's indices first, and a prefetch of the four rows each mixes: with
         // several threads, half the rows were just written by another core, and their loads
         // then overlap instead of waiting one trial at a time.
-        let mut picks = [(TrialStream(0), 0, 0, 0, 0, 0); CHUNK];
+        let mut picks = [(TrialStream(0), 0, 0, 0, 0); CHUNK];
         for (l, p) in picks.iter_mut().enumerate().take(count) {
             let member = first + l;
             let s = TrialStream::new(self.key, round, member);
@@ -450,13 +450,14 @@ impl Generations {
             r3 += (r3 >= e0) as usize;
             r3 += (r3 >= e1) as usize;
             r3 += (r3 >= e2) as usize;
-            *p = (s, member, r1, r2, r3, below(w1, dim));
+            *p = (s, r1, r2, r3, below(w1, dim));
             for m in [member, r1, r2, r3] {
                 prefetch(&src[m * stride..][..stride]);
             }
         }
         for (l, row) in out.chunks_exact_mut(dim).take(count).enumerate() {
-            let (s, member, r1, r2, r3, forced) = picks[l];
+            let (s, r1, r2, r3, forced) = picks[l];
+            let member = first + l;
             let rows = [member, r1, r2, r3].map(|m| &src[m * stride..][..stride]);
             for d0 in (0..dim).step_by(SPAN) {
                 // 32 bits a number: word 2 + d / 2 holds the crossover coins of coordinates d

@@ -443,7 +443,7 @@ pub fn ln(x: f64) -> f64 {
     let z = f64::from_bits(bits.wrapping_sub(t & (0xfff << 52)));
     let j = ((t >> 45) & 127) as usize;
     // ln x = k ln 2 - ln(1/c) + ln(1 + r), r = z / c - 1, |r| < 2^-7. The series of ln(1 + r)
-    // to r^8: the first omitted term, r^9 / 9, is below 2^-63 |r|.
+    // to r^8: the first omitted term, r^9 / 9, is below 2^-59 |r|.
     let r = z.mul_add(LN_INV_C[j], -1.0);
     let r2 = r * r;
     let q = r.mul_add(
@@ -565,8 +565,8 @@ const SIN_TABLE: [f64; 64] = [
     -0.0980171403295606,
 ];
 
-/// 32 / pi.
-const THIRTY_TWO_OVER_PI: f64 = 10.185916357881302;
+/// 32 / pi (2 / pi times a power of two: no new rounding).
+const THIRTY_TWO_OVER_PI: f64 = 16.0 * std::f64::consts::FRAC_2_PI;
 /// pi/32 = PIO32_1 + PIO32_1T, PIO32_1 with 33 significant bits, so that n * PIO32_1 is exact
 /// (fdlibm's two-part pi/2 divided by 16).
 const PIO32_1: f64 = 0.09817477042088285;
