@@ -91,6 +91,11 @@ pub struct RhcSection {
     /// for what the prediction gets wrong on a real airframe. Dsafe itself is what the
     /// formation is checked against.
     pub d_safe_margin_m: f64,
+    /// Look-ahead beyond the prediction, s (default 0: none, the paper). Each pair is also
+    /// held to `d_safe_m` (without the margin) as if both flew straight on from the
+    /// prediction's end for this long, at their end speeds and headings, so a plan that ends
+    /// on a collision course pays for it before the short prediction can see the collision.
+    pub d_safe_lookahead_s: f64,
     /// Which pairs must stay within `d_com_m`: `"all-pairs"` (default, the paper's eq. 5),
     /// `"leader"` (each aircraft and the leader) or `"graph"` (the pairs of
     /// `comm_neighbours`, or without them the minimum spanning tree of the positions at the
@@ -304,6 +309,7 @@ impl Default for RhcSection {
             speed_ceiling_mps: None,
             roll_change_weight: 0.0,
             d_safe_margin_m: 0.0,
+            d_safe_lookahead_s: 0.0,
             comm: CommMode::AllPairs,
             comm_neighbours: Vec::new(),
         }
@@ -679,6 +685,12 @@ impl ControllerConfig {
         within("controller.d_com_m", c.d_com_m, 1e-3, 1e7)?;
         within("controller.d_safe_margin_m", c.d_safe_margin_m, 0.0, 1e6)?;
         within(
+            "controller.d_safe_lookahead_s",
+            c.d_safe_lookahead_s,
+            0.0,
+            600.0,
+        )?;
+        within(
             "controller.roll_change_weight",
             c.roll_change_weight,
             0.0,
@@ -759,6 +771,8 @@ impl ControllerConfig {
                 speed_bounds: c.speed_bounds(),
                 comm: c.comm,
                 threads: s.threads,
+                lookahead_s: c.d_safe_lookahead_s,
+                lookahead_d_m: c.d_safe_m,
                 ..CostParams::paper(
                     c.horizon_s,
                     c.prediction_steps,
@@ -1019,6 +1033,10 @@ slots = [[0.0, 0.0, -10.0, 10.0], [0.0, 0.0, 0.0, 0.0]]
                 &["samples_per_horizon", "4"],
             ),
             ("[controller]\napply_steps = 2", &["apply_steps", "2"]),
+            (
+                "[controller]\nd_safe_lookahead_s = -1.0",
+                &["controller.d_safe_lookahead_s", "-1"],
+            ),
             ("[aircraft]\nturn_law = \"cos\"", &["turn_law", "cos"]),
             ("[solver]\nalgorithm = \"pso\"", &["algorithm", "pso"]),
             (
