@@ -91,10 +91,16 @@ pub struct RhcSection {
     /// for what the prediction gets wrong on a real airframe. Dsafe itself is what the
     /// formation is checked against.
     pub d_safe_margin_m: f64,
-    /// Look-ahead beyond the prediction, s (default 0: none, the paper). Each pair is also
-    /// held to `d_safe_m` (without the margin) as if both flew straight on from the
-    /// prediction's end for this long, at their end speeds and headings, so a plan that ends
-    /// on a collision course pays for it before the short prediction can see the collision.
+    /// The margin while the formation forms, m (default: `d_safe_margin_m`): from the start,
+    /// and from each change of formation, until a horizon ends with every vehicle within
+    /// the tolerances. Forming turns and crosses, and a real airframe strays from the
+    /// prediction more than in a steady formation.
+    pub d_safe_forming_margin_m: Option<f64>,
+    /// Look-ahead beyond the prediction while the formation forms, s (default 0: none, the
+    /// paper). Each pair is also held to `d_safe_m` (without the margin) as if both flew
+    /// straight on from the prediction's end for this long, at their end speeds and headings,
+    /// so a plan that ends on a collision course pays for it before the short prediction can
+    /// see the collision.
     pub d_safe_lookahead_s: f64,
     /// Which pairs must stay within `d_com_m`: `"all-pairs"` (default, the paper's eq. 5),
     /// `"leader"` (each aircraft and the leader) or `"graph"` (the pairs of
@@ -107,6 +113,17 @@ pub struct RhcSection {
 }
 
 impl RhcSection {
+    /// The pair terms while forming, when they differ from the formed formation's.
+    pub fn forming(&self) -> Option<crate::rhc::Forming> {
+        let margin = self.d_safe_forming_margin_m.unwrap_or(self.d_safe_margin_m);
+        (margin != self.d_safe_margin_m || self.d_safe_lookahead_s > 0.0).then(|| {
+            crate::rhc::Forming {
+                d_safe_m: self.d_safe_m + margin,
+                lookahead_s: self.d_safe_lookahead_s,
+            }
+        })
+    }
+
     /// Check that `comm_neighbours` name UAVs of a fleet of `n`.
     pub fn validate_neighbours(&self, n: usize) -> Result<(), Invalid> {
         for (i, pair) in self.comm_neighbours.iter().enumerate() {
@@ -309,6 +326,7 @@ impl Default for RhcSection {
             speed_ceiling_mps: None,
             roll_change_weight: 0.0,
             d_safe_margin_m: 0.0,
+            d_safe_forming_margin_m: None,
             d_safe_lookahead_s: 0.0,
             comm: CommMode::AllPairs,
             comm_neighbours: Vec::new(),
@@ -564,6 +582,15 @@ impl ControllerConfig {
                 "must be >= 0 and keep d_safe_m + d_safe_margin_m below d_com_m",
             ));
         }
+        if let Some(m) = c.d_safe_forming_margin_m {
+            if !(m.is_finite() && m >= 0.0) || c.d_safe_m + m >= c.d_com_m {
+                return Err(Invalid::new(
+                    "controller.d_safe_forming_margin_m",
+                    m,
+                    "must be >= 0 and keep d_safe_m + d_safe_forming_margin_m below d_com_m",
+                ));
+            }
+        }
         if !(c.roll_change_weight.is_finite() && c.roll_change_weight >= 0.0) {
             return Err(Invalid::new(
                 "controller.roll_change_weight",
@@ -690,6 +717,9 @@ impl ControllerConfig {
             0.0,
             600.0,
         )?;
+        if let Some(m) = c.d_safe_forming_margin_m {
+            within("controller.d_safe_forming_margin_m", m, 0.0, 1e6)?;
+        }
         within(
             "controller.roll_change_weight",
             c.roll_change_weight,
@@ -771,7 +801,6 @@ impl ControllerConfig {
                 speed_bounds: c.speed_bounds(),
                 comm: c.comm,
                 threads: s.threads,
-                lookahead_s: c.d_safe_lookahead_s,
                 lookahead_d_m: c.d_safe_m,
                 ..CostParams::paper(
                     c.horizon_s,
@@ -792,6 +821,7 @@ impl ControllerConfig {
                 .iter()
                 .map(|&[a, b]| (a - 1, b - 1))
                 .collect(),
+            forming: c.forming(),
         })
     }
 }

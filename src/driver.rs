@@ -129,6 +129,9 @@ pub struct Driver {
     t0_s: Option<f64>,
     /// The slots have been dealt (always, with a fixed assignment).
     assigned: bool,
+    /// No horizon has ended in tolerance since the start or the last change of slots (see
+    /// [`crate::rhc::Forming`]).
+    forming: bool,
     /// Keep a stale vehicle as an obstacle this long after its last report, s.
     obstacle_prediction_s: f64,
     /// The bank of an autopilot's fallback turn, rad (default: the aircraft's roll limit).
@@ -160,6 +163,7 @@ impl Driver {
             last_errors: None,
             t0_s: None,
             assigned,
+            forming: true,
             obstacle_prediction_s: OBSTACLE_PREDICTION_S,
             fallback_roll_rad: None,
             names: (0..fleet_size).map(|i| format!("#{i}")).collect(),
@@ -241,6 +245,10 @@ impl Driver {
                 closed,
             });
         }
+        if closed.as_ref().is_some_and(|r| r.within_tolerance) {
+            self.forming = false;
+        }
+        self.planner.set_forming(self.forming);
         let k = self.k;
         self.k += 1;
         let step = match snap {
@@ -552,6 +560,7 @@ impl Driver {
     pub fn set_slots(&mut self, slots: Vec<[f64; 4]>) {
         self.setup.slots = slots;
         self.assigned = self.setup.assignment == Assignment::Fixed;
+        self.forming = true;
     }
 }
 

@@ -30,6 +30,21 @@ pub struct PlannerParams {
     pub seed: u64,
     /// Neighbour pairs of the `graph` communication constraint, by fleet index.
     pub comm_neighbours: Vec<(usize, usize)>,
+    /// What the cost holds pairs to while the formation forms, when that differs from
+    /// `cost` (default none: the paper, one cost throughout).
+    pub forming: Option<Forming>,
+}
+
+/// The cost's pair terms while a formation forms: from the start, and from each change of
+/// formation, until a horizon ends with every vehicle in its slot. Forming means turns and
+/// crossings that a short prediction of a real airframe gets wrong by more than it does in a
+/// steady formation; a formed formation flies [`PlannerParams::cost`]'s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Forming {
+    /// Pairs are kept this far apart, m (the cost's `d_safe_m`).
+    pub d_safe_m: f64,
+    /// The look-ahead beyond the prediction, s (the cost's `lookahead_s`).
+    pub lookahead_s: f64,
 }
 
 /// One horizon's solution.
@@ -56,16 +71,23 @@ pub struct Planner {
     /// Vehicles nobody commands, and shadows of flown ones, as obstacles (see
     /// [`Planner::set_obstacles`]).
     obstacles: Vec<Obstacle>,
+    /// The cost's pair terms of a formed formation: `params.cost`'s as given.
+    formed: Forming,
 }
 
 impl Planner {
     pub fn new(params: PlannerParams, fleet_size: usize) -> Self {
         let rng = ChaCha8Rng::seed_from_u64(params.seed);
+        let formed = Forming {
+            d_safe_m: params.cost.d_safe_m,
+            lookahead_s: params.cost.lookahead_s,
+        };
         Self {
             params,
             rng,
             previous: vec![None; fleet_size],
             obstacles: Vec::new(),
+            formed,
         }
     }
 
@@ -206,6 +228,17 @@ impl Planner {
     /// Set (or clear) what the leader is commanded to fly from the next solve on.
     pub fn set_leader_reference(&mut self, r: Option<crate::cost::LeaderReference>) {
         self.params.cost.leader_reference = r;
+    }
+
+    /// Solve from the next horizon on with the pair terms of a forming formation
+    /// ([`PlannerParams::forming`], when there are any) or of a formed one.
+    pub fn set_forming(&mut self, forming: bool) {
+        let terms = match self.params.forming {
+            Some(f) if forming => f,
+            _ => self.formed,
+        };
+        self.params.cost.d_safe_m = terms.d_safe_m;
+        self.params.cost.lookahead_s = terms.lookahead_s;
     }
 
     /// Fix (or free) the leader's control over the whole prediction: a leader that flies on
