@@ -91,10 +91,10 @@ pub struct RhcSection {
     /// for what the prediction gets wrong on a real airframe. Dsafe itself is what the
     /// formation is checked against.
     pub d_safe_margin_m: f64,
-    /// The margin while the formation forms, m (default: `d_safe_margin_m`): from the start,
-    /// and from each change of formation, until a horizon ends with every vehicle within
-    /// the tolerances. Forming turns and crosses, and a real airframe strays from the
-    /// prediction more than in a steady formation.
+    /// The margin while the formation forms, m (default: `d_safe_margin_m`): while the last
+    /// horizon ended with a vehicle more than twice `tolerance.tolerance_m` from its slot
+    /// (at the start, after a change of formation). Forming turns and crosses, and a real
+    /// airframe strays from the prediction more than near its slot.
     pub d_safe_forming_margin_m: Option<f64>,
     /// Look-ahead beyond the prediction while the formation forms, s (default 0: none, the
     /// paper). Each pair is also held to `d_safe_m` (without the margin) as if both flew
@@ -116,12 +116,12 @@ impl RhcSection {
     /// The pair terms while forming, when they differ from the formed formation's.
     pub fn forming(&self) -> Option<crate::rhc::Forming> {
         let margin = self.d_safe_forming_margin_m.unwrap_or(self.d_safe_margin_m);
-        (margin != self.d_safe_margin_m || self.d_safe_lookahead_s > 0.0).then(|| {
+        (margin != self.d_safe_margin_m || self.d_safe_lookahead_s > 0.0).then_some(
             crate::rhc::Forming {
                 d_safe_m: self.d_safe_m + margin,
                 lookahead_s: self.d_safe_lookahead_s,
-            }
-        })
+            },
+        )
     }
 
     /// Check that `comm_neighbours` name UAVs of a fleet of `n`.

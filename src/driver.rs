@@ -129,9 +129,6 @@ pub struct Driver {
     t0_s: Option<f64>,
     /// The slots have been dealt (always, with a fixed assignment).
     assigned: bool,
-    /// No horizon has ended in tolerance since the start or the last change of slots (see
-    /// [`crate::rhc::Forming`]).
-    forming: bool,
     /// Keep a stale vehicle as an obstacle this long after its last report, s.
     obstacle_prediction_s: f64,
     /// The bank of an autopilot's fallback turn, rad (default: the aircraft's roll limit).
@@ -163,7 +160,6 @@ impl Driver {
             last_errors: None,
             t0_s: None,
             assigned,
-            forming: true,
             obstacle_prediction_s: OBSTACLE_PREDICTION_S,
             fallback_roll_rad: None,
             names: (0..fleet_size).map(|i| format!("#{i}")).collect(),
@@ -245,10 +241,9 @@ impl Driver {
                 closed,
             });
         }
-        if closed.as_ref().is_some_and(|r| r.within_tolerance) {
-            self.forming = false;
-        }
-        self.planner.set_forming(self.forming);
+        let near = 2.0 * self.setup.tolerances.position_m;
+        let forming = !closed.as_ref().is_some_and(|r| r.max_slot_error_m <= near);
+        self.planner.set_forming(forming);
         let k = self.k;
         self.k += 1;
         let step = match snap {
@@ -389,6 +384,7 @@ impl Driver {
             stop_reason: plan.stop.to_string(),
             excluded: snap.excluded.clone(),
             leader: snap.leader_id(),
+            keep_apart_m: self.planner.keep_apart_m(),
         };
         self.open = Some(Open {
             record,
@@ -560,7 +556,6 @@ impl Driver {
     pub fn set_slots(&mut self, slots: Vec<[f64; 4]>) {
         self.setup.slots = slots;
         self.assigned = self.setup.assignment == Assignment::Fixed;
-        self.forming = true;
     }
 }
 

@@ -293,3 +293,46 @@ fn the_optimal_deal_is_made_in_the_commanded_course_frame() {
         d.setup.slots
     );
 }
+
+#[test]
+fn pairs_are_kept_farther_apart_while_far_from_the_slots_and_again_after_new_slots() {
+    let mut cc = ControllerConfig::default();
+    cc.solver.population = 20;
+    cc.solver.generations = 5;
+    cc.controller.d_safe_margin_m = 1.0;
+    cc.controller.d_safe_forming_margin_m = Some(3.0);
+    let setup = DriverSetup::paper(
+        cc.planner_params().expect("valid"),
+        vec![[0.0; 4], [0.0, 0.0, 0.0, -10.0]],
+        vec![0, 1],
+        cc.tolerance.tolerances(),
+        10,
+        false,
+    );
+    let formed = cc.controller.d_safe_m + 1.0;
+    let forming = cc.controller.d_safe_m + 3.0;
+    let mut d = Driver::new(setup, 2);
+    let mut kept = Vec::new();
+    // 20 m East of the slot at the first two boundaries, then in it; then new slots 20 m
+    // farther West. A horizon is closed (and judged) at the next boundary; forming is more
+    // than twice the position tolerance from a slot.
+    for (t, dy) in [(0.0, 20.0), (1.0, 20.0), (2.0, 0.0), (3.0, 0.0), (4.0, 0.0)] {
+        if t == 4.0 {
+            d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, -30.0]]);
+        }
+        let out = d
+            .step(t, &views(t, dy, false), &mut stop())
+            .expect("solves");
+        assert!(matches!(out.step, Step::Fly(_)), "{:?}", out.step);
+        kept.push(
+            d.open
+                .as_ref()
+                .expect("a horizon is open")
+                .record
+                .keep_apart_m,
+        );
+    }
+    // Horizon 1 is solved after horizon 0 ended out of tolerance, horizon 2 after horizon 1
+    // ended in the slot, horizon 4 after the change.
+    assert_eq!(kept, [forming, forming, formed, formed, forming]);
+}

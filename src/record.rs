@@ -49,6 +49,10 @@ pub struct HorizonRecord {
     /// Fleet index of the acting leader (a successor when the leader is lost).
     #[serde(default)]
     pub leader: usize,
+    /// The distance the solve kept every pair apart, m: `d_safe_m` plus the margin, or plus
+    /// the forming margin while the formation forms (0 in records older than this field).
+    #[serde(default)]
+    pub keep_apart_m: f64,
 }
 
 /// One sampled instant of the whole fleet.

@@ -35,10 +35,11 @@ pub struct PlannerParams {
     pub forming: Option<Forming>,
 }
 
-/// The cost's pair terms while a formation forms: from the start, and from each change of
-/// formation, until a horizon ends with every vehicle in its slot. Forming means turns and
-/// crossings that a short prediction of a real airframe gets wrong by more than it does in a
-/// steady formation; a formed formation flies [`PlannerParams::cost`]'s.
+/// The cost's pair terms while a formation forms: while the last horizon ended with a vehicle
+/// more than twice the position tolerance from its slot (and before any horizon has ended).
+/// Forming means turns and crossings that a short prediction of a real airframe gets wrong by
+/// more than it does near the slots; a formation near its slots flies
+/// [`PlannerParams::cost`]'s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Forming {
     /// Pairs are kept this far apart, m (the cost's `d_safe_m`).
@@ -239,6 +240,11 @@ impl Planner {
         };
         self.params.cost.d_safe_m = terms.d_safe_m;
         self.params.cost.lookahead_s = terms.lookahead_s;
+    }
+
+    /// The distance the next solve keeps every pair apart, m.
+    pub fn keep_apart_m(&self) -> f64 {
+        self.params.cost.d_safe_m
     }
 
     /// Fix (or free) the leader's control over the whole prediction: a leader that flies on

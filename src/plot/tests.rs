@@ -59,6 +59,7 @@ fn record() -> RunRecord {
             stop_reason: "generations".to_string(),
             excluded: if k == 1 { vec![2] } else { vec![] },
             leader: 0,
+            keep_apart_m: 5.0,
         })
         .collect();
     RunRecord {
