@@ -96,12 +96,6 @@ pub struct RhcSection {
     /// (at the start, after a change of formation). Forming turns and crosses, and a real
     /// airframe strays from the prediction more than near its slot.
     pub d_safe_forming_margin_m: Option<f64>,
-    /// Look-ahead beyond the prediction while the formation forms, s (default 0: none, the
-    /// paper). Each pair is also held to `d_safe_m` (without the margin) as if both flew
-    /// straight on from the prediction's end for this long, at their end speeds and headings,
-    /// so a plan that ends on a collision course pays for it before the short prediction can
-    /// see the collision.
-    pub d_safe_lookahead_s: f64,
     /// Which pairs must stay within `d_com_m`: `"all-pairs"` (default, the paper's eq. 5),
     /// `"leader"` (each aircraft and the leader) or `"graph"` (the pairs of
     /// `comm_neighbours`, or without them the minimum spanning tree of the positions at the
@@ -113,15 +107,11 @@ pub struct RhcSection {
 }
 
 impl RhcSection {
-    /// The pair terms while forming, when they differ from the formed formation's.
-    pub fn forming(&self) -> Option<crate::rhc::Forming> {
-        let margin = self.d_safe_forming_margin_m.unwrap_or(self.d_safe_margin_m);
-        (margin != self.d_safe_margin_m || self.d_safe_lookahead_s > 0.0).then_some(
-            crate::rhc::Forming {
-                d_safe_m: self.d_safe_m + margin,
-                lookahead_s: self.d_safe_lookahead_s,
-            },
-        )
+    /// The distance pairs are kept apart while forming, m, when it differs from the formed
+    /// formation's.
+    pub fn forming_keep_apart_m(&self) -> Option<f64> {
+        let margin = self.d_safe_forming_margin_m?;
+        (margin != self.d_safe_margin_m).then_some(self.d_safe_m + margin)
     }
 
     /// Check that `comm_neighbours` name UAVs of a fleet of `n`.
@@ -327,7 +317,6 @@ impl Default for RhcSection {
             roll_change_weight: 0.0,
             d_safe_margin_m: 0.0,
             d_safe_forming_margin_m: None,
-            d_safe_lookahead_s: 0.0,
             comm: CommMode::AllPairs,
             comm_neighbours: Vec::new(),
         }
@@ -711,12 +700,6 @@ impl ControllerConfig {
         within("controller.d_safe_m", c.d_safe_m, 1e-3, 1e6)?;
         within("controller.d_com_m", c.d_com_m, 1e-3, 1e7)?;
         within("controller.d_safe_margin_m", c.d_safe_margin_m, 0.0, 1e6)?;
-        within(
-            "controller.d_safe_lookahead_s",
-            c.d_safe_lookahead_s,
-            0.0,
-            600.0,
-        )?;
         if let Some(m) = c.d_safe_forming_margin_m {
             within("controller.d_safe_forming_margin_m", m, 0.0, 1e6)?;
         }
@@ -801,7 +784,6 @@ impl ControllerConfig {
                 speed_bounds: c.speed_bounds(),
                 comm: c.comm,
                 threads: s.threads,
-                lookahead_d_m: c.d_safe_m,
                 ..CostParams::paper(
                     c.horizon_s,
                     c.prediction_steps,
@@ -821,7 +803,7 @@ impl ControllerConfig {
                 .iter()
                 .map(|&[a, b]| (a - 1, b - 1))
                 .collect(),
-            forming: c.forming(),
+            forming_keep_apart_m: c.forming_keep_apart_m(),
         })
     }
 }
@@ -1064,8 +1046,8 @@ slots = [[0.0, 0.0, -10.0, 10.0], [0.0, 0.0, 0.0, 0.0]]
             ),
             ("[controller]\napply_steps = 2", &["apply_steps", "2"]),
             (
-                "[controller]\nd_safe_lookahead_s = -1.0",
-                &["controller.d_safe_lookahead_s", "-1"],
+                "[controller]\nd_safe_forming_margin_m = -1.0",
+                &["controller.d_safe_forming_margin_m", "-1"],
             ),
             ("[aircraft]\nturn_law = \"cos\"", &["turn_law", "cos"]),
             ("[solver]\nalgorithm = \"pso\"", &["algorithm", "pso"]),

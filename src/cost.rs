@@ -134,12 +134,6 @@ pub struct CostParams {
     /// Threads that evaluate a population at once (paper: 1). The results are the same bits
     /// for any count.
     pub threads: usize,
-    /// Seconds beyond the prediction over which each pair's straight-line extrapolation is
-    /// held to `lookahead_d_m`, added to the penalty integral (paper: 0, none; see
-    /// [`crate::ahead`]).
-    pub lookahead_s: f64,
-    /// The distance the look-ahead holds pairs to, m.
-    pub lookahead_d_m: f64,
 }
 
 impl CostParams {
@@ -169,8 +163,6 @@ impl CostParams {
             roll_change_weight: 0.0,
             comm: CommMode::AllPairs,
             threads: 1,
-            lookahead_s: 0.0,
-            lookahead_d_m: 0.0,
         }
     }
 }
@@ -231,8 +223,6 @@ struct PairCheck {
     safe: bool,
     /// The pair is under the communication constraint and may get beyond Dcom.
     com: bool,
-    /// The pair's straight lines may come within Dsafe in the look-ahead.
-    ahead: bool,
 }
 
 /// The pairs the cost looks at among `start` (members `0..members`, the rest obstacles): every
@@ -253,14 +243,6 @@ fn pairs(
         .iter()
         .map(|s| FormationCost::reach_m(aircraft, params, s))
         .collect();
-    let reach_ahead: Vec<f64> = start
-        .iter()
-        .map(|s| {
-            let v = FormationCost::end_speed_max_mps(aircraft, params, s);
-            crate::ahead::reach_m(v, params.lookahead_s)
-        })
-        .collect();
-    let lookahead = params.lookahead_s > 0.0;
     let mut all_pairs = Vec::with_capacity(n * n.saturating_sub(1) / 2);
     let mut pruned = Vec::new();
     for a in 0..members {
@@ -273,21 +255,18 @@ fn pairs(
                 b,
                 safe: true,
                 com,
-                ahead: lookahead,
             });
             let d0 = (positions[a].0 - positions[b].0).hypot(positions[a].1 - positions[b].1);
             // Both may close (or open) the distance by at most their reach; a small
             // allowance covers the rounding of the samples and of this bound.
             let r = (reach[a] + reach[b]) * (1.0 + 1e-9) + 1e-6;
-            let r_ahead = r + (reach_ahead[a] + reach_ahead[b]) * (1.0 + 1e-9);
             let check = PairCheck {
                 a,
                 b,
                 safe: d0 - r < params.d_safe_m,
                 com: com && d0 + r > params.d_com_m,
-                ahead: lookahead && d0 - r_ahead < params.lookahead_d_m,
             };
-            if check.safe || check.com || check.ahead {
+            if check.safe || check.com {
                 pruned.push(check);
             }
         }
@@ -304,8 +283,6 @@ struct Scratch {
     ys: Vec<Lanes>,
     /// Largest speed of each UAV during the current step (speed is monotone over a step).
     vmax: Vec<Lanes>,
-    /// Each UAV's (north, east) velocity at the prediction's end (for the look-ahead).
-    vel: Vec<(Lanes, Lanes)>,
 }
 
 /// Everything about the horizon that candidates share (read-only while evaluating).
@@ -414,7 +391,6 @@ impl FormationCost {
             xs: vec![[0.0; LANES]; n * stride],
             ys: vec![[0.0; LANES]; n * stride],
             vmax: vec![[0.0; LANES]; n],
-            vel: vec![([0.0; LANES], [0.0; LANES]); n],
         };
         Self {
             core: Core {
@@ -450,23 +426,13 @@ impl FormationCost {
     /// against the least drag) times the time.
     pub fn reach_m(aircraft: &AircraftParams, params: &CostParams, s: &State) -> f64 {
         let t = params.horizon_s * params.prediction_steps as f64;
-        (s.v_mps.max(aircraft.speed_min_mps) + 0.5 * Self::accel_max(aircraft) * t) * t
-    }
-
-    /// The largest speed an aircraft starting at `s` can have at the prediction's end, m/s
-    /// (the same bound as [`reach_m`](Self::reach_m)).
-    pub fn end_speed_max_mps(aircraft: &AircraftParams, params: &CostParams, s: &State) -> f64 {
-        let t = params.horizon_s * params.prediction_steps as f64;
-        s.v_mps.max(aircraft.speed_min_mps) + Self::accel_max(aircraft) * t
-    }
-
-    /// Full thrust against the least drag, m/s^2.
-    fn accel_max(aircraft: &AircraftParams) -> f64 {
         let least_drag = match aircraft.drag {
             crate::model::DragLaw::Constant => aircraft.drag_n,
             crate::model::DragLaw::Quadratic => 0.0,
         };
-        (aircraft.g_mps2 * (aircraft.thrust_max_n - least_drag) / aircraft.weight_n).max(0.0)
+        let a_max =
+            (aircraft.g_mps2 * (aircraft.thrust_max_n - least_drag) / aircraft.weight_n).max(0.0);
+        (s.v_mps.max(aircraft.speed_min_mps) + 0.5 * a_max * t) * t
     }
 
     /// Skip (default) or check every pair: the costs are the same bits either way.
@@ -924,42 +890,7 @@ fn evaluate_lanes<const STATS: bool>(
             }
         }
     }
-    if p.lookahead_s > 0.0 {
-        penalty_ahead(sc, pairs, &p, &mut penalty);
-    }
     [tracking, penalty, min2, max2]
-}
-
-/// Add each look-ahead pair's [`crate::ahead::shortfall`] from the states at the
-/// prediction's end.
-#[inline(always)]
-fn penalty_ahead(
-    sc: &mut Scratch,
-    pairs: &[PairCheck],
-    p: &CostParams,
-    penalty: &mut [f64; LANES],
-) {
-    for (s, (vx, vy)) in sc.states.iter().zip(sc.vel.iter_mut()) {
-        for l in 0..LANES {
-            let (sin, cos) = sin_cos(s[l].psi_rad);
-            vx[l] = s[l].v_mps * cos;
-            vy[l] = s[l].v_mps * sin;
-        }
-    }
-    for pc in pairs.iter().filter(|pc| pc.ahead) {
-        let (sa, sb) = (&sc.states[pc.a], &sc.states[pc.b]);
-        let (va, vb) = (&sc.vel[pc.a], &sc.vel[pc.b]);
-        for l in 0..LANES {
-            penalty[l] += crate::ahead::shortfall(
-                sa[l].x_m - sb[l].x_m,
-                sa[l].y_m - sb[l].y_m,
-                va.0[l] - vb.0[l],
-                va.1[l] - vb.1[l],
-                p.lookahead_d_m,
-                p.lookahead_s,
-            );
-        }
-    }
 }
 
 /// A thread's working memory (a poisoned lock only means a panic elsewhere mid-evaluation;
@@ -1091,45 +1022,6 @@ mod tests {
         let cost = FormationCost::new(AircraftParams::default(), p, start, slots, 0);
         let trim = [2000.0, 0.0, 2000.0, 0.0].to_vec();
         (cost, trim)
-    }
-
-    /// Two UAVs 200 m apart flying at each other at 60 m/s: within the 1 s prediction they
-    /// close to 80 m, and would meet 0.67 s after it.
-    #[test]
-    fn the_look_ahead_sees_a_collision_course_beyond_the_prediction() {
-        let start = vec![
-            State::new(60.0, 0.0, -100.0, 0.0),
-            State::new(60.0, PI, 100.0, 0.0),
-        ];
-        let slots = vec![[0.0; 4], [0.0, PI, 200.0, 0.0]];
-        let trim = [2000.0, 0.0, 2000.0, 0.0];
-        let penalty = |lookahead_s: f64| {
-            let p = CostParams {
-                d_com_m: 1000.0,
-                lookahead_s,
-                lookahead_d_m: 5.0,
-                ..params()
-            };
-            let mut cost = FormationCost::new(
-                AircraftParams::default(),
-                p,
-                start.clone(),
-                slots.clone(),
-                0,
-            );
-            cost.breakdown(&trim).penalty_integral
-        };
-        assert_eq!(penalty(0.0), 0.0, "the prediction alone sees nothing");
-        assert_eq!(
-            penalty(0.5),
-            0.0,
-            "nor does a look-ahead that ends 20 m apart"
-        );
-        // Trim thrust holds the speed: within 5 m for 10 m / 120 m/s around the meeting, at a
-        // closest approach of 0.
-        let p = penalty(2.0);
-        let expected = 2.0 * 5.0 * 10.0 / (2.0 * start[0].v_mps);
-        assert!((p - expected).abs() < 1e-9, "{p} against {expected}");
     }
 
     #[test]
@@ -1314,20 +1206,9 @@ mod simd_tests {
             [0.0, 0.0, -10.0, -10.0],
             [0.0, 0.0, -20.0, -20.0],
         ];
-        let paper = CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 50.0);
-        let ahead = CostParams {
-            lookahead_s: 3.0,
-            lookahead_d_m: 5.0,
-            ..paper
-        };
-        for params in [paper, ahead].into_iter().cycle().take(100) {
-            let mut cost = FormationCost::new(
-                AircraftParams::default(),
-                params,
-                start.clone(),
-                slots.clone(),
-                2,
-            );
+        let params = CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 50.0);
+        let mut cost = FormationCost::new(AircraftParams::default(), params, start, slots, 2);
+        for _ in 0..100 {
             let cands: Vec<Vec<f64>> = (0..LANES)
                 .map(|_| random_candidate(&mut rng, 20, 6000.0, 1.0))
                 .collect();
@@ -1513,16 +1394,13 @@ mod simd_tests {
         };
         for aircraft in [AircraftParams::default(), lagged] {
             for (f, (start, slots, leader)) in fleets().into_iter().enumerate() {
-                for (p, comm, lookahead_s) in [
-                    (1, CommMode::AllPairs, 0.0),
-                    (3, CommMode::Leader, 0.0),
-                    (2, CommMode::Graph, 0.0),
-                    (1, CommMode::AllPairs, 4.0),
+                for (p, comm) in [
+                    (1, CommMode::AllPairs),
+                    (3, CommMode::Leader),
+                    (2, CommMode::Graph),
                 ] {
                     let params = CostParams {
                         comm,
-                        lookahead_s,
-                        lookahead_d_m: 5.0,
                         ..CostParams::paper(1.0, p, 10, [1.0; 4], 1e10, 5.0, 50.0)
                     };
                     let mut cost =
@@ -1533,10 +1411,7 @@ mod simd_tests {
                         cost = cost.with_obstacles(n - 1, &[Control::new(3000.0, 0.2)]);
                     }
                     let (kept, all) = cost.pair_counts();
-                    eprintln!(
-                        "fleet {f}, p = {p}, {comm:?}, look-ahead {lookahead_s} s: {kept} of \
-                         {all} pairs checked"
-                    );
+                    eprintln!("fleet {f}, p = {p}, {comm:?}: {kept} of {all} pairs checked");
                     let dim = cost.bounds().0.len();
                     let count = 61;
                     let pop: Vec<f64> = (0..count)

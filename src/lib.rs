@@ -5,7 +5,6 @@
 //! argument and never touches a socket, the clock or a MAVLink type. [`link`] is the only module
 //! that speaks MAVLink; the controller sees vehicles through [`vehicle`]'s own types.
 
-pub mod ahead;
 pub mod bench;
 pub mod closest;
 pub mod comm;

@@ -30,22 +30,12 @@ pub struct PlannerParams {
     pub seed: u64,
     /// Neighbour pairs of the `graph` communication constraint, by fleet index.
     pub comm_neighbours: Vec<(usize, usize)>,
-    /// What the cost holds pairs to while the formation forms, when that differs from
-    /// `cost` (default none: the paper, one cost throughout).
-    pub forming: Option<Forming>,
-}
-
-/// The cost's pair terms while a formation forms: while the last horizon ended with a vehicle
-/// more than twice the position tolerance from its slot (and before any horizon has ended).
-/// Forming means turns and crossings that a short prediction of a real airframe gets wrong by
-/// more than it does near the slots; a formation near its slots flies
-/// [`PlannerParams::cost`]'s.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Forming {
-    /// Pairs are kept this far apart, m (the cost's `d_safe_m`).
-    pub d_safe_m: f64,
-    /// The look-ahead beyond the prediction, s (the cost's `lookahead_s`).
-    pub lookahead_s: f64,
+    /// The cost's `d_safe_m` while the formation forms, when it differs from `cost`'s
+    /// (default none: the paper, one cost throughout). Forming is while the last horizon
+    /// ended with a vehicle more than twice the position tolerance from its slot (and before
+    /// any horizon has ended): turns and crossings, which a short prediction of a real
+    /// airframe gets wrong by more than it does near the slots.
+    pub forming_keep_apart_m: Option<f64>,
 }
 
 /// One horizon's solution.
@@ -72,23 +62,20 @@ pub struct Planner {
     /// Vehicles nobody commands, and shadows of flown ones, as obstacles (see
     /// [`Planner::set_obstacles`]).
     obstacles: Vec<Obstacle>,
-    /// The cost's pair terms of a formed formation: `params.cost`'s as given.
-    formed: Forming,
+    /// The cost's `d_safe_m` near the slots: `params.cost`'s as given.
+    formed_keep_apart_m: f64,
 }
 
 impl Planner {
     pub fn new(params: PlannerParams, fleet_size: usize) -> Self {
         let rng = ChaCha8Rng::seed_from_u64(params.seed);
-        let formed = Forming {
-            d_safe_m: params.cost.d_safe_m,
-            lookahead_s: params.cost.lookahead_s,
-        };
+        let formed_keep_apart_m = params.cost.d_safe_m;
         Self {
             params,
             rng,
             previous: vec![None; fleet_size],
             obstacles: Vec::new(),
-            formed,
+            formed_keep_apart_m,
         }
     }
 
@@ -231,15 +218,13 @@ impl Planner {
         self.params.cost.leader_reference = r;
     }
 
-    /// Solve from the next horizon on with the pair terms of a forming formation
-    /// ([`PlannerParams::forming`], when there are any) or of a formed one.
+    /// Solve from the next horizon on keeping pairs as far apart as a forming formation
+    /// ([`PlannerParams::forming_keep_apart_m`], when given) or one near its slots.
     pub fn set_forming(&mut self, forming: bool) {
-        let terms = match self.params.forming {
-            Some(f) if forming => f,
-            _ => self.formed,
+        self.params.cost.d_safe_m = match self.params.forming_keep_apart_m {
+            Some(d) if forming => d,
+            _ => self.formed_keep_apart_m,
         };
-        self.params.cost.d_safe_m = terms.d_safe_m;
-        self.params.cost.lookahead_s = terms.lookahead_s;
     }
 
     /// The distance the next solve keeps every pair apart, m.
