@@ -700,9 +700,6 @@ impl ControllerConfig {
         within("controller.d_safe_m", c.d_safe_m, 1e-3, 1e6)?;
         within("controller.d_com_m", c.d_com_m, 1e-3, 1e7)?;
         within("controller.d_safe_margin_m", c.d_safe_margin_m, 0.0, 1e6)?;
-        if let Some(m) = c.d_safe_forming_margin_m {
-            within("controller.d_safe_forming_margin_m", m, 0.0, 1e6)?;
-        }
         within(
             "controller.roll_change_weight",
             c.roll_change_weight,
