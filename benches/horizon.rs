@@ -9,7 +9,7 @@ use rand::SeedableRng;
 
 use wingman::config::PlanConfig;
 use wingman::cost::FormationCost;
-use wingman::de::Problem;
+use wingman::de::{Problem, SharedCost};
 use wingman::model::lanes::{sample_lanes, LANES};
 use wingman::model::{Control, State};
 
@@ -106,6 +106,16 @@ fn main() {
         11,
     ) / candidates.len() as f64;
     println!("one candidate's cost in a whole-population call (N = 5, p = 1, 10 samples): median {per_candidate:.0} ns");
+    // The lower bound DE/rand/1/bin judges most trials by (the tracking part alone).
+    let per_bound = median_ns(
+        || {
+            assert!(cost.lower_bounds(0, black_box(&population), &mut out));
+            black_box(&out);
+        },
+        500,
+        11,
+    ) / candidates.len() as f64;
+    println!("one candidate's lower bound (its tracking part, the end states alone): median {per_bound:.0} ns");
     // The arcs' inputs, made before timing (the modulo arithmetic that picks them would
     // otherwise be a good part of what is timed).
     let inputs: Vec<([State; LANES], [Control; LANES])> = (0..candidates.len())

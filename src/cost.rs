@@ -28,6 +28,10 @@
 //! step) is added to the penalty integral like a Dsafe violation; and a weight on every change
 //! of roll command (from the roll flown now, then step to step). With a non-paper aircraft the
 //! arcs come from the lagged model ([`crate::model::lagged`]) instead of the closed form.
+//!
+//! The tracking part of `J` alone, from each step's end state, is a lower bound of `J` that
+//! costs a fraction of it ([`SharedCost::lower_bounds`], paper model only): DE/rand/1/bin
+//! costs in full only the trials it cannot reject by it.
 
 use crate::comm::{comm_pairs, CommMode};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -35,7 +39,7 @@ use std::sync::Mutex;
 
 use crate::de::{Problem, SharedCost};
 use crate::fastmath::sin_cos;
-use crate::model::lanes::{resample_lane, sample_lanes_from, Lanes, LANES};
+use crate::model::lanes::{resample_lane, sample_lanes_from, Lanes, BLOCK, LANES};
 use crate::model::{lagged, wrap_pi, AircraftParams, Control, State};
 
 /// The frame the slots' positions are given in.
@@ -550,7 +554,7 @@ impl FormationCost {
             scratch(&mut self.scratch[0]),
             &[x; LANES],
             &self.core.all_pairs,
-            true,
+            Pass::Stats,
         );
         let pairs = self.fleet_size() >= 2;
         Breakdown {
@@ -563,8 +567,19 @@ impl FormationCost {
     }
 }
 
+/// What an evaluation of [`LANES`] candidates computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Pass {
+    /// The cost's two parts.
+    Cost,
+    /// And the pair distance statistics.
+    Stats,
+    /// The tracking part alone, a lower bound of the cost ([`bound_lanes`]).
+    Bound,
+}
+
 /// Per lane: (tracking, penalty integral, min squared pair distance, max squared; the last two
-/// only with `stats`), in the build `isa`.
+/// only with [`Pass::Stats`], the penalty not with [`Pass::Bound`]), in the build `isa`.
 #[inline(always)]
 fn dispatch(
     isa: Isa,
@@ -572,16 +587,16 @@ fn dispatch(
     s: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
-    stats: bool,
+    pass: Pass,
 ) -> [[f64; LANES]; 4] {
     match isa {
         // SAFETY: `isa` is only ever a build the CPU supports (Isa::detect, FormationCost::set_isa).
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { evaluate_avx512(core, s, cands, pairs, stats) },
+        Isa::Avx512 => unsafe { evaluate_avx512(core, s, cands, pairs, pass) },
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { evaluate_avx2(core, s, cands, pairs, stats) },
-        _ => evaluate_either(core, s, cands, pairs, stats),
+        Isa::Avx2 => unsafe { evaluate_avx2(core, s, cands, pairs, pass) },
+        _ => evaluate_either(core, s, cands, pairs, pass),
     }
 }
 
@@ -591,12 +606,17 @@ fn evaluate_either(
     s: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
-    stats: bool,
+    pass: Pass,
 ) -> [[f64; LANES]; 4] {
-    if stats {
-        evaluate_lanes::<true>(core, s, cands, pairs)
-    } else {
-        evaluate_lanes::<false>(core, s, cands, pairs)
+    match pass {
+        Pass::Cost => evaluate_lanes::<false>(core, s, cands, pairs),
+        Pass::Stats => evaluate_lanes::<true>(core, s, cands, pairs),
+        Pass::Bound => [
+            bound_lanes(core, s, cands),
+            [0.0; LANES],
+            [0.0; LANES],
+            [0.0; LANES],
+        ],
     }
 }
 
@@ -607,9 +627,9 @@ unsafe fn evaluate_avx2(
     s: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
-    stats: bool,
+    pass: Pass,
 ) -> [[f64; LANES]; 4] {
-    evaluate_either(core, s, cands, pairs, stats)
+    evaluate_either(core, s, cands, pairs, pass)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -619,13 +639,14 @@ unsafe fn evaluate_avx512(
     s: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
-    stats: bool,
+    pass: Pass,
 ) -> [[f64; LANES]; 4] {
-    evaluate_either(core, s, cands, pairs, stats)
+    evaluate_either(core, s, cands, pairs, pass)
 }
 
 /// Costs of the candidates of `population` (rows of `dim`) into `out`, in groups of [`LANES`]
-/// (the last group padded with copies of its first candidate).
+/// (the last group padded with copies of its first candidate); with [`Pass::Bound`] their
+/// tracking parts instead.
 fn evaluate_rows(
     isa: Isa,
     core: &Core,
@@ -633,27 +654,37 @@ fn evaluate_rows(
     pairs: &[PairCheck],
     population: &[f64],
     out: &mut [f64],
+    pass: Pass,
 ) {
     let dim = core.lo.len();
     for (group, costs) in population.chunks(dim * LANES).zip(out.chunks_mut(LANES)) {
         let first = &group[..dim.min(group.len())];
         let cands: [&[f64]; LANES] =
             std::array::from_fn(|l| group.get(l * dim..(l + 1) * dim).unwrap_or(first));
-        let [tracking, penalty, _, _] = dispatch(isa, core, s, &cands, pairs, false);
+        let [tracking, penalty, _, _] = dispatch(isa, core, s, &cands, pairs, pass);
         for (l, c) in costs.iter_mut().enumerate() {
-            *c = tracking[l] + core.params.omega * penalty[l];
+            *c = match pass {
+                Pass::Bound => tracking[l],
+                _ => tracking[l] + core.params.omega * penalty[l],
+            };
         }
     }
 }
 
-/// Sample every UAV's arc for one step, for all lanes, into `xs`/`ys` (index 0 = step
-/// start) and advance `states` to the step's end.
+/// Sample every UAV's arc for one step, for all lanes, at `q dt`, `q = 1..=s_count`, into
+/// `xs`/`ys` (index 0 = step start) and advance `states` to the step's end, evaluating `B`
+/// samples together ([`lanes::BLOCK`], or 1 for the end alone).
 #[inline(always)]
-fn sample_step(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES], step: usize) {
+fn sample_step<const B: usize>(
+    core: &Core,
+    sc: &mut Scratch,
+    cands: &[&[f64]; LANES],
+    step: usize,
+    s_count: usize,
+    dt: f64,
+) {
     let n = core.start.len();
-    let s_count = core.params.samples_per_step;
-    let stride = s_count + 1;
-    let dt = core.params.horizon_s / s_count as f64;
+    let stride = core.params.samples_per_step + 1;
     let aircraft = &core.aircraft;
     for i in 0..n {
         let k = 2 * (step * n + i);
@@ -669,7 +700,7 @@ fn sample_step(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES], step: usi
         let end = if aircraft.is_paper_model() {
             // Every lane starts the first step from the same state.
             let start_sin_cos = (step == 0).then(|| core.start_sin_cos[i]);
-            let (mut end, series) = sample_lanes_from(
+            let (mut end, series) = sample_lanes_from::<B>(
                 aircraft,
                 &start,
                 start_sin_cos,
@@ -687,8 +718,8 @@ fn sample_step(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES], step: usi
                         &u[l],
                         dt,
                         l,
-                        &mut xs[1..],
-                        &mut ys[1..],
+                        &mut xs[1..=s_count],
+                        &mut ys[1..=s_count],
                     );
                 }
             }
@@ -711,6 +742,91 @@ fn sample_step(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES], step: usi
     }
 }
 
+/// The roll-change terms of step `step` (for the change from the roll before it).
+#[inline(always)]
+fn roll_change(core: &Core, cands: &[&[f64]; LANES], step: usize, tracking: &mut Lanes) {
+    let n = core.start.len();
+    let p = core.params;
+    if p.roll_change_weight > 0.0 {
+        for i in 0..n {
+            let k = 2 * (step * n + i) + 1;
+            for l in 0..LANES {
+                let before = if step == 0 {
+                    core.start[i].roll_rad
+                } else {
+                    cands[l][k - 2 * n]
+                };
+                let d = cands[l][k] - before;
+                tracking[l] += p.roll_change_weight * d * d;
+            }
+        }
+    }
+}
+
+/// The tracking terms at the end of step `step` (`states` are the step's end states).
+#[inline(always)]
+fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
+    let p = core.params;
+    let lead = sc.states[core.leader];
+    // The formation's frame turns with the leader's course, or with its commanded
+    // course when it has one (then the leader's own weaving does not swing the slots).
+    let t_end = (step + 1) as f64 * p.horizon_s;
+    let mut lead_sc = [(0.0, 1.0); LANES];
+    if p.slot_frame == SlotFrame::Leader {
+        match p.leader_reference {
+            Some(r) => lead_sc = [sin_cos(r.course_at(t_end)); LANES],
+            None => {
+                for l in 0..LANES {
+                    lead_sc[l] = sin_cos(lead[l].psi_rad);
+                }
+            }
+        }
+    }
+    for (s, slot) in sc.states[..core.members].iter().zip(&core.slots) {
+        for l in 0..LANES {
+            let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
+            let e0 = slot[0] - (s[l].v_mps - lead[l].v_mps);
+            let e1 = wrap_pi(slot[1] - (s[l].psi_rad - lead[l].psi_rad));
+            let e2 = dx - (s[l].x_m - lead[l].x_m);
+            let e3 = dy - (s[l].y_m - lead[l].y_m);
+            tracking[l] += p.q_diag[0] * e0 * e0
+                + p.q_diag[1] * e1 * e1
+                + p.q_diag[2] * e2 * e2
+                + p.q_diag[3] * e3 * e3;
+        }
+    }
+    if let Some(r) = p.leader_reference {
+        for l in 0..LANES {
+            let ev = lead[l].v_mps - r.speed_mps;
+            let ec = wrap_pi(lead[l].psi_rad - r.course_at(t_end));
+            tracking[l] += r.speed_weight * ev * ev + r.course_weight * ec * ec;
+        }
+    }
+}
+
+/// The tracking part of [`evaluate_lanes`]'s cost, the same bits, from each step's end state
+/// alone: the closed form at the step's end, with the same arithmetic as its last sample,
+/// instead of at every sample. The cost adds `omega` times a penalty that is never negative
+/// to it, so it never exceeds the cost: a trial whose tracking is already above its target's
+/// cost loses the selection, and its samples and pairs need not be computed.
+#[inline(always)]
+fn bound_lanes(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) -> Lanes {
+    let p = core.params;
+    let dt = p.horizon_s / p.samples_per_step as f64;
+    let end = p.samples_per_step as f64 * dt;
+    for (lanes, s) in sc.states.iter_mut().zip(&core.start) {
+        *lanes = [*s; LANES];
+    }
+    let mut tracking = [0.0; LANES];
+    for step in 0..p.prediction_steps {
+        roll_change(core, cands, step, &mut tracking);
+        // One sample at `1 * end`: the same number as the last of `samples_per_step` at `dt`.
+        sample_step::<1>(core, sc, cands, step, 1, end);
+        end_tracking(core, sc, step, &mut tracking);
+    }
+    tracking
+}
+
 /// The cost of [`LANES`] candidates, one per lane. Every lane's arithmetic is its own (no
 /// value crosses lanes), so a candidate's cost does not depend on the others in its group;
 /// pairs in `pairs` only (a pair left out contributes exactly nothing, see
@@ -722,7 +838,6 @@ fn evaluate_lanes<const STATS: bool>(
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
 ) -> [[f64; LANES]; 4] {
-    let n = core.start.len();
     let p = core.params;
     let stride = p.samples_per_step + 1;
     let dt = p.horizon_s / p.samples_per_step as f64;
@@ -736,56 +851,9 @@ fn evaluate_lanes<const STATS: bool>(
     let mut min2 = [f64::INFINITY; LANES];
     let mut max2 = [0.0f64; LANES];
     for step in 0..p.prediction_steps {
-        if p.roll_change_weight > 0.0 {
-            for i in 0..n {
-                let k = 2 * (step * n + i) + 1;
-                for l in 0..LANES {
-                    let before = if step == 0 {
-                        core.start[i].roll_rad
-                    } else {
-                        cands[l][k - 2 * n]
-                    };
-                    let d = cands[l][k] - before;
-                    tracking[l] += p.roll_change_weight * d * d;
-                }
-            }
-        }
-        sample_step(core, sc, cands, step);
-        let lead = sc.states[core.leader];
-        // The formation's frame turns with the leader's course, or with its commanded
-        // course when it has one (then the leader's own weaving does not swing the slots).
-        let t_end = (step + 1) as f64 * p.horizon_s;
-        let mut lead_sc = [(0.0, 1.0); LANES];
-        if p.slot_frame == SlotFrame::Leader {
-            match p.leader_reference {
-                Some(r) => lead_sc = [sin_cos(r.course_at(t_end)); LANES],
-                None => {
-                    for l in 0..LANES {
-                        lead_sc[l] = sin_cos(lead[l].psi_rad);
-                    }
-                }
-            }
-        }
-        for (s, slot) in sc.states[..core.members].iter().zip(&core.slots) {
-            for l in 0..LANES {
-                let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
-                let e0 = slot[0] - (s[l].v_mps - lead[l].v_mps);
-                let e1 = wrap_pi(slot[1] - (s[l].psi_rad - lead[l].psi_rad));
-                let e2 = dx - (s[l].x_m - lead[l].x_m);
-                let e3 = dy - (s[l].y_m - lead[l].y_m);
-                tracking[l] += p.q_diag[0] * e0 * e0
-                    + p.q_diag[1] * e1 * e1
-                    + p.q_diag[2] * e2 * e2
-                    + p.q_diag[3] * e3 * e3;
-            }
-        }
-        if let Some(r) = p.leader_reference {
-            for l in 0..LANES {
-                let ev = lead[l].v_mps - r.speed_mps;
-                let ec = wrap_pi(lead[l].psi_rad - r.course_at(t_end));
-                tracking[l] += r.speed_weight * ev * ev + r.course_weight * ec * ec;
-            }
-        }
+        roll_change(core, cands, step, &mut tracking);
+        sample_step::<BLOCK>(core, sc, cands, step, p.samples_per_step, dt);
+        end_tracking(core, sc, step, &mut tracking);
         if let Some(b) = p.speed_bounds {
             // Speed is monotone over a step: its worst value is at an end, and the start of
             // this step is the end of the last (or the current state, which no control
@@ -914,7 +982,29 @@ impl SharedCost for FormationCost {
         let mut s = self.scratch[worker]
             .lock()
             .unwrap_or_else(|e| e.into_inner());
-        evaluate_rows(self.isa, &self.core, &mut s, self.pairs(), rows, out);
+        evaluate_rows(
+            self.isa,
+            &self.core,
+            &mut s,
+            self.pairs(),
+            rows,
+            out,
+            Pass::Cost,
+        );
+    }
+
+    /// The tracking part of each cost (the paper's aircraft model only): every term but the
+    /// penalty, which is never negative and weighs `omega >= 0`, so never above the cost.
+    fn lower_bounds(&self, worker: usize, rows: &[f64], out: &mut [f64]) -> bool {
+        let p = &self.core.params;
+        if !(self.core.aircraft.is_paper_model() && p.omega >= 0.0 && p.horizon_s > 0.0) {
+            return false;
+        }
+        let mut s = self.scratch[worker]
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        evaluate_rows(self.isa, &self.core, &mut s, &[], rows, out, Pass::Bound);
+        true
     }
 }
 
@@ -957,6 +1047,7 @@ impl Problem for FormationCost {
                 pairs,
                 population,
                 out,
+                Pass::Cost,
             );
             return;
         };
@@ -974,7 +1065,7 @@ impl Problem for FormationCost {
                 [..(LANES * dim).min(population.len().saturating_sub(g * LANES * dim))];
             let k = LANES.min(out.len() - g * LANES);
             let mut costs = [0.0; LANES];
-            evaluate_rows(isa, core, s, pairs, rows, &mut costs[..k]);
+            evaluate_rows(isa, core, s, pairs, rows, &mut costs[..k], Pass::Cost);
             for (r, c) in results[g * LANES..][..k].iter().zip(&costs) {
                 r.store(c.to_bits(), Ordering::Relaxed);
             }
@@ -1215,7 +1306,7 @@ mod simd_tests {
             let refs: [&[f64]; LANES] = std::array::from_fn(|l| cands[l].as_slice());
             let mut reversed = refs;
             reversed.reverse();
-            for stats in [false, true] {
+            for pass in [Pass::Cost, Pass::Stats, Pass::Bound] {
                 let run = |isa, refs: &[&[f64]; LANES], cost: &mut FormationCost| {
                     dispatch(
                         isa,
@@ -1223,14 +1314,19 @@ mod simd_tests {
                         scratch(&mut cost.scratch[0]),
                         refs,
                         &cost.core.all_pairs,
-                        stats,
+                        pass,
                     )
                 };
                 let base = run(Isa::Baseline, &refs, &mut cost);
+                let parts = match pass {
+                    Pass::Cost => 2,
+                    Pass::Stats => 4,
+                    Pass::Bound => 1,
+                };
                 for &isa in &isas {
                     let wide = run(isa, &refs, &mut cost);
                     let back = run(isa, &reversed, &mut cost);
-                    for k in 0..if stats { 4 } else { 2 } {
+                    for k in 0..parts {
                         for l in 0..LANES {
                             assert_eq!(
                                 base[k][l].to_bits(),
@@ -1247,6 +1343,71 @@ mod simd_tests {
                 }
             }
         }
+    }
+
+    /// The lower bound is the cost's tracking part, bit for bit, so never above the cost:
+    /// with the speed floor met mid-step, a reference course and speed for the leader, roll
+    /// changes weighed, several steps, an obstacle, and in every build. Only the paper's model
+    /// has one.
+    #[test]
+    fn the_lower_bound_is_the_tracking_part_bit_for_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for (k, (start, slots, leader)) in fleets().into_iter().enumerate() {
+            let n = start.len();
+            let mut params =
+                CostParams::paper(1.0, 1 + k % 3, 10, [1.0, 3.0, 1.0, 1.0], 1e6, 5.0, 50.0);
+            params.roll_change_weight = if k == 1 { 40.0 } else { 0.0 };
+            if k == 2 {
+                params.slot_frame = SlotFrame::Leader;
+                params.leader_reference = Some(LeaderReference {
+                    speed_mps: 4.0,
+                    course_rad: 0.2,
+                    course_rate_rad_s: 0.05,
+                    course_turn_left_rad: 0.3,
+                    turn_in_s: 0.5,
+                    speed_weight: 10.0,
+                    course_weight: 100.0,
+                    roll_max_rad: 0.5,
+                });
+            }
+            let mut all = start.clone();
+            all.push(State::new(3.0, 1.0, 10.0, 10.0));
+            let mut all_slots = slots.clone();
+            all_slots.push([0.0; 4]);
+            let mut cost =
+                FormationCost::new(AircraftParams::default(), params, all, all_slots, leader)
+                    .with_obstacles(n, &[Control::new(1000.0, 0.3)]);
+            let dim = cost.bounds().0.len();
+            let rows: Vec<f64> = (0..3 * LANES + 3)
+                .flat_map(|_| random_candidate(&mut rng, dim, 6000.0, 1.0))
+                .collect();
+            let count = rows.len() / dim;
+            for isa in Isa::available() {
+                cost.set_isa(isa);
+                let mut bounds = vec![0.0; count];
+                assert!(cost.lower_bounds(0, &rows, &mut bounds));
+                for (row, b) in rows.chunks_exact(dim).zip(&bounds) {
+                    let parts = cost.breakdown(row);
+                    assert_eq!(b.to_bits(), parts.tracking.to_bits(), "fleet {k}, {isa:?}");
+                    assert!(*b <= parts.total);
+                }
+            }
+        }
+        let lagged = AircraftParams {
+            roll_tau_s: 0.3,
+            ..AircraftParams::default()
+        };
+        let cost = FormationCost::new(
+            lagged,
+            CostParams::paper(1.0, 1, 10, [1.0; 4], 1e6, 5.0, 50.0),
+            vec![State::new(2.0, 0.0, 0.0, 0.0); 2],
+            vec![[0.0; 4]; 2],
+            0,
+        );
+        assert!(
+            !cost.lower_bounds(0, &[0.0; 4], &mut [0.0]),
+            "no bound for the lagged model"
+        );
     }
 
     /// Fleets for the pruning and threading tests: (start, slots, leader).

@@ -11,8 +11,11 @@
 //! (run key, generation, member). A generation's trials are therefore made, evaluated and
 //! selected in chunks in any order and on any number of threads ([`Problem::shared`]: the
 //! calling thread and workers kept spinning for the whole run, `team`), with the same result
-//! bits. jDE and SHADE draw from the injected RNG in order and evaluate whole generations
-//! through [`Problem::cost_population`].
+//! bits. A shared cost may also offer a cheap lower bound ([`SharedCost::lower_bounds`]): a
+//! trial bounded above its target's cost loses without being costed, and the rest are costed
+//! together in full SIMD groups, so the result is the same bits with or without one. jDE and
+//! SHADE draw from the injected RNG in order and evaluate whole generations through
+//! [`Problem::cost_population`].
 //!
 //! Bounds: a mutant coordinate outside `[lo, hi]` is "bounced back" to a uniformly random point
 //! between the base vector's coordinate and the violated bound (`x_r1 + U(0,1) (lo - x_r1)`), as
@@ -78,6 +81,14 @@ pub trait SharedCost: Sync {
     /// thread count of [`Problem::shared`]; one thread at a time per worker index). The same
     /// bits as [`Problem::cost_population`] of the same rows.
     fn cost_rows(&self, worker: usize, rows: &[f64], out: &mut [f64]);
+
+    /// A lower bound of each row's cost into `out`, cheaper to compute than the cost, or
+    /// false (the default) when the problem has none. DE/rand/1/bin then costs only the trials
+    /// whose bound does not exceed their target's cost: the others lose the selection
+    /// whatever their cost, so the run is the same bits.
+    fn lower_bounds(&self, _worker: usize, _rows: &[f64], _out: &mut [f64]) -> bool {
+        false
+    }
 }
 
 /// Why a solver run ended.
@@ -372,6 +383,24 @@ fn min(a: f64, b: f64) -> f64 {
 /// rows are padded to whole spans.
 const SPAN: usize = 8;
 
+/// Trials whose lower bound did not decide their selection, waiting to be costed together.
+struct Pending {
+    members: [usize; CHUNK],
+    /// [`CHUNK`] rows of `dim`.
+    rows: Vec<f64>,
+    count: usize,
+}
+
+impl Pending {
+    fn new(dim: usize) -> Self {
+        Self {
+            members: [0; CHUNK],
+            rows: vec![0.0; CHUNK * dim],
+            count: 0,
+        }
+    }
+}
+
 /// The population and costs of two generations (the one read, the one written, by round
 /// parity) as bits, so that several threads may fill disjoint rows without locks; a round's
 /// rows are read only after the round is over.
@@ -510,15 +539,21 @@ impl Generations {
         }
     }
 
-    /// Round `round`'s chunk `chunk`: its trials, their costs by `eval`, and selection into
-    /// the generation it writes. `trials` holds [`CHUNK`] rows.
+    /// Round `round`'s chunk `chunk`: its trials and their selection into the generation it
+    /// writes. With a lower bound from `bound` (see [`SharedCost::lower_bounds`]), trials
+    /// bounded above their target's cost lose at once and the others wait in `pending` for
+    /// their cost by `eval`, [`CHUNK`] at a time (a full SIMD group, [`Self::flush`] for the
+    /// rest); without one, every trial is costed. Returns how many members were selected.
+    /// `trials` holds [`CHUNK`] rows.
     fn chunk(
         &self,
         round: u64,
         chunk: usize,
         trials: &mut [f64],
+        pending: &mut Pending,
         eval: &mut impl FnMut(&[f64], &mut [f64]),
-    ) {
+        bound: &mut impl FnMut(&[f64], &mut [f64]) -> bool,
+    ) -> u64 {
         let dim = self.dim;
         let first = chunk * CHUNK;
         let count = CHUNK.min(self.np - first);
@@ -531,27 +566,76 @@ impl Generations {
         }
         #[cfg(not(target_arch = "x86_64"))]
         self.trials(round, first, count, trials);
-        let mut costs = [0.0; CHUNK];
-        eval(&trials[..count * dim], &mut costs[..count]);
-        let (src, dst) = ((round as usize + 1) % 2, round as usize % 2);
-        for (k, &c) in costs[..count].iter().enumerate() {
-            let i = first + k;
-            let old = Self::load(&self.cost[src][i]);
-            // NaN costs never win: `<=` is false for NaN. Selected without a branch (who
-            // wins is a coin flip too).
-            let win = c <= old || old.is_nan();
-            let (from, to) = (
-                &self.pop[src][i * self.stride..][..dim],
-                &self.pop[dst][i * self.stride..][..dim],
-            );
-            for ((t, f), o) in trials[k * dim..(k + 1) * dim].iter().zip(from).zip(to) {
-                o.store(
-                    pick(win, *t, f64::from_bits(f.load(Ordering::Relaxed))).to_bits(),
-                    Ordering::Relaxed,
-                );
+        let trials = &trials[..count * dim];
+        let mut values = [0.0; CHUNK];
+        if !bound(trials, &mut values[..count]) {
+            eval(trials, &mut values[..count]);
+            for (k, (row, &c)) in trials.chunks_exact(dim).zip(&values).enumerate() {
+                self.select(round, first + k, row, c);
             }
-            self.cost[dst][i].store(pick(win, c, old).to_bits(), Ordering::Relaxed);
+            return count as u64;
         }
+        let src = (round as usize + 1) % 2;
+        let mut selected = 0;
+        for (k, (row, &b)) in trials.chunks_exact(dim).zip(&values).enumerate() {
+            let i = first + k;
+            if b > Self::load(&self.cost[src][i]) {
+                // Loses: the selection keeps the target (`b` is above its cost).
+                self.select(round, i, row, b);
+                selected += 1;
+            } else {
+                pending.rows[pending.count * dim..][..dim].copy_from_slice(row);
+                pending.members[pending.count] = i;
+                pending.count += 1;
+                if pending.count == CHUNK {
+                    selected += self.flush(round, pending, eval);
+                }
+            }
+        }
+        selected
+    }
+
+    /// Cost the trials waiting in `pending` and select them; returns how many.
+    fn flush(
+        &self,
+        round: u64,
+        pending: &mut Pending,
+        eval: &mut impl FnMut(&[f64], &mut [f64]),
+    ) -> u64 {
+        let (n, dim) = (pending.count, self.dim);
+        if n == 0 {
+            return 0;
+        }
+        let mut costs = [0.0; CHUNK];
+        eval(&pending.rows[..n * dim], &mut costs[..n]);
+        let rows = pending.rows.chunks_exact(dim);
+        for ((row, &i), &c) in rows.zip(&pending.members[..n]).zip(&costs[..n]) {
+            self.select(round, i, row, c);
+        }
+        pending.count = 0;
+        n as u64
+    }
+
+    /// Member `i` of the generation round `round` writes: `trial` at cost `c` if that is no
+    /// worse than the target's, else the target.
+    fn select(&self, round: u64, i: usize, trial: &[f64], c: f64) {
+        let dim = self.dim;
+        let (src, dst) = ((round as usize + 1) % 2, round as usize % 2);
+        let old = Self::load(&self.cost[src][i]);
+        // NaN costs never win: `<=` is false for NaN. Selected without a branch (who
+        // wins is a coin flip too).
+        let win = c <= old || old.is_nan();
+        let (from, to) = (
+            &self.pop[src][i * self.stride..][..dim],
+            &self.pop[dst][i * self.stride..][..dim],
+        );
+        for ((t, f), o) in trial.iter().zip(from).zip(to) {
+            o.store(
+                pick(win, *t, f64::from_bits(f.load(Ordering::Relaxed))).to_bits(),
+                Ordering::Relaxed,
+            );
+        }
+        self.cost[dst][i].store(pick(win, c, old).to_bits(), Ordering::Relaxed);
     }
 
     /// Costs of generation `round` (0 = the initial population).
@@ -653,21 +737,30 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
     let pool = shared.and_then(|(_, t)| crate::pool::workers(t - 1));
     let ran = match (shared, pool) {
         (Some((cost_fn, threads)), Some(pool)) => {
-            let rounds = team::Rounds::new(chunks);
+            let rounds = team::Rounds::new(chunks, np);
             let g = &g;
             let rounds = &rounds;
             pool.in_place_scope(|scope| {
                 for worker in 1..threads.min(chunks) {
                     scope.spawn(move |_| {
                         let mut trials = vec![0.0; CHUNK * dim];
-                        rounds.serve(&mut |r, c| {
-                            g.chunk(r, c, &mut trials, &mut |rows, out| {
-                                cost_fn.cost_rows(worker, rows, out)
-                            })
+                        let mut pending = Pending::new(dim);
+                        let mut eval =
+                            |rows: &[f64], out: &mut [f64]| cost_fn.cost_rows(worker, rows, out);
+                        let mut bound =
+                            |rows: &[f64], out: &mut [f64]| cost_fn.lower_bounds(worker, rows, out);
+                        rounds.serve(&mut |r, c| match c {
+                            Some(c) => {
+                                g.chunk(r, c, &mut trials, &mut pending, &mut eval, &mut bound)
+                            }
+                            None => g.flush(r, &mut pending, &mut eval),
                         });
                     });
                 }
                 let mut trials = vec![0.0; CHUNK * dim];
+                let mut pending = Pending::new(dim);
+                let mut eval = |rows: &[f64], out: &mut [f64]| cost_fn.cost_rows(0, rows, out);
+                let mut bound = |rows: &[f64], out: &mut [f64]| cost_fn.lower_bounds(0, rows, out);
                 loop {
                     match next(round, &mut best, &mut history) {
                         Some(StopReason::Generations) => {}
@@ -678,10 +771,9 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                         None => break,
                     }
                     round += 1;
-                    rounds.run(round as u64, &mut |r, c| {
-                        g.chunk(r, c, &mut trials, &mut |rows, out| {
-                            cost_fn.cost_rows(0, rows, out)
-                        })
+                    rounds.run(round as u64, &mut |r, c| match c {
+                        Some(c) => g.chunk(r, c, &mut trials, &mut pending, &mut eval, &mut bound),
+                        None => g.flush(r, &mut pending, &mut eval),
                     });
                     evaluations += np;
                 }
@@ -692,9 +784,12 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         _ => false,
     };
     if !ran {
-        {
-            let mut trials = vec![0.0; CHUNK * dim];
-            loop {
+        let mut trials = vec![0.0; CHUNK * dim];
+        let mut pending = Pending::new(dim);
+        // A shared cost on this thread alone (for its lower bound), else the problem's own.
+        let mut one =
+            |mut eval: &mut dyn FnMut(&[f64], &mut [f64]),
+             mut bound: &mut dyn FnMut(&[f64], &mut [f64]) -> bool| loop {
                 match next(round, &mut best, &mut history) {
                     Some(StopReason::Generations) => {}
                     Some(s) => {
@@ -705,11 +800,29 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                 }
                 round += 1;
                 for c in 0..chunks {
-                    g.chunk(round as u64, c, &mut trials, &mut |rows, out| {
-                        problem.cost_population(rows, out)
-                    });
+                    g.chunk(
+                        round as u64,
+                        c,
+                        &mut trials,
+                        &mut pending,
+                        &mut eval,
+                        &mut bound,
+                    );
                 }
+                g.flush(round as u64, &mut pending, &mut eval);
                 evaluations += np;
+            };
+        match problem.shared() {
+            Some((cost_fn, _)) => one(
+                &mut |rows, out| cost_fn.cost_rows(0, rows, out),
+                &mut |rows, out| cost_fn.lower_bounds(0, rows, out),
+            ),
+            None => {
+                let mut no_bound = |_: &[f64], _: &mut [f64]| false;
+                one(
+                    &mut |rows, out| problem.cost_population(rows, out),
+                    &mut no_bound,
+                )
             }
         }
     }
@@ -956,6 +1069,77 @@ mod tests {
 
     /// The paper's variant on a problem evaluated by 1, 2 or 3 threads: the same bits, and
     /// every member inside the bounds.
+    #[test]
+    fn a_lower_bound_skips_costs_but_not_a_bit_of_the_result() {
+        use std::sync::atomic::AtomicUsize;
+        // Cost: a bowl plus a weighted penalty that is never negative; bound: the bowl alone.
+        struct Bounded {
+            lo: Vec<f64>,
+            hi: Vec<f64>,
+            threads: usize,
+            bound: bool,
+            costed: AtomicUsize,
+        }
+        fn bowl(row: &[f64]) -> f64 {
+            row.iter().map(|x| (x - 0.3) * (x - 0.3)).sum()
+        }
+        impl SharedCost for Bounded {
+            fn cost_rows(&self, _worker: usize, rows: &[f64], out: &mut [f64]) {
+                for (row, o) in rows.chunks_exact(self.lo.len()).zip(out.iter_mut()) {
+                    *o = bowl(row) + 10.0 * (row[0] - 0.25).max(0.0);
+                    self.costed.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            fn lower_bounds(&self, _worker: usize, rows: &[f64], out: &mut [f64]) -> bool {
+                for (row, o) in rows.chunks_exact(self.lo.len()).zip(out.iter_mut()) {
+                    *o = bowl(row);
+                }
+                self.bound
+            }
+        }
+        impl Problem for Bounded {
+            fn bounds(&self) -> (&[f64], &[f64]) {
+                (&self.lo, &self.hi)
+            }
+            fn cost(&mut self, x: &[f64]) -> f64 {
+                let mut out = [0.0];
+                self.cost_rows(0, x, &mut out);
+                out[0]
+            }
+            fn shared(&self) -> Option<(&dyn SharedCost, usize)> {
+                Some((self, self.threads))
+            }
+        }
+        let run = |threads, bound| {
+            let mut p = Bounded {
+                lo: vec![0.0; 7],
+                hi: vec![1.0; 7],
+                threads,
+                bound,
+                costed: AtomicUsize::new(0),
+            };
+            // 37 members: chunks of 8 leave trials over for the last flush of a round.
+            let params = DeParams::new(37, 0.9, 0.5, 60).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(11);
+            let r = minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap();
+            (r, p.costed.load(Ordering::Relaxed))
+        };
+        let (plain, all) = run(1, false);
+        for threads in [1, 2, 3] {
+            let (r, costed) = run(threads, true);
+            assert_eq!(
+                r.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                plain.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+            );
+            assert_eq!(r.history, plain.history);
+            assert_eq!(r.evaluations, plain.evaluations);
+            assert!(
+                costed < all / 2,
+                "{threads} threads: {costed} of {all} costed"
+            );
+        }
+    }
+
     #[test]
     fn any_thread_count_gives_the_same_bits() {
         struct Shared {

@@ -14,35 +14,51 @@ const LOW: u64 = u32::MAX as u64;
 /// Spins before a waiting thread starts yielding its core.
 const SPINS: u32 = 1 << 12;
 
-/// One run's rounds: `claim` holds `round << 32 | next chunk`, `done` the chunks of the
+/// One run's rounds: `claim` holds `round << 32 | next chunk`, `done` the units of the
 /// current round finished.
 pub(super) struct Rounds {
     claim: AtomicU64,
     done: AtomicU64,
     chunks: u64,
+    units: u64,
 }
 
+/// The work of a round: `work(round, Some(chunk))` does a chunk, `work(round, None)` finishes
+/// what the thread's chunks left over once none is left to claim; each returns how many of
+/// the round's units it finished.
+pub(super) trait Work: FnMut(u64, Option<usize>) -> u64 {}
+impl<F: FnMut(u64, Option<usize>) -> u64> Work for F {}
+
 impl Rounds {
-    /// Rounds of `chunks` chunks each; none has started.
-    pub fn new(chunks: usize) -> Self {
+    /// Rounds of `chunks` chunks and `units` units of work each; none has started.
+    pub fn new(chunks: usize, units: usize) -> Self {
         Self {
             claim: AtomicU64::new(chunks as u64),
             done: AtomicU64::new(0),
             chunks: chunks as u64,
+            units: units as u64,
         }
     }
 
     /// On the calling thread: start round `round` (1, 2, ...), do chunks of it with the
-    /// workers, and return once every chunk is done (its writes are then visible here).
-    pub fn run(&self, round: u64, work: &mut impl FnMut(u64, usize)) {
+    /// workers, and return once every unit is done (its writes are then visible here).
+    pub fn run(&self, round: u64, work: &mut impl Work) {
         self.done.store(0, Ordering::Relaxed);
         // Release: the workers that claim from this value see everything written before.
         self.claim.store(round << 32, Ordering::Release);
         self.help(work);
+        self.finish(round, work);
         let mut spins = 0;
-        while self.done.load(Ordering::Acquire) < self.chunks {
+        while self.done.load(Ordering::Acquire) < self.units {
             backoff(&mut spins);
         }
+    }
+
+    /// The thread's leftovers of round `round`.
+    fn finish(&self, round: u64, work: &mut impl Work) {
+        let n = work(round, None);
+        // Release: the caller's Acquire load of `done` sees the writes.
+        self.done.fetch_add(n, Ordering::Release);
     }
 
     /// End the run: the workers return from [`serve`](Self::serve).
@@ -51,7 +67,7 @@ impl Rounds {
     }
 
     /// On a worker: help with every round until [`stop`](Self::stop).
-    pub fn serve(&self, work: &mut impl FnMut(u64, usize)) {
+    pub fn serve(&self, work: &mut impl Work) {
         let mut spins = 0;
         loop {
             let c = self.claim.load(Ordering::Acquire);
@@ -63,6 +79,8 @@ impl Rounds {
                 if !self.help(work) {
                     return;
                 }
+                // The round cannot end before this thread's leftovers are done.
+                self.finish(c >> 32, work);
             } else {
                 backoff(&mut spins);
             }
@@ -70,7 +88,7 @@ impl Rounds {
     }
 
     /// Claim and do chunks until none is left in the current round; false once stopped.
-    fn help(&self, work: &mut impl FnMut(u64, usize)) -> bool {
+    fn help(&self, work: &mut impl Work) -> bool {
         loop {
             // Claim only when one seems left, so the counter never runs into the round bits.
             let c = self.claim.load(Ordering::Acquire);
@@ -88,9 +106,9 @@ impl Rounds {
             if chunk >= self.chunks {
                 return true;
             }
-            work(c >> 32, chunk as usize);
+            let n = work(c >> 32, Some(chunk as usize));
             // Release: the caller's Acquire load of `done` sees the chunk's writes.
-            self.done.fetch_add(1, Ordering::Release);
+            self.done.fetch_add(n, Ordering::Release);
         }
     }
 }

@@ -112,14 +112,14 @@ fn blend(m: bool, a: f64, b: f64) -> f64 {
 /// cosine, then position) are independent, so the CPU overlaps them. Five makes the default
 /// ten samples a step two whole blocks; four made three, the last half of it a repeated sample
 /// computed for nothing, and the arcs 10 % slower (`cargo bench --bench horizon`).
-const BLOCK: usize = 5;
+pub const BLOCK: usize = 5;
 
 /// Evaluate [`eval`] at `t = q dt`, `q = 1..=count`, into `xs[q - 1]`, `ys[q - 1]`, on `first`
 /// or (with `TAIL`, per lane, after `t_floor`) on `tail` at local time `t - t_floor`: the same
 /// arithmetic value for value as [`eval`] on the lane's segment. Returns `(v, psi, x, y)` at
 /// `q = count`.
 #[inline(always)]
-fn sample_blocks<const TAIL: bool>(
+fn sample_blocks<const TAIL: bool, const B: usize>(
     first: &SegLanes,
     tail: &SegLanes,
     t_floor: &Lanes,
@@ -132,13 +132,13 @@ fn sample_blocks<const TAIL: bool>(
     let mut q0 = 1;
     while q0 <= count {
         // A short last block repeats its last sample (computed, not stored).
-        let len = BLOCK.min(count + 1 - q0);
-        let t: [f64; BLOCK] = std::array::from_fn(|j| (q0 + j).min(count) as f64 * dt);
-        let mut v = [[0.0; LANES]; BLOCK];
-        let mut psi = [[0.0; LANES]; BLOCK];
-        let mut x = [[0.0; LANES]; BLOCK];
-        let mut y = [[0.0; LANES]; BLOCK];
-        for j in 0..BLOCK {
+        let len = B.min(count + 1 - q0);
+        let t: [f64; B] = std::array::from_fn(|j| (q0 + j).min(count) as f64 * dt);
+        let mut v = [[0.0; LANES]; B];
+        let mut psi = [[0.0; LANES]; B];
+        let mut x = [[0.0; LANES]; B];
+        let mut y = [[0.0; LANES]; B];
+        for j in 0..B {
             for l in 0..LANES {
                 let tl = TAIL && t[j] > t_floor[l];
                 let pick = |a: &Lanes, b: &Lanes| blend(tl, a[l], b[l]);
@@ -156,7 +156,7 @@ fn sample_blocks<const TAIL: bool>(
                     pick(&first.psi0, &tail.psi0) + if acc == 0.0 { linear } else { logarithmic };
             }
         }
-        for j in 0..BLOCK {
+        for j in 0..B {
             for l in 0..LANES {
                 let tl = TAIL && t[j] > t_floor[l];
                 let pick = |a: &Lanes, b: &Lanes| blend(tl, a[l], b[l]);
@@ -194,15 +194,16 @@ pub fn sample_lanes(
     xs: &mut [Lanes],
     ys: &mut [Lanes],
 ) -> ([State; LANES], [bool; LANES]) {
-    sample_lanes_from(p, start, None, u, dt, count, xs, ys)
+    sample_lanes_from::<BLOCK>(p, start, None, u, dt, count, xs, ys)
 }
 
 /// As [`sample_lanes`], with `start_sin_cos = Some(sin_cos(psi))` when every lane starts at
-/// the same heading `psi` (the first step of a horizon: computed once, not per call). The
-/// same bits either way.
+/// the same heading `psi` (the first step of a horizon: computed once, not per call), and
+/// `B` samples evaluated together ([`BLOCK`]; 1 when only the end is asked for). The same
+/// bits either way.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn sample_lanes_from(
+pub fn sample_lanes_from<const B: usize>(
     p: &AircraftParams,
     start: &[State; LANES],
     start_sin_cos: Option<(f64, f64)>,
@@ -251,7 +252,7 @@ pub fn sample_lanes_from(
     let end_t = count as f64 * dt;
     let last = if t_floor.iter().all(|&t| t >= end_t) {
         // No lane meets the speed floor within the samples: one segment, nothing to select.
-        sample_blocks::<false>(&first, &first, &t_floor, dt, count, xs, ys)
+        sample_blocks::<false, B>(&first, &first, &t_floor, dt, count, xs, ys)
     } else {
         // The tail at the floor speed, from the state where the floor is met (lanes that never
         // meet it get a tail from the end, which they never use).
@@ -276,7 +277,7 @@ pub fn sample_lanes_from(
         for l in 0..LANES {
             series[l] |= tail_series[l] && t_floor[l] < end_t;
         }
-        sample_blocks::<true>(&first, &tail, &t_floor, dt, count, xs, ys)
+        sample_blocks::<true, B>(&first, &tail, &t_floor, dt, count, xs, ys)
     };
     let mut end = [State::default(); LANES];
     for l in 0..LANES {
