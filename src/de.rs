@@ -448,7 +448,7 @@ impl Generations {
     /// coordinates [`SPAN`] at a time from the four padded rows it mixes (the loop over a
     /// span is what vectorizes).
     #[inline(always)]
-    fn trials(&self, round: u64, first: usize, count: usize, out: &mut [f64]) {
+    fn trials<const WIDE: bool>(&self, round: u64, first: usize, count: usize, out: &mut [f64]) {
         let (np, dim, stride) = (self.np, self.dim, self.stride);
         let src = self.view(round as usize + 1);
         let half = dim.div_ceil(2);
@@ -500,33 +500,52 @@ impl Generations {
                         (bounces[2 * j], bounces[2 * j + 1]) = (b as u32, (b >> 32) as u32);
                     }
                 }
-                let span = |r: &[f64]| -> [f64; SPAN] {
+                let part = |r: &[f64]| -> [f64; SPAN] {
                     r[d0..d0 + SPAN]
                         .try_into()
                         .expect("rows are padded to whole spans")
                 };
-                let (t0, t1, t2, t3) = (span(rows[0]), span(rows[1]), span(rows[2]), span(rows[3]));
-                let (lo, hi) = (span(&self.lo), span(&self.hi));
-                let mut v = [0.0; SPAN];
-                for j in 0..SPAN {
-                    // Every coordinate's mutant and bounce are computed and the crossover only
-                    // selects: branches on these coin flips would be mispredicted half the time.
-                    let cross = (d0 + j == forced) | (u64::from(coins[j]) < self.cr_below);
-                    let base = t1[j];
-                    let m = base + self.f * (t2[j] - t3[j]);
-                    // Bounce back from the violated bound, with min/max and arithmetic only:
-                    // `bound` is the bound or, inside, `m` itself, and the step from the base
-                    // then `u` or 1 (a mutant inside stays, within an ulp, and the last clamp
-                    // keeps that ulp inside too).
-                    let bound = min(max(m, lo[j]), hi[j]);
-                    let u = max(
-                        // A uniform [0, 1): steps of 2^-32 of the span bounced into.
-                        f64::from(bounces[j]) * (1.0 / 4_294_967_296.0),
-                        f64::from(u8::from(bound == m)),
-                    );
-                    let m = min(max(base + u * (bound - base), lo[j]), hi[j]);
-                    v[j] = pick(cross, m, t0[j]);
-                }
+                let (t0, t1, t2, t3) = (part(rows[0]), part(rows[1]), part(rows[2]), part(rows[3]));
+                let (lo, hi) = (part(&self.lo), part(&self.hi));
+                let ts = [&t0, &t1, &t2, &t3];
+                #[cfg(target_arch = "x86_64")]
+                let v = if WIDE {
+                    // SAFETY: `WIDE` is set only by `trials_avx512`, for CPUs with its features.
+                    unsafe {
+                        mix_span_avx512(
+                            ts,
+                            &lo,
+                            &hi,
+                            &coins,
+                            &bounces,
+                            forced.wrapping_sub(d0),
+                            self.f,
+                            self.cr_below,
+                        )
+                    }
+                } else {
+                    mix_span(
+                        ts,
+                        &lo,
+                        &hi,
+                        &coins,
+                        &bounces,
+                        forced.wrapping_sub(d0),
+                        self.f,
+                        self.cr_below,
+                    )
+                };
+                #[cfg(not(target_arch = "x86_64"))]
+                let v = mix_span(
+                    ts,
+                    &lo,
+                    &hi,
+                    &coins,
+                    &bounces,
+                    forced.wrapping_sub(d0),
+                    self.f,
+                    self.cr_below,
+                );
                 // A whole span is one store (a copy of a variable length is a memmove call).
                 if d0 + SPAN <= dim {
                     row[d0..d0 + SPAN].copy_from_slice(&v);
@@ -562,10 +581,10 @@ impl Generations {
             // SAFETY: `avx512` is set only where the CPU has AVX-512 F, VL, DQ and BW.
             unsafe { trials_avx512(self, round, first, count, trials) };
         } else {
-            self.trials(round, first, count, trials);
+            self.trials::<false>(round, first, count, trials);
         }
         #[cfg(not(target_arch = "x86_64"))]
-        self.trials(round, first, count, trials);
+        self.trials::<false>(round, first, count, trials);
         let trials = &trials[..count * dim];
         let mut values = [0.0; CHUNK];
         if !bound(trials, &mut values[..count]) {
@@ -654,7 +673,89 @@ impl Generations {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
 unsafe fn trials_avx512(g: &Generations, round: u64, first: usize, count: usize, out: &mut [f64]) {
-    g.trials(round, first, count, out);
+    g.trials::<true>(round, first, count, out);
+}
+
+/// One span of a trial from the spans of its target `t[0]`, base `t[1]` and difference
+/// `t[2] - t[3]`, its bounds, crossover coins and bounces; coordinate `forced` of the
+/// span (if it is in it) crosses whatever its coin; `f` is F, `cr_below` CR times 2^32.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn mix_span(
+    t: [&[f64; SPAN]; 4],
+    lo: &[f64; SPAN],
+    hi: &[f64; SPAN],
+    coins: &[u32; SPAN],
+    bounces: &[u32; SPAN],
+    forced: usize,
+    f: f64,
+    cr_below: u64,
+) -> [f64; SPAN] {
+    let [t0, t1, t2, t3] = t;
+    let mut v = [0.0; SPAN];
+    for j in 0..SPAN {
+        // Every coordinate's mutant and bounce are computed and the crossover only
+        // selects: branches on these coin flips would be mispredicted half the time.
+        let cross = (j == forced) | (u64::from(coins[j]) < cr_below);
+        let base = t1[j];
+        let m = base + f * (t2[j] - t3[j]);
+        // Bounce back from the violated bound, with min/max and arithmetic only:
+        // `bound` is the bound or, inside, `m` itself, and the step from the base
+        // then `u` or 1 (a mutant inside stays, within an ulp, and the last clamp
+        // keeps that ulp inside too).
+        let bound = min(max(m, lo[j]), hi[j]);
+        let u = max(
+            // A uniform [0, 1): steps of 2^-32 of the span bounced into.
+            f64::from(bounces[j]) * (1.0 / 4_294_967_296.0),
+            f64::from(u8::from(bound == m)),
+        );
+        let m = min(max(base + u * (bound - base), lo[j]), hi[j]);
+        v[j] = pick(cross, m, t0[j]);
+    }
+    v
+}
+
+/// [`mix_span`] in AVX-512 vectors: the same operations lane by lane, so the same
+/// bits (the compiler packed that loop two numbers at a time at best). `max(a, b)` is
+/// `_mm512_max_pd(b, a)` (b where b > a, else a) and `min(a, b)` `_mm512_min_pd(b, a)`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn mix_span_avx512(
+    t: [&[f64; SPAN]; 4],
+    lo: &[f64; SPAN],
+    hi: &[f64; SPAN],
+    coins: &[u32; SPAN],
+    bounces: &[u32; SPAN],
+    forced: usize,
+    f: f64,
+    cr_below: u64,
+) -> [f64; SPAN] {
+    use std::arch::x86_64::*;
+    let load = |x: &[f64; SPAN]| _mm512_loadu_pd(x.as_ptr());
+    let [t0, t1, t2, t3] = t.map(load);
+    let (lo, hi) = (load(lo), load(hi));
+    let words = |x: &[u32; SPAN]| _mm256_loadu_si256(x.as_ptr().cast::<__m256i>());
+    let coins = _mm512_cvtepu32_epi64(words(coins));
+    let lanes = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
+    let cross = _mm512_cmplt_epu64_mask(coins, _mm512_set1_epi64(cr_below as i64))
+        | _mm512_cmpeq_epi64_mask(lanes, _mm512_set1_epi64(forced as i64));
+    let m = _mm512_add_pd(t1, _mm512_mul_pd(_mm512_set1_pd(f), _mm512_sub_pd(t2, t3)));
+    let bound = _mm512_min_pd(hi, _mm512_max_pd(lo, m));
+    let uniform = _mm512_mul_pd(
+        _mm512_cvtepu32_pd(words(bounces)),
+        _mm512_set1_pd(1.0 / 4_294_967_296.0),
+    );
+    let inside = _mm512_maskz_mov_pd(
+        _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(bound, m),
+        _mm512_set1_pd(1.0),
+    );
+    let u = _mm512_max_pd(inside, uniform);
+    let stepped = _mm512_add_pd(t1, _mm512_mul_pd(u, _mm512_sub_pd(bound, t1)));
+    let m = _mm512_min_pd(hi, _mm512_max_pd(lo, stepped));
+    let mut v = [0.0; SPAN];
+    _mm512_storeu_pd(v.as_mut_ptr(), _mm512_mask_blend_pd(cross, t0, m));
+    v
 }
 
 /// The paper's DE/rand/1/bin from the initial population. Each trial's random numbers come
@@ -1069,6 +1170,37 @@ mod tests {
 
     /// The paper's variant on a problem evaluated by 1, 2 or 3 threads: the same bits, and
     /// every member inside the bounds.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_avx512_span_is_the_portable_one_bit_for_bit() {
+        if !(std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512bw"))
+        {
+            eprintln!("skipped: this CPU has no AVX-512");
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for case in 0..20_000 {
+            // Mutants inside, beyond either bound and exactly on one; coins either side of CR.
+            let mut row =
+                || -> [f64; SPAN] { std::array::from_fn(|_| rng.random_range(-2.0..2.0)) };
+            let t = [row(), row(), row(), row()];
+            let lo = [-1.0, -1.0, 0.0, -0.5, -1.0, -1.0, 0.0, -0.5];
+            let hi = [1.0, 1.0, 0.5, 0.5, 1.0, 1.0, 0.5, 0.5];
+            let coins: [u32; SPAN] = std::array::from_fn(|_| rng.random());
+            let bounces: [u32; SPAN] = std::array::from_fn(|_| rng.random());
+            let forced = case % (2 * SPAN);
+            let (f, cr_below) = (0.9, [0, 1 << 31, 1 << 32][case % 3]);
+            let ts = [&t[0], &t[1], &t[2], &t[3]];
+            let a = mix_span(ts, &lo, &hi, &coins, &bounces, forced, f, cr_below);
+            // SAFETY: the CPU has the features (checked above).
+            let b = unsafe { mix_span_avx512(ts, &lo, &hi, &coins, &bounces, forced, f, cr_below) };
+            assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "case {case}");
+        }
+    }
+
     #[test]
     fn a_lower_bound_skips_costs_but_not_a_bit_of_the_result() {
         use std::sync::atomic::AtomicUsize;
