@@ -33,13 +33,16 @@
 //! costs a fraction of it ([`SharedCost::lower_bounds`], paper model only): DE/rand/1/bin
 //! costs in full only the trials it cannot reject by it.
 
+// Index loops over lanes are the point: they are what the vectorizer packs.
+#![allow(clippy::needless_range_loop)]
+
 use crate::comm::{comm_pairs, CommMode};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use crate::de::{Problem, SharedCost};
 use crate::fastmath::sin_cos;
-use crate::model::lanes::{resample_lane, sample_lanes_from, Lanes, BLOCK, LANES};
+use crate::model::lanes::{resample_lane, sample_lanes_from, Lanes, StateLanes, BLOCK, LANES};
 use crate::model::{lagged, wrap_pi, AircraftParams, Control, State};
 
 /// The frame the slots' positions are given in.
@@ -282,7 +285,7 @@ fn pairs(
 /// evaluation allocates nothing.
 #[derive(Debug, Clone)]
 struct Scratch {
-    states: Vec<[State; LANES]>,
+    states: Vec<StateLanes>,
     xs: Vec<Lanes>,
     ys: Vec<Lanes>,
     /// Largest speed of each UAV during the current step (speed is monotone over a step).
@@ -391,7 +394,7 @@ impl FormationCost {
         let start_sin_cos = start.iter().map(|s| sin_cos(s.psi_rad)).collect();
         let stride = params.samples_per_step + 1;
         let scratch = Scratch {
-            states: vec![[State::default(); LANES]; n],
+            states: vec![StateLanes::default(); n],
             xs: vec![[0.0; LANES]; n * stride],
             ys: vec![[0.0; LANES]; n * stride],
             vmax: vec![[0.0; LANES]; n],
@@ -693,10 +696,8 @@ fn sample_step<const B: usize>(
             std::array::from_fn(|l| Control::new(cands[l][k], cands[l][k + 1]));
         let xs = &mut sc.xs[i * stride..(i + 1) * stride];
         let ys = &mut sc.ys[i * stride..(i + 1) * stride];
-        for l in 0..LANES {
-            xs[0][l] = start[l].x_m;
-            ys[0][l] = start[l].y_m;
-        }
+        xs[0] = start.x;
+        ys[0] = start.y;
         let end = if aircraft.is_paper_model() {
             // Every lane starts the first step from the same state.
             let start_sin_cos = (step == 0).then(|| core.start_sin_cos[i]);
@@ -712,31 +713,32 @@ fn sample_step<const B: usize>(
             );
             for l in 0..LANES {
                 if series[l] {
-                    end[l] = resample_lane(
+                    let s = resample_lane(
                         aircraft,
-                        &start[l],
+                        &start.lane(l),
                         &u[l],
                         dt,
                         l,
                         &mut xs[1..=s_count],
                         &mut ys[1..=s_count],
                     );
+                    end.set_lane(l, s);
                 }
             }
             end
         } else {
-            lagged::sample_lanes(
+            StateLanes::from_states(&lagged::sample_lanes(
                 aircraft,
-                &start,
+                &start.to_states(),
                 &u,
                 dt,
                 s_count,
                 &mut xs[1..],
                 &mut ys[1..],
-            )
+            ))
         };
         for l in 0..LANES {
-            sc.vmax[i][l] = start[l].v_mps.max(end[l].v_mps);
+            sc.vmax[i][l] = start.v[l].max(end.v[l]);
         }
         sc.states[i] = end;
     }
@@ -777,7 +779,7 @@ fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
             Some(r) => lead_sc = [sin_cos(r.course_at(t_end)); LANES],
             None => {
                 for l in 0..LANES {
-                    lead_sc[l] = sin_cos(lead[l].psi_rad);
+                    lead_sc[l] = sin_cos(lead.psi[l]);
                 }
             }
         }
@@ -785,10 +787,10 @@ fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
     for (s, slot) in sc.states[..core.members].iter().zip(&core.slots) {
         for l in 0..LANES {
             let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
-            let e0 = slot[0] - (s[l].v_mps - lead[l].v_mps);
-            let e1 = wrap_pi(slot[1] - (s[l].psi_rad - lead[l].psi_rad));
-            let e2 = dx - (s[l].x_m - lead[l].x_m);
-            let e3 = dy - (s[l].y_m - lead[l].y_m);
+            let e0 = slot[0] - (s.v[l] - lead.v[l]);
+            let e1 = wrap_pi(slot[1] - (s.psi[l] - lead.psi[l]));
+            let e2 = dx - (s.x[l] - lead.x[l]);
+            let e3 = dy - (s.y[l] - lead.y[l]);
             tracking[l] += p.q_diag[0] * e0 * e0
                 + p.q_diag[1] * e1 * e1
                 + p.q_diag[2] * e2 * e2
@@ -797,8 +799,8 @@ fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
     }
     if let Some(r) = p.leader_reference {
         for l in 0..LANES {
-            let ev = lead[l].v_mps - r.speed_mps;
-            let ec = wrap_pi(lead[l].psi_rad - r.course_at(t_end));
+            let ev = lead.v[l] - r.speed_mps;
+            let ec = wrap_pi(lead.psi[l] - r.course_at(t_end));
             tracking[l] += r.speed_weight * ev * ev + r.course_weight * ec * ec;
         }
     }
@@ -815,7 +817,7 @@ fn bound_lanes(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) -> Lanes 
     let dt = p.horizon_s / p.samples_per_step as f64;
     let end = p.samples_per_step as f64 * dt;
     for (lanes, s) in sc.states.iter_mut().zip(&core.start) {
-        *lanes = [*s; LANES];
+        *lanes = StateLanes::splat(*s);
     }
     let mut tracking = [0.0; LANES];
     for step in 0..p.prediction_steps {
@@ -844,7 +846,7 @@ fn evaluate_lanes<const STATS: bool>(
     let safe2 = p.d_safe_m * p.d_safe_m;
     let com2 = p.d_com_m * p.d_com_m;
     for (lanes, s) in sc.states.iter_mut().zip(&core.start) {
-        *lanes = [*s; LANES];
+        *lanes = StateLanes::splat(*s);
     }
     let mut tracking = [0.0; LANES];
     let mut penalty = [0.0; LANES];
@@ -860,7 +862,7 @@ fn evaluate_lanes<const STATS: bool>(
             // changes).
             for s in &sc.states[..core.members] {
                 for l in 0..LANES {
-                    let v = s[l].v_mps;
+                    let v = s.v[l];
                     let out = (b.floor_mps - v).max(0.0) + (v - b.ceiling_mps).max(0.0);
                     penalty[l] += out * p.horizon_s;
                 }

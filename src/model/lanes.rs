@@ -16,6 +16,53 @@ pub const LANES: usize = 8;
 /// One number per lane.
 pub type Lanes = [f64; LANES];
 
+/// [`LANES`] states, one per lane, stored field by field: what the lane loops read and write
+/// whole (an array of [`State`]s would be taken apart and put together at every step).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StateLanes {
+    pub v: Lanes,
+    pub psi: Lanes,
+    pub x: Lanes,
+    pub y: Lanes,
+    pub roll: Lanes,
+}
+
+impl StateLanes {
+    /// `s` in every lane.
+    pub fn splat(s: State) -> Self {
+        Self {
+            v: [s.v_mps; LANES],
+            psi: [s.psi_rad; LANES],
+            x: [s.x_m; LANES],
+            y: [s.y_m; LANES],
+            roll: [s.roll_rad; LANES],
+        }
+    }
+
+    pub fn from_states(s: &[State; LANES]) -> Self {
+        Self {
+            v: s.map(|s| s.v_mps),
+            psi: s.map(|s| s.psi_rad),
+            x: s.map(|s| s.x_m),
+            y: s.map(|s| s.y_m),
+            roll: s.map(|s| s.roll_rad),
+        }
+    }
+
+    pub fn lane(&self, l: usize) -> State {
+        State::new(self.v[l], self.psi[l], self.x[l], self.y[l]).with_roll(self.roll[l])
+    }
+
+    pub fn set_lane(&mut self, l: usize, s: State) {
+        (self.v[l], self.psi[l], self.x[l], self.y[l], self.roll[l]) =
+            (s.v_mps, s.psi_rad, s.x_m, s.y_m, s.roll_rad);
+    }
+
+    pub fn to_states(&self) -> [State; LANES] {
+        std::array::from_fn(|l| self.lane(l))
+    }
+}
+
 /// Closed-form constants of one segment, per lane.
 #[derive(Clone, Copy, Default)]
 struct SegLanes {
@@ -194,7 +241,17 @@ pub fn sample_lanes(
     xs: &mut [Lanes],
     ys: &mut [Lanes],
 ) -> ([State; LANES], [bool; LANES]) {
-    sample_lanes_from::<BLOCK>(p, start, None, u, dt, count, xs, ys)
+    let (end, series) = sample_lanes_from::<BLOCK>(
+        p,
+        &StateLanes::from_states(start),
+        None,
+        u,
+        dt,
+        count,
+        xs,
+        ys,
+    );
+    (end.to_states(), series)
 }
 
 /// As [`sample_lanes`], with `start_sin_cos = Some(sin_cos(psi))` when every lane starts at
@@ -205,14 +262,14 @@ pub fn sample_lanes(
 #[allow(clippy::too_many_arguments)]
 pub fn sample_lanes_from<const B: usize>(
     p: &AircraftParams,
-    start: &[State; LANES],
+    start: &StateLanes,
     start_sin_cos: Option<(f64, f64)>,
     u: &[Control; LANES],
     dt: f64,
     count: usize,
     xs: &mut [Lanes],
     ys: &mut [Lanes],
-) -> ([State; LANES], [bool; LANES]) {
+) -> (StateLanes, [bool; LANES]) {
     let (mut v0, mut psi0, mut x0, mut y0, mut a, mut c) = (
         [0.0; LANES],
         [0.0; LANES],
@@ -223,10 +280,10 @@ pub fn sample_lanes_from<const B: usize>(
     );
     let mut t_floor = [0.0; LANES];
     for l in 0..LANES {
-        v0[l] = start[l].v_mps.max(p.speed_min_mps);
-        psi0[l] = start[l].psi_rad;
-        x0[l] = start[l].x_m;
-        y0[l] = start[l].y_m;
+        v0[l] = start.v[l].max(p.speed_min_mps);
+        psi0[l] = start.psi[l];
+        x0[l] = start.x[l];
+        y0[l] = start.y[l];
         let acc = p.accel(u[l].thrust_n);
         // Already at the floor with thrust below drag: it stays there.
         a[l] = if acc < 0.0 && v0[l] <= p.speed_min_mps {
@@ -279,10 +336,14 @@ pub fn sample_lanes_from<const B: usize>(
         }
         sample_blocks::<true, B>(&first, &tail, &t_floor, dt, count, xs, ys)
     };
-    let mut end = [State::default(); LANES];
-    for l in 0..LANES {
-        end[l] = State::new(last[0][l], last[1][l], last[2][l], last[3][l]);
-    }
+    let [v, psi, x, y] = last;
+    let end = StateLanes {
+        v,
+        psi,
+        x,
+        y,
+        roll: [0.0; LANES],
+    };
     (end, series)
 }
 
