@@ -24,7 +24,7 @@
 //! away the base's information (as a uniform re-draw does). On the paper's experiment 1 it gave
 //! the smallest worst-case slot error of the three (see the note of issue 2).
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use rand::Rng;
 use thiserror::Error;
@@ -383,6 +383,10 @@ fn min(a: f64, b: f64) -> f64 {
 /// rows are padded to whole spans.
 const SPAN: usize = 8;
 
+/// Rounds between tries of a lower bound that stopped paying (see
+/// [`Generations::review_bound`]).
+const PROBE: usize = 8;
+
 /// Trials whose lower bound did not decide their selection, waiting to be costed together.
 struct Pending {
     members: [usize; CHUNK],
@@ -422,6 +426,10 @@ struct Generations {
     avx512: bool,
     pop: [Vec<AtomicU64>; 2],
     cost: [Vec<AtomicU64>; 2],
+    /// Judge trials by the cost's lower bound this round (see [`Self::review_bound`]).
+    bounding: AtomicBool,
+    /// Trials the bound rejected this round.
+    rejected: AtomicU64,
 }
 
 impl Generations {
@@ -587,7 +595,7 @@ impl Generations {
         self.trials::<false>(round, first, count, trials);
         let trials = &trials[..count * dim];
         let mut values = [0.0; CHUNK];
-        if !bound(trials, &mut values[..count]) {
+        if !self.bounding.load(Ordering::Relaxed) || !bound(trials, &mut values[..count]) {
             eval(trials, &mut values[..count]);
             for (k, (row, &c)) in trials.chunks_exact(dim).zip(&values).enumerate() {
                 self.select(round, first + k, row, c);
@@ -595,13 +603,14 @@ impl Generations {
             return count as u64;
         }
         let src = (round as usize + 1) % 2;
-        let mut selected = 0;
+        let (mut selected, mut rejected) = (0, 0);
         for (k, (row, &b)) in trials.chunks_exact(dim).zip(&values).enumerate() {
             let i = first + k;
             if b > Self::load(&self.cost[src][i]) {
                 // Loses: the selection keeps the target (`b` is above its cost).
                 self.select(round, i, row, b);
                 selected += 1;
+                rejected += 1;
             } else {
                 pending.rows[pending.count * dim..][..dim].copy_from_slice(row);
                 pending.members[pending.count] = i;
@@ -611,7 +620,22 @@ impl Generations {
                 }
             }
         }
+        self.rejected.fetch_add(rejected, Ordering::Relaxed);
         selected
+    }
+
+    /// Between rounds (after round `round`): go on judging by the lower bound while it
+    /// rejects at least half the trials, below which computing it costs more than it saves
+    /// (N = 50 at p = 3 was slower with it), and try it again every [`PROBE`] rounds. Either
+    /// way the selections are the same.
+    fn review_bound(&self, round: usize) {
+        let rejected = self.rejected.swap(0, Ordering::Relaxed);
+        let on = if self.bounding.load(Ordering::Relaxed) {
+            2 * rejected >= self.np as u64
+        } else {
+            round.is_multiple_of(PROBE)
+        };
+        self.bounding.store(on, Ordering::Relaxed);
     }
 
     /// Cost the trials waiting in `pending` and select them; returns how many.
@@ -809,6 +833,8 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         avx512: false,
         pop: [atomics(&padded(&pop)), atomics(&padded(&pop))],
         cost: [atomics(&cost), atomics(&cost)],
+        bounding: AtomicBool::new(true),
+        rejected: AtomicU64::new(0),
     };
     let chunks = np.div_ceil(CHUNK);
     let mut best = argmin(&cost);
@@ -819,6 +845,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
     // Between rounds: the best so far, and whether to go on.
     let mut next = |round: usize, best: &mut usize, history: &mut Vec<f64>| -> Option<StopReason> {
         if round > 0 {
+            g.review_bound(round);
             let costs = g.costs(round);
             *best = argmin(&costs);
             history.push(costs[*best]);
