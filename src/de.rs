@@ -1237,7 +1237,10 @@ mod tests {
             hi: Vec<f64>,
             threads: usize,
             bound: bool,
+            /// A bound that never rejects (zero), which the run should stop asking for.
+            useless: bool,
             costed: AtomicUsize,
+            bounded: AtomicUsize,
         }
         fn bowl(row: &[f64]) -> f64 {
             row.iter().map(|x| (x - 0.3) * (x - 0.3)).sum()
@@ -1251,7 +1254,8 @@ mod tests {
             }
             fn lower_bounds(&self, _worker: usize, rows: &[f64], out: &mut [f64]) -> bool {
                 for (row, o) in rows.chunks_exact(self.lo.len()).zip(out.iter_mut()) {
-                    *o = bowl(row);
+                    *o = if self.useless { 0.0 } else { bowl(row) };
+                    self.bounded.fetch_add(1, Ordering::Relaxed);
                 }
                 self.bound
             }
@@ -1269,32 +1273,45 @@ mod tests {
                 Some((self, self.threads))
             }
         }
-        let run = |threads, bound| {
+        let run = |threads, bound, useless| {
             let mut p = Bounded {
                 lo: vec![0.0; 7],
                 hi: vec![1.0; 7],
                 threads,
                 bound,
+                useless,
                 costed: AtomicUsize::new(0),
+                bounded: AtomicUsize::new(0),
             };
             // 37 members: chunks of 8 leave trials over for the last flush of a round.
             let params = DeParams::new(37, 0.9, 0.5, 60).unwrap();
             let mut rng = ChaCha8Rng::seed_from_u64(11);
             let r = minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap();
-            (r, p.costed.load(Ordering::Relaxed))
+            (r, p.costed.into_inner(), p.bounded.into_inner())
         };
-        let (plain, all) = run(1, false);
-        for threads in [1, 2, 3] {
-            let (r, costed) = run(threads, true);
+        let (plain, all, _) = run(1, false, false);
+        let same = |r: &DeResult| {
             assert_eq!(
                 r.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
                 plain.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
             );
             assert_eq!(r.history, plain.history);
             assert_eq!(r.evaluations, plain.evaluations);
+        };
+        for threads in [1, 2, 3] {
+            let (r, costed, _) = run(threads, true, false);
+            same(&r);
             assert!(
                 costed < all / 2,
                 "{threads} threads: {costed} of {all} costed"
+            );
+            // A bound that rejects nothing is asked for in one generation of eight or so.
+            let (r, costed, bounded) = run(threads, true, true);
+            same(&r);
+            assert_eq!(costed, all, "{threads} threads");
+            assert!(
+                bounded < all / 4,
+                "{threads} threads: {bounded} of {all} bounded"
             );
         }
     }
