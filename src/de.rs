@@ -426,9 +426,16 @@ struct Generations {
     avx512: bool,
     pop: [Vec<AtomicU64>; 2],
     cost: [Vec<AtomicU64>; 2],
-    /// Judge trials by the cost's lower bound this round (see [`Self::review_bound`]).
-    bounding: AtomicBool,
-    /// Trials the bound rejected this round.
+    /// Whether this round judges trials by the cost's lower bound, and how many it rejected
+    /// (see [`Self::review_bound`]).
+    bound: BoundUse,
+}
+
+/// Written by every thread while the rest of [`Generations`] is only read: on a cache line of
+/// its own (beside the numbers every trial reads, it made two threads 8 % slower).
+#[repr(align(128))]
+struct BoundUse {
+    on: AtomicBool,
     rejected: AtomicU64,
 }
 
@@ -595,7 +602,7 @@ impl Generations {
         self.trials::<false>(round, first, count, trials);
         let trials = &trials[..count * dim];
         let mut values = [0.0; CHUNK];
-        if !self.bounding.load(Ordering::Relaxed) || !bound(trials, &mut values[..count]) {
+        if !self.bound.on.load(Ordering::Relaxed) || !bound(trials, &mut values[..count]) {
             eval(trials, &mut values[..count]);
             for (k, (row, &c)) in trials.chunks_exact(dim).zip(&values).enumerate() {
                 self.select(round, first + k, row, c);
@@ -620,7 +627,7 @@ impl Generations {
                 }
             }
         }
-        self.rejected.fetch_add(rejected, Ordering::Relaxed);
+        self.bound.rejected.fetch_add(rejected, Ordering::Relaxed);
         selected
     }
 
@@ -629,13 +636,13 @@ impl Generations {
     /// (N = 50 at p = 3 was slower with it), and try it again every [`PROBE`] rounds. Either
     /// way the selections are the same.
     fn review_bound(&self, round: usize) {
-        let rejected = self.rejected.swap(0, Ordering::Relaxed);
-        let on = if self.bounding.load(Ordering::Relaxed) {
+        let rejected = self.bound.rejected.swap(0, Ordering::Relaxed);
+        let on = if self.bound.on.load(Ordering::Relaxed) {
             2 * rejected >= self.np as u64
         } else {
             round.is_multiple_of(PROBE)
         };
-        self.bounding.store(on, Ordering::Relaxed);
+        self.bound.on.store(on, Ordering::Relaxed);
     }
 
     /// Cost the trials waiting in `pending` and select them; returns how many.
@@ -833,8 +840,10 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         avx512: false,
         pop: [atomics(&padded(&pop)), atomics(&padded(&pop))],
         cost: [atomics(&cost), atomics(&cost)],
-        bounding: AtomicBool::new(true),
-        rejected: AtomicU64::new(0),
+        bound: BoundUse {
+            on: AtomicBool::new(true),
+            rejected: AtomicU64::new(0),
+        },
     };
     let chunks = np.div_ceil(CHUNK);
     let mut best = argmin(&cost);
