@@ -522,45 +522,25 @@ impl Generations {
                 };
                 let (t0, t1, t2, t3) = (part(rows[0]), part(rows[1]), part(rows[2]), part(rows[3]));
                 let (lo, hi) = (part(&self.lo), part(&self.hi));
-                let ts = [&t0, &t1, &t2, &t3];
+                let span = Span {
+                    t: [&t0, &t1, &t2, &t3],
+                    lo: &lo,
+                    hi: &hi,
+                    coins: &coins,
+                    bounces: &bounces,
+                    forced: forced.wrapping_sub(d0),
+                    f: self.f,
+                    cr_below: self.cr_below,
+                };
                 #[cfg(target_arch = "x86_64")]
                 let v = if WIDE {
                     // SAFETY: `WIDE` is set only by `trials_avx512`, for CPUs with its features.
-                    unsafe {
-                        mix_span_avx512(
-                            ts,
-                            &lo,
-                            &hi,
-                            &coins,
-                            &bounces,
-                            forced.wrapping_sub(d0),
-                            self.f,
-                            self.cr_below,
-                        )
-                    }
+                    unsafe { mix_span_avx512(&span) }
                 } else {
-                    mix_span(
-                        ts,
-                        &lo,
-                        &hi,
-                        &coins,
-                        &bounces,
-                        forced.wrapping_sub(d0),
-                        self.f,
-                        self.cr_below,
-                    )
+                    mix_span(&span)
                 };
                 #[cfg(not(target_arch = "x86_64"))]
-                let v = mix_span(
-                    ts,
-                    &lo,
-                    &hi,
-                    &coins,
-                    &bounces,
-                    forced.wrapping_sub(d0),
-                    self.f,
-                    self.cr_below,
-                );
+                let v = mix_span(&span);
                 // A whole span is one store (a copy of a variable length is a memmove call).
                 if d0 + SPAN <= dim {
                     row[d0..d0 + SPAN].copy_from_slice(&v);
@@ -707,22 +687,33 @@ unsafe fn trials_avx512(g: &Generations, round: u64, first: usize, count: usize,
     g.trials::<true>(round, first, count, out);
 }
 
-/// One span of a trial from the spans of its target `t[0]`, base `t[1]` and difference
-/// `t[2] - t[3]`, its bounds, crossover coins and bounces; coordinate `forced` of the
-/// span (if it is in it) crosses whatever its coin; `f` is F, `cr_below` CR times 2^32.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn mix_span(
-    t: [&[f64; SPAN]; 4],
-    lo: &[f64; SPAN],
-    hi: &[f64; SPAN],
-    coins: &[u32; SPAN],
-    bounces: &[u32; SPAN],
+/// What one span of a trial is made from: the spans of its target `t[0]`, base `t[1]` and
+/// difference `t[2] - t[3]`, the bounds, the crossover coins and bounces; coordinate `forced`
+/// of the span (if it is in it) crosses whatever its coin; `f` is F, `cr_below` CR times 2^32.
+struct Span<'a> {
+    t: [&'a [f64; SPAN]; 4],
+    lo: &'a [f64; SPAN],
+    hi: &'a [f64; SPAN],
+    coins: &'a [u32; SPAN],
+    bounces: &'a [u32; SPAN],
     forced: usize,
     f: f64,
     cr_below: u64,
-) -> [f64; SPAN] {
-    let [t0, t1, t2, t3] = t;
+}
+
+/// One span of a trial.
+#[inline(always)]
+fn mix_span(s: &Span) -> [f64; SPAN] {
+    let Span {
+        t: [t0, t1, t2, t3],
+        lo,
+        hi,
+        coins,
+        bounces,
+        forced,
+        f,
+        cr_below,
+    } = *s;
     let mut v = [0.0; SPAN];
     for j in 0..SPAN {
         // Every coordinate's mutant and bounce are computed and the crossover only
@@ -751,30 +742,23 @@ fn mix_span(
 /// `_mm512_max_pd(b, a)` (b where b > a, else a) and `min(a, b)` `_mm512_min_pd(b, a)`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn mix_span_avx512(
-    t: [&[f64; SPAN]; 4],
-    lo: &[f64; SPAN],
-    hi: &[f64; SPAN],
-    coins: &[u32; SPAN],
-    bounces: &[u32; SPAN],
-    forced: usize,
-    f: f64,
-    cr_below: u64,
-) -> [f64; SPAN] {
+unsafe fn mix_span_avx512(s: &Span) -> [f64; SPAN] {
     use std::arch::x86_64::*;
     let load = |x: &[f64; SPAN]| _mm512_loadu_pd(x.as_ptr());
-    let [t0, t1, t2, t3] = t.map(load);
-    let (lo, hi) = (load(lo), load(hi));
+    let [t0, t1, t2, t3] = s.t.map(load);
+    let (lo, hi) = (load(s.lo), load(s.hi));
     let words = |x: &[u32; SPAN]| _mm256_loadu_si256(x.as_ptr().cast::<__m256i>());
-    let coins = _mm512_cvtepu32_epi64(words(coins));
+    let coins = _mm512_cvtepu32_epi64(words(s.coins));
     let lanes = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
-    let cross = _mm512_cmplt_epu64_mask(coins, _mm512_set1_epi64(cr_below as i64))
-        | _mm512_cmpeq_epi64_mask(lanes, _mm512_set1_epi64(forced as i64));
-    let m = _mm512_add_pd(t1, _mm512_mul_pd(_mm512_set1_pd(f), _mm512_sub_pd(t2, t3)));
+    let cross = _mm512_cmplt_epu64_mask(coins, _mm512_set1_epi64(s.cr_below as i64))
+        | _mm512_cmpeq_epi64_mask(lanes, _mm512_set1_epi64(s.forced as i64));
+    let m = _mm512_add_pd(
+        t1,
+        _mm512_mul_pd(_mm512_set1_pd(s.f), _mm512_sub_pd(t2, t3)),
+    );
     let bound = _mm512_min_pd(hi, _mm512_max_pd(lo, m));
     let uniform = _mm512_mul_pd(
-        _mm512_cvtepu32_pd(words(bounces)),
+        _mm512_cvtepu32_pd(words(s.bounces)),
         _mm512_set1_pd(1.0 / 4_294_967_296.0),
     );
     let inside = _mm512_maskz_mov_pd(
@@ -1006,6 +990,7 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+    use std::sync::atomic::AtomicUsize;
 
     struct Sphere {
         lo: Vec<f64>,
@@ -1229,73 +1214,28 @@ mod tests {
             let bounces: [u32; SPAN] = std::array::from_fn(|_| rng.random());
             let forced = case % (2 * SPAN);
             let (f, cr_below) = (0.9, [0, 1 << 31, 1 << 32][case % 3]);
-            let ts = [&t[0], &t[1], &t[2], &t[3]];
-            let a = mix_span(ts, &lo, &hi, &coins, &bounces, forced, f, cr_below);
+            let span = Span {
+                t: [&t[0], &t[1], &t[2], &t[3]],
+                lo: &lo,
+                hi: &hi,
+                coins: &coins,
+                bounces: &bounces,
+                forced,
+                f,
+                cr_below,
+            };
+            let a = mix_span(&span);
             // SAFETY: the CPU has the features (checked above).
-            let b = unsafe { mix_span_avx512(ts, &lo, &hi, &coins, &bounces, forced, f, cr_below) };
+            let b = unsafe { mix_span_avx512(&span) };
             assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "case {case}");
         }
     }
 
     #[test]
     fn a_lower_bound_skips_costs_but_not_a_bit_of_the_result() {
-        use std::sync::atomic::AtomicUsize;
-        // Cost: a bowl plus a weighted penalty that is never negative; bound: the bowl alone.
-        struct Bounded {
-            lo: Vec<f64>,
-            hi: Vec<f64>,
-            threads: usize,
-            bound: bool,
-            /// A bound that never rejects (zero), which the run should stop asking for.
-            useless: bool,
-            costed: AtomicUsize,
-            bounded: AtomicUsize,
-        }
-        fn bowl(row: &[f64]) -> f64 {
-            row.iter().map(|x| (x - 0.3) * (x - 0.3)).sum()
-        }
-        impl SharedCost for Bounded {
-            fn cost_rows(&self, _worker: usize, rows: &[f64], out: &mut [f64]) {
-                for (row, o) in rows.chunks_exact(self.lo.len()).zip(out.iter_mut()) {
-                    *o = bowl(row) + 10.0 * (row[0] - 0.25).max(0.0);
-                    self.costed.fetch_add(1, Ordering::Relaxed);
-                }
-            }
-            fn lower_bounds(&self, _worker: usize, rows: &[f64], out: &mut [f64]) -> bool {
-                for (row, o) in rows.chunks_exact(self.lo.len()).zip(out.iter_mut()) {
-                    *o = if self.useless { 0.0 } else { bowl(row) };
-                    self.bounded.fetch_add(1, Ordering::Relaxed);
-                }
-                self.bound
-            }
-        }
-        impl Problem for Bounded {
-            fn bounds(&self) -> (&[f64], &[f64]) {
-                (&self.lo, &self.hi)
-            }
-            fn cost(&mut self, x: &[f64]) -> f64 {
-                let mut out = [0.0];
-                self.cost_rows(0, x, &mut out);
-                out[0]
-            }
-            fn shared(&self) -> Option<(&dyn SharedCost, usize)> {
-                Some((self, self.threads))
-            }
-        }
         let run = |threads, bound, useless| {
-            let mut p = Bounded {
-                lo: vec![0.0; 7],
-                hi: vec![1.0; 7],
-                threads,
-                bound,
-                useless,
-                costed: AtomicUsize::new(0),
-                bounded: AtomicUsize::new(0),
-            };
-            // 37 members: chunks of 8 leave trials over for the last flush of a round.
-            let params = DeParams::new(37, 0.9, 0.5, 60).unwrap();
-            let mut rng = ChaCha8Rng::seed_from_u64(11);
-            let r = minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap();
+            let mut p = Bounded::new(threads, bound, useless);
+            let r = p.minimize();
             (r, p.costed.into_inner(), p.bounded.into_inner())
         };
         let (plain, all, _) = run(1, false, false);
@@ -1325,43 +1265,73 @@ mod tests {
         }
     }
 
-    #[test]
-    fn any_thread_count_gives_the_same_bits() {
-        struct Shared {
-            lo: Vec<f64>,
-            hi: Vec<f64>,
-            threads: usize,
-        }
-        impl SharedCost for Shared {
-            fn cost_rows(&self, _worker: usize, rows: &[f64], out: &mut [f64]) {
-                for (row, o) in rows.chunks_exact(self.lo.len()).zip(out.iter_mut()) {
-                    *o = row.iter().map(|x| (x - 0.3) * (x - 0.3)).sum();
-                }
+    // Cost: a bowl plus a weighted penalty that is never negative; bound: the bowl alone.
+    struct Bounded {
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+        threads: usize,
+        bound: bool,
+        /// A bound that never rejects (zero), which the run should stop asking for.
+        useless: bool,
+        costed: AtomicUsize,
+        bounded: AtomicUsize,
+    }
+    fn bowl(row: &[f64]) -> f64 {
+        row.iter().map(|x| (x - 0.3) * (x - 0.3)).sum()
+    }
+    impl SharedCost for Bounded {
+        fn cost_rows(&self, _worker: usize, rows: &[f64], out: &mut [f64]) {
+            for (row, o) in rows.chunks_exact(self.lo.len()).zip(out.iter_mut()) {
+                *o = bowl(row) + 10.0 * (row[0] - 0.25).max(0.0);
+                self.costed.fetch_add(1, Ordering::Relaxed);
             }
         }
-        impl Problem for Shared {
-            fn bounds(&self) -> (&[f64], &[f64]) {
-                (&self.lo, &self.hi)
+        fn lower_bounds(&self, _worker: usize, rows: &[f64], out: &mut [f64]) -> bool {
+            for (row, o) in rows.chunks_exact(self.lo.len()).zip(out.iter_mut()) {
+                *o = if self.useless { 0.0 } else { bowl(row) };
+                self.bounded.fetch_add(1, Ordering::Relaxed);
             }
-            fn cost(&mut self, x: &[f64]) -> f64 {
-                let mut out = [0.0];
-                self.cost_rows(0, x, &mut out);
-                out[0]
-            }
-            fn shared(&self) -> Option<(&dyn SharedCost, usize)> {
-                Some((self, self.threads))
-            }
+            self.bound
         }
-        let run = |threads| {
-            let mut p = Shared {
+    }
+    impl Problem for Bounded {
+        fn bounds(&self) -> (&[f64], &[f64]) {
+            (&self.lo, &self.hi)
+        }
+        fn cost(&mut self, x: &[f64]) -> f64 {
+            let mut out = [0.0];
+            self.cost_rows(0, x, &mut out);
+            out[0]
+        }
+        fn shared(&self) -> Option<(&dyn SharedCost, usize)> {
+            Some((self, self.threads))
+        }
+    }
+
+    impl Bounded {
+        fn new(threads: usize, bound: bool, useless: bool) -> Self {
+            Self {
                 lo: vec![0.0; 7],
                 hi: vec![1.0; 7],
                 threads,
-            };
+                bound,
+                useless,
+                costed: AtomicUsize::new(0),
+                bounded: AtomicUsize::new(0),
+            }
+        }
+
+        /// 37 members: chunks of 8 leave trials over for the last flush of a round.
+        fn minimize(&mut self) -> DeResult {
             let params = DeParams::new(37, 0.9, 0.5, 60).unwrap();
             let mut rng = ChaCha8Rng::seed_from_u64(11);
-            minimize(&params, &mut p, &mut rng, &[], &mut never()).unwrap()
-        };
+            minimize(&params, self, &mut rng, &[], &mut never()).unwrap()
+        }
+    }
+
+    #[test]
+    fn any_thread_count_gives_the_same_bits() {
+        let run = |threads| Bounded::new(threads, false, false).minimize();
         let one = run(1);
         assert!(one.best.iter().all(|x| (0.0..=1.0).contains(x)));
         assert!(one.best_cost < 1e-2, "{one:?}");
