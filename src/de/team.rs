@@ -76,35 +76,37 @@ impl Rounds {
             }
             if c & LOW < self.chunks {
                 spins = 0;
-                if !self.help(work) {
+                // The round help last claimed from: the other rounds may have ended
+                // meanwhile, but not that one while this thread's leftovers from it wait.
+                let Some(round) = self.help(work) else {
                     return;
-                }
-                // The round cannot end before this thread's leftovers are done.
-                self.finish(c >> 32, work);
+                };
+                self.finish(round, work);
             } else {
                 backoff(&mut spins);
             }
         }
     }
 
-    /// Claim and do chunks until none is left in the current round; false once stopped.
-    fn help(&self, work: &mut impl Work) -> bool {
+    /// Claim and do chunks until none is left in the current round; the round it found with
+    /// none left, or `None` once stopped.
+    fn help(&self, work: &mut impl Work) -> Option<u64> {
         loop {
             // Claim only when one seems left, so the counter never runs into the round bits.
             let c = self.claim.load(Ordering::Acquire);
             if c >> 32 == STOP {
-                return false;
+                return None;
             }
             if c & LOW >= self.chunks {
-                return true;
+                return Some(c >> 32);
             }
             let c = self.claim.fetch_add(1, Ordering::AcqRel);
             if c >> 32 == STOP {
-                return false;
+                return None;
             }
             let chunk = c & LOW;
             if chunk >= self.chunks {
-                return true;
+                return Some(c >> 32);
             }
             let n = work(c >> 32, Some(chunk as usize));
             // Release: the caller's Acquire load of `done` sees the chunk's writes.
