@@ -676,7 +676,7 @@ fn evaluate_rows(
 
 /// Sample every UAV's arc for one step, for all lanes, at `q dt`, `q = 1..=s_count`, into
 /// `xs`/`ys` (index 0 = step start) and advance `states` to the step's end, evaluating `B`
-/// samples together ([`lanes::BLOCK`], or 1 for the end alone).
+/// samples together ([`BLOCK`], or 1 for the end alone).
 #[inline(always)]
 fn sample_step<const B: usize>(
     core: &Core,
