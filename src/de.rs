@@ -387,12 +387,14 @@ const SPAN: usize = 8;
 /// [`Generations::review_bound`]).
 const PROBE: usize = 8;
 
-/// Trials whose lower bound did not decide their selection, waiting to be costed together.
+/// Trials whose lower bound did not decide their selection, waiting to be costed together,
+/// and how many it rejected in the thread's chunks of the round so far.
 struct Pending {
     members: [usize; CHUNK],
     /// [`CHUNK`] rows of `dim`.
     rows: Vec<f64>,
     count: usize,
+    rejected: u64,
 }
 
 impl Pending {
@@ -401,6 +403,7 @@ impl Pending {
             members: [0; CHUNK],
             rows: vec![0.0; CHUNK * dim],
             count: 0,
+            rejected: 0,
         }
     }
 }
@@ -607,8 +610,27 @@ impl Generations {
                 }
             }
         }
-        self.bound.rejected.fetch_add(rejected, Ordering::Relaxed);
+        pending.rejected += rejected;
         selected
+    }
+
+    /// The end of a thread's part of round `round`: its waiting trials costed and selected
+    /// (returns how many), its count of rejections added to the round's (once
+    /// a round: each addition moves a cache line between the threads).
+    fn finish(
+        &self,
+        round: u64,
+        pending: &mut Pending,
+        eval: &mut impl FnMut(&[f64], &mut [f64]),
+    ) -> u64 {
+        let n = self.flush(round, pending, eval);
+        if pending.rejected > 0 {
+            self.bound
+                .rejected
+                .fetch_add(pending.rejected, Ordering::Relaxed);
+            pending.rejected = 0;
+        }
+        n
     }
 
     /// Between rounds (after round `round`): go on judging by the lower bound while it
@@ -858,7 +880,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
     let pool = shared.and_then(|(_, t)| crate::pool::workers(t - 1));
     let ran = match (shared, pool) {
         (Some((cost_fn, threads)), Some(pool)) => {
-            let rounds = team::Rounds::new(chunks, np);
+            let rounds = team::Rounds::new(chunks, np, threads.min(chunks));
             let g = &g;
             let rounds = &rounds;
             pool.in_place_scope(|scope| {
@@ -870,11 +892,11 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                             |rows: &[f64], out: &mut [f64]| cost_fn.cost_rows(worker, rows, out);
                         let mut bound =
                             |rows: &[f64], out: &mut [f64]| cost_fn.lower_bounds(worker, rows, out);
-                        rounds.serve(&mut |r, c| match c {
+                        rounds.serve(worker, &mut |r, c| match c {
                             Some(c) => {
                                 g.chunk(r, c, &mut trials, &mut pending, &mut eval, &mut bound)
                             }
-                            None => g.flush(r, &mut pending, &mut eval),
+                            None => g.finish(r, &mut pending, &mut eval),
                         });
                     });
                 }
@@ -894,7 +916,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                     round += 1;
                     rounds.run(round as u64, &mut |r, c| match c {
                         Some(c) => g.chunk(r, c, &mut trials, &mut pending, &mut eval, &mut bound),
-                        None => g.flush(r, &mut pending, &mut eval),
+                        None => g.finish(r, &mut pending, &mut eval),
                     });
                     evaluations += np;
                 }
@@ -930,7 +952,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                         &mut bound,
                     );
                 }
-                g.flush(round as u64, &mut pending, &mut eval);
+                g.finish(round as u64, &mut pending, &mut eval);
                 evaluations += np;
             };
         match problem.shared() {

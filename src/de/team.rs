@@ -1,7 +1,8 @@
 //! Rounds of work shared by the calling thread and workers kept busy for one whole DE run
 //! (DE/rand/1/bin with [`super::Problem::shared`]): one round per generation, split into
-//! chunks that any thread claims from one counter, so a worker the OS has not scheduled holds
-//! up nobody and what a chunk computes never depends on which thread ran it. Between rounds
+//! chunks that any thread may claim (each thread's own first, see [`Rounds`]), so a worker
+//! the OS has not scheduled holds up nobody and what a chunk computes never depends on which
+//! thread ran it. Between rounds
 //! the workers spin (then yield) instead of sleeping: waking a parked thread costs more than a
 //! whole generation of the paper's problem.
 
@@ -14,14 +15,22 @@ const LOW: u64 = u32::MAX as u64;
 /// Spins before a waiting thread starts yielding its core.
 const SPINS: u32 = 1 << 12;
 
-/// One run's rounds: `claim` holds `round << 32 | next chunk`, `done` the units of the
-/// current round finished.
+/// One run's rounds. The chunks are cut into one run of consecutive chunks (a segment) per
+/// thread; `segments[s]` holds `round << 32 | next chunk` of segment `s`, and `done` the units
+/// of the current round finished. A thread claims from its own segment first, then from the
+/// others': so each thread mostly keeps the same members from round to round, and their rows
+/// and costs stay in its own cache instead of moving to the other core's at every round (with
+/// one counter for all chunks, a chunk went to either thread at random). Each counter has a
+/// cache line of its own.
 pub(super) struct Rounds {
-    claim: AtomicU64,
-    done: AtomicU64,
+    segments: Vec<Line>,
+    done: Line,
     chunks: u64,
     units: u64,
 }
+
+#[repr(align(128))]
+struct Line(AtomicU64);
 
 /// The work of a round: `work(round, Some(chunk))` does a chunk, `work(round, None)` finishes
 /// what the thread's chunks left over once none is left to claim; each returns how many of
@@ -30,88 +39,118 @@ pub(super) trait Work: FnMut(u64, Option<usize>) -> u64 {}
 impl<F: FnMut(u64, Option<usize>) -> u64> Work for F {}
 
 impl Rounds {
-    /// Rounds of `chunks` chunks and `units` units of work each; none has started.
-    pub fn new(chunks: usize, units: usize) -> Self {
-        Self {
-            claim: AtomicU64::new(chunks as u64),
-            done: AtomicU64::new(0),
+    /// Rounds of `chunks` chunks and `units` units of work each, for `threads` threads (the
+    /// caller is thread 0); none has started.
+    pub fn new(chunks: usize, units: usize, threads: usize) -> Self {
+        let mut r = Self {
+            segments: Vec::new(),
+            done: Line(AtomicU64::new(0)),
             chunks: chunks as u64,
             units: units as u64,
-        }
+        };
+        let n = threads.clamp(1, chunks.max(1));
+        r.segments = (0..n).map(|s| Line(AtomicU64::new(r.end(s, n)))).collect();
+        r
+    }
+
+    /// The chunk after segment `s` of `n`.
+    fn end(&self, s: usize, n: usize) -> u64 {
+        self.chunks * (s as u64 + 1) / n as u64
     }
 
     /// On the calling thread: start round `round` (1, 2, ...), do chunks of it with the
     /// workers, and return once every unit is done (its writes are then visible here).
     pub fn run(&self, round: u64, work: &mut impl Work) {
-        self.done.store(0, Ordering::Relaxed);
-        // Release: the workers that claim from this value see everything written before.
-        self.claim.store(round << 32, Ordering::Release);
-        self.help(work);
-        self.finish(round, work);
+        self.done.0.store(0, Ordering::Relaxed);
+        let n = self.segments.len();
+        for (s, seg) in self.segments.iter().enumerate().rev() {
+            let first = if s == 0 { 0 } else { self.end(s - 1, n) };
+            // Release: the workers that claim from this value see everything written before.
+            seg.0.store(round << 32 | first, Ordering::Release);
+        }
+        let (_, n) = self.help(0, work);
+        self.finish(round, n, work);
         let mut spins = 0;
-        while self.done.load(Ordering::Acquire) < self.units {
+        while self.done.0.load(Ordering::Acquire) < self.units {
             backoff(&mut spins);
         }
     }
 
-    /// The thread's leftovers of round `round`.
-    fn finish(&self, round: u64, work: &mut impl Work) {
-        let n = work(round, None);
+    /// The thread's leftovers of round `round`, then its count of the round's units: those of
+    /// its chunks, `n`, and of the leftovers (one count a round: each would move a cache line).
+    fn finish(&self, round: u64, n: u64, work: &mut impl Work) {
+        let n = n + work(round, None);
         // Release: the caller's Acquire load of `done` sees the writes.
-        self.done.fetch_add(n, Ordering::Release);
+        self.done.0.fetch_add(n, Ordering::Release);
     }
 
     /// End the run: the workers return from [`serve`](Self::serve).
     pub fn stop(&self) {
-        self.claim.store(STOP << 32, Ordering::Release);
+        for seg in &self.segments {
+            seg.0.store(STOP << 32, Ordering::Release);
+        }
     }
 
-    /// On a worker: help with every round until [`stop`](Self::stop).
-    pub fn serve(&self, work: &mut impl Work) {
+    /// On worker `me` (1, 2, ...): help with every round until [`stop`](Self::stop).
+    pub fn serve(&self, me: usize, work: &mut impl Work) {
+        let Some(own) = self.segments.get(me) else {
+            return;
+        };
+        let end = self.end(me, self.segments.len());
         let mut spins = 0;
         loop {
-            let c = self.claim.load(Ordering::Acquire);
+            let c = own.0.load(Ordering::Acquire);
             if c >> 32 == STOP {
                 return;
             }
-            if c & LOW < self.chunks {
+            if c & LOW < end {
                 spins = 0;
                 // The round help last claimed from: the other rounds may have ended
                 // meanwhile, but not that one while this thread's leftovers from it wait.
-                let Some(round) = self.help(work) else {
+                let (Some(round), n) = self.help(me, work) else {
                     return;
                 };
-                self.finish(round, work);
+                self.finish(round, n, work);
             } else {
                 backoff(&mut spins);
             }
         }
     }
 
-    /// Claim and do chunks until none is left in the current round; the round it found with
-    /// none left, or `None` once stopped.
-    fn help(&self, work: &mut impl Work) -> Option<u64> {
-        loop {
-            // Claim only when one seems left, so the counter never runs into the round bits.
-            let c = self.claim.load(Ordering::Acquire);
-            if c >> 32 == STOP {
-                return None;
+    /// Claim and do chunks, from segment `me` on, until none is left in the current round:
+    /// the round of the last it claimed, or of the last it found none left in (`None` once
+    /// stopped), and the units its chunks finished, not yet counted in `done`. Every chunk it
+    /// claims is of the same round: the next cannot start before this thread has counted.
+    fn help(&self, me: usize, work: &mut impl Work) -> (Option<u64>, u64) {
+        let segs = self.segments.len();
+        let (mut n, mut round) = (0, None);
+        for k in 0..segs {
+            let s = (me + k) % segs;
+            let (seg, end) = (&self.segments[s].0, self.end(s, segs));
+            loop {
+                // Claim only when one seems left, so the counter never runs into the round
+                // bits.
+                let c = seg.load(Ordering::Acquire);
+                if c >> 32 == STOP {
+                    return (None, n);
+                }
+                if c & LOW >= end {
+                    round = round.or(Some(c >> 32));
+                    break;
+                }
+                let c = seg.fetch_add(1, Ordering::AcqRel);
+                if c >> 32 == STOP {
+                    return (None, n);
+                }
+                if c & LOW >= end {
+                    round = round.or(Some(c >> 32));
+                    break;
+                }
+                round = Some(c >> 32);
+                n += work(c >> 32, Some((c & LOW) as usize));
             }
-            if c & LOW >= self.chunks {
-                return Some(c >> 32);
-            }
-            let c = self.claim.fetch_add(1, Ordering::AcqRel);
-            if c >> 32 == STOP {
-                return None;
-            }
-            let chunk = c & LOW;
-            if chunk >= self.chunks {
-                return Some(c >> 32);
-            }
-            let n = work(c >> 32, Some(chunk as usize));
-            // Release: the caller's Acquire load of `done` sees the chunk's writes.
-            self.done.fetch_add(n, Ordering::Release);
         }
+        (round, n)
     }
 }
 
