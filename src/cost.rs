@@ -42,7 +42,9 @@ use std::sync::Mutex;
 
 use crate::de::{Problem, SharedCost};
 use crate::fastmath::sin_cos;
-use crate::model::lanes::{resample_lane, sample_lanes_from, Lanes, StateLanes, BLOCK, LANES};
+use crate::model::lanes::{
+    resample_lane, sample_lanes_from, ControlLanes, Lanes, StateLanes, BLOCK, LANES,
+};
 use crate::model::{lagged, wrap_pi, AircraftParams, Control, State};
 
 /// The frame the slots' positions are given in.
@@ -285,6 +287,8 @@ fn pairs(
 /// evaluation allocates nothing.
 #[derive(Debug, Clone)]
 struct Scratch {
+    /// Each UAV's controls at each step, all lanes' together ([`transpose`]).
+    controls: Vec<ControlLanes>,
     states: Vec<StateLanes>,
     xs: Vec<Lanes>,
     ys: Vec<Lanes>,
@@ -394,6 +398,7 @@ impl FormationCost {
         let start_sin_cos = start.iter().map(|s| sin_cos(s.psi_rad)).collect();
         let stride = params.samples_per_step + 1;
         let scratch = Scratch {
+            controls: vec![ControlLanes::default(); n * params.prediction_steps],
             states: vec![StateLanes::default(); n],
             xs: vec![[0.0; LANES]; n * stride],
             ys: vec![[0.0; LANES]; n * stride],
@@ -681,7 +686,6 @@ fn evaluate_rows(
 fn sample_step<const B: usize>(
     core: &Core,
     sc: &mut Scratch,
-    cands: &[&[f64]; LANES],
     step: usize,
     s_count: usize,
     dt: f64,
@@ -690,10 +694,8 @@ fn sample_step<const B: usize>(
     let stride = core.params.samples_per_step + 1;
     let aircraft = &core.aircraft;
     for i in 0..n {
-        let k = 2 * (step * n + i);
         let start = sc.states[i];
-        let u: [Control; LANES] =
-            std::array::from_fn(|l| Control::new(cands[l][k], cands[l][k + 1]));
+        let u = sc.controls[step * n + i];
         let xs = &mut sc.xs[i * stride..(i + 1) * stride];
         let ys = &mut sc.ys[i * stride..(i + 1) * stride];
         xs[0] = start.x;
@@ -716,7 +718,7 @@ fn sample_step<const B: usize>(
                     let s = resample_lane(
                         aircraft,
                         &start.lane(l),
-                        &u[l],
+                        &u.lane(l),
                         dt,
                         l,
                         &mut xs[1..=s_count],
@@ -730,7 +732,7 @@ fn sample_step<const B: usize>(
             StateLanes::from_states(&lagged::sample_lanes(
                 aircraft,
                 &start.to_states(),
-                &u,
+                &std::array::from_fn(|l| u.lane(l)),
                 dt,
                 s_count,
                 &mut xs[1..],
@@ -741,6 +743,21 @@ fn sample_step<const B: usize>(
             sc.vmax[i][l] = start.v[l].max(end.v[l]);
         }
         sc.states[i] = end;
+    }
+}
+
+/// The candidates' controls into `controls`, lane by lane: the arcs read each UAV's as two
+/// vectors. Built here, long before they are read: read back at once, the narrow stores
+/// that build them stall the wide loads (with an array of controls built per UAV, that
+/// stall was a tenth of the lower bound's time).
+#[inline(always)]
+fn transpose(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) {
+    let dim = core.lo.len();
+    let cands = cands.map(|c| &c[..dim]);
+    for (k, u) in sc.controls.iter_mut().enumerate() {
+        for l in 0..LANES {
+            (u.thrust[l], u.roll[l]) = (cands[l][2 * k], cands[l][2 * k + 1]);
+        }
     }
 }
 
@@ -816,6 +833,7 @@ fn bound_lanes(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) -> Lanes 
     let p = core.params;
     let dt = p.horizon_s / p.samples_per_step as f64;
     let end = p.samples_per_step as f64 * dt;
+    transpose(core, sc, cands);
     for (lanes, s) in sc.states.iter_mut().zip(&core.start) {
         *lanes = StateLanes::splat(*s);
     }
@@ -823,7 +841,7 @@ fn bound_lanes(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) -> Lanes 
     for step in 0..p.prediction_steps {
         roll_change(core, cands, step, &mut tracking);
         // One sample at `1 * end`: the same number as the last of `samples_per_step` at `dt`.
-        sample_step::<1>(core, sc, cands, step, 1, end);
+        sample_step::<1>(core, sc, step, 1, end);
         end_tracking(core, sc, step, &mut tracking);
     }
     tracking
@@ -845,6 +863,7 @@ fn evaluate_lanes<const STATS: bool>(
     let dt = p.horizon_s / p.samples_per_step as f64;
     let safe2 = p.d_safe_m * p.d_safe_m;
     let com2 = p.d_com_m * p.d_com_m;
+    transpose(core, sc, cands);
     for (lanes, s) in sc.states.iter_mut().zip(&core.start) {
         *lanes = StateLanes::splat(*s);
     }
@@ -854,7 +873,7 @@ fn evaluate_lanes<const STATS: bool>(
     let mut max2 = [0.0f64; LANES];
     for step in 0..p.prediction_steps {
         roll_change(core, cands, step, &mut tracking);
-        sample_step::<BLOCK>(core, sc, cands, step, p.samples_per_step, dt);
+        sample_step::<BLOCK>(core, sc, step, p.samples_per_step, dt);
         end_tracking(core, sc, step, &mut tracking);
         if let Some(b) = p.speed_bounds {
             // Speed is monotone over a step: its worst value is at an end, and the start of

@@ -245,13 +245,33 @@ pub fn sample_lanes(
         p,
         &StateLanes::from_states(start),
         None,
-        u,
+        &ControlLanes::from_controls(u),
         dt,
         count,
         xs,
         ys,
     );
     (end.to_states(), series)
+}
+
+/// [`LANES`] controls, one per lane, stored field by field (see [`StateLanes`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ControlLanes {
+    pub thrust: Lanes,
+    pub roll: Lanes,
+}
+
+impl ControlLanes {
+    pub fn from_controls(u: &[Control; LANES]) -> Self {
+        Self {
+            thrust: u.map(|u| u.thrust_n),
+            roll: u.map(|u| u.roll_rad),
+        }
+    }
+
+    pub fn lane(&self, l: usize) -> Control {
+        Control::new(self.thrust[l], self.roll[l])
+    }
 }
 
 /// As [`sample_lanes`], with `start_sin_cos = Some(sin_cos(psi))` when every lane starts at
@@ -264,7 +284,7 @@ pub fn sample_lanes_from<const B: usize>(
     p: &AircraftParams,
     start: &StateLanes,
     start_sin_cos: Option<(f64, f64)>,
-    u: &[Control; LANES],
+    u: &ControlLanes,
     dt: f64,
     count: usize,
     xs: &mut [Lanes],
@@ -284,14 +304,14 @@ pub fn sample_lanes_from<const B: usize>(
         psi0[l] = start.psi[l];
         x0[l] = start.x[l];
         y0[l] = start.y[l];
-        let acc = p.accel(u[l].thrust_n);
+        let acc = p.accel(u.thrust[l]);
         // Already at the floor with thrust below drag: it stays there.
         a[l] = if acc < 0.0 && v0[l] <= p.speed_min_mps {
             0.0
         } else {
             acc
         };
-        let (sn, cs) = sin_cos(u[l].roll_rad);
+        let (sn, cs) = sin_cos(u.roll[l]);
         c[l] = p.g_mps2
             * if p.turn_law == TurnLaw::Tan {
                 sn / cs
