@@ -435,10 +435,19 @@ struct Generations {
     keys: Vec<[u64; SPAN]>,
     pop: [Vec<AtomicU64>; 2],
     cost: [Vec<AtomicU64>; 2],
+    /// Per member, by chunk: whether the last round's selection took its trial (then the
+    /// generation the next round writes holds an older member; see [`Self::select`]).
+    /// Written in a round by the thread that selects the member, read in the next.
+    changed: Vec<Flags>,
     /// Whether this round judges trials by the cost's lower bound, and how many it rejected
     /// (see [`Self::review_bound`]).
     bound: BoundUse,
 }
+
+/// The flags of one chunk's members, on a cache line of their own: each chunk's are written
+/// by the thread that does it.
+#[repr(align(128))]
+struct Flags([AtomicBool; CHUNK]);
 
 /// Written by every thread while the rest of [`Generations`] is only read: on a cache line of
 /// its own (beside the numbers every trial reads, it made two threads 8 % slower).
@@ -497,6 +506,9 @@ impl Generations {
             keys,
             pop: [atomics(&padded(pop)), atomics(&padded(pop))],
             cost: [atomics(cost), atomics(cost)],
+            changed: (0..params.np.div_ceil(CHUNK))
+                .map(|_| Flags(std::array::from_fn(|_| AtomicBool::new(false))))
+                .collect(),
             bound: BoundUse {
                 on: AtomicBool::new(true),
                 rejected: AtomicU64::new(0),
@@ -725,25 +737,30 @@ impl Generations {
     }
 
     /// Member `i` of the generation round `round` writes: `trial` at cost `c` if that is no
-    /// worse than the target's, else the target.
+    /// worse than the target's, else the target. The generation written holds the member of
+    /// two generations back, which is the target unless the target won its own selection
+    /// last round: most members lose most rounds and are not written at all (with two
+    /// threads, each write of a row the other core has read takes its cache line back).
     fn select(&self, round: u64, i: usize, trial: &[f64], c: f64) {
         let dim = self.dim;
         let (src, dst) = ((round as usize + 1) % 2, round as usize % 2);
         let old = Self::load(&self.cost[src][i]);
-        // NaN costs never win: `<=` is false for NaN. Selected without a branch (who
-        // wins is a coin flip too).
+        // NaN costs never win: `<=` is false for NaN.
         let win = c <= old || old.is_nan();
-        let (from, to) = (
-            &self.pop[src][i * self.stride..][..dim],
-            &self.pop[dst][i * self.stride..][..dim],
-        );
-        for ((t, f), o) in trial.iter().zip(from).zip(to) {
-            o.store(
-                pick(win, *t, f64::from_bits(f.load(Ordering::Relaxed))).to_bits(),
-                Ordering::Relaxed,
-            );
+        let to = &self.pop[dst][i * self.stride..][..dim];
+        if win {
+            for (t, o) in trial.iter().zip(to) {
+                o.store(t.to_bits(), Ordering::Relaxed);
+            }
+            self.cost[dst][i].store(c.to_bits(), Ordering::Relaxed);
+        } else if self.changed[i / CHUNK].0[i % CHUNK].load(Ordering::Relaxed) {
+            let from = &self.pop[src][i * self.stride..][..dim];
+            for (f, o) in from.iter().zip(to) {
+                o.store(f.load(Ordering::Relaxed), Ordering::Relaxed);
+            }
+            self.cost[dst][i].store(old.to_bits(), Ordering::Relaxed);
         }
-        self.cost[dst][i].store(pick(win, c, old).to_bits(), Ordering::Relaxed);
+        self.changed[i / CHUNK].0[i % CHUNK].store(win, Ordering::Relaxed);
     }
 
     /// Costs of generation `round` (0 = the initial population).
@@ -1423,6 +1440,26 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn a_member_that_loses_keeps_its_last_row_and_cost() {
+        let params = DeParams::new(9, 0.9, 0.5, 1).unwrap();
+        let (lo, hi) = (vec![0.0; 3], vec![1.0; 3]);
+        let pop: Vec<f64> = (0..27).map(|k| k as f64 / 27.0).collect();
+        let g = Generations::new(&params, &lo, &hi, &pop, &[5.0; 9], 1);
+        // Member 4 (of the second chunk): wins, loses twice, wins, loses; a tie wins.
+        let mut want = (pop[12..15].to_vec(), 5.0);
+        for (round, c) in (1..).zip([1.0, 9.0, 9.0, 1.0, 3.0]) {
+            let trial = [round as f64 / 10.0; 3];
+            g.select(round, 4, &trial, c);
+            if c <= want.1 {
+                want = (trial.to_vec(), c);
+            }
+            let r = round as usize;
+            assert_eq!(g.member(r, 4), want.0, "round {round}");
+            assert_eq!(g.costs(r)[4], want.1, "round {round}");
         }
     }
 
