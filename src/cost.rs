@@ -296,6 +296,31 @@ struct Scratch {
     vmax: Vec<Lanes>,
 }
 
+impl Scratch {
+    /// For `n` UAVs predicted `steps` steps, sampled `stride` times a step. Each buffer is
+    /// followed by two unused cache lines, so that no line holds two threads' buffers: a line
+    /// that two cores write moves between them at every write.
+    fn new(n: usize, steps: usize, stride: usize) -> Self {
+        fn padded<T: Clone>(len: usize, value: T) -> Vec<T> {
+            let mut v = Vec::with_capacity(len + 128usize.div_ceil(std::mem::size_of::<T>()));
+            v.resize(len, value);
+            v
+        }
+        Self {
+            controls: padded(n * steps, ControlLanes::default()),
+            states: padded(n, StateLanes::default()),
+            xs: padded(n * stride, [0.0; LANES]),
+            ys: padded(n * stride, [0.0; LANES]),
+            vmax: padded(n, [0.0; LANES]),
+        }
+    }
+}
+
+/// One thread's [`Scratch`], its lock on cache lines of its own (see [`Scratch::new`]): each
+/// evaluation locks it, and a lock beside another thread's would move at every call.
+#[repr(align(128))]
+struct Own(Mutex<Scratch>);
+
 /// Everything about the horizon that candidates share (read-only while evaluating).
 struct Core {
     aircraft: AircraftParams,
@@ -323,7 +348,7 @@ pub struct FormationCost {
     core: Core,
     /// One per thread of [`CostParams::threads`] (locked only by [`SharedCost::cost_rows`],
     /// one thread per worker index, so never contended).
-    scratch: Vec<Mutex<Scratch>>,
+    scratch: Vec<Own>,
     isa: Isa,
     /// Skip pairs that cannot contribute (on by default; bit-identical costs either way).
     prune: bool,
@@ -397,13 +422,6 @@ impl FormationCost {
         let (all_pairs, pruned) = pairs(&aircraft, &params, &start, leader, neighbours, n);
         let start_sin_cos = start.iter().map(|s| sin_cos(s.psi_rad)).collect();
         let stride = params.samples_per_step + 1;
-        let scratch = Scratch {
-            controls: vec![ControlLanes::default(); n * params.prediction_steps],
-            states: vec![StateLanes::default(); n],
-            xs: vec![[0.0; LANES]; n * stride],
-            ys: vec![[0.0; LANES]; n * stride],
-            vmax: vec![[0.0; LANES]; n],
-        };
         Self {
             core: Core {
                 aircraft,
@@ -420,7 +438,7 @@ impl FormationCost {
                 start_sin_cos,
             },
             scratch: (0..params.threads.max(1))
-                .map(|_| Mutex::new(scratch.clone()))
+                .map(|_| Own(Mutex::new(Scratch::new(n, params.prediction_steps, stride))))
                 .collect(),
             isa: Isa::detect(),
             prune: true,
@@ -984,8 +1002,8 @@ fn evaluate_lanes<const STATS: bool>(
 
 /// A thread's working memory (a poisoned lock only means a panic elsewhere mid-evaluation;
 /// the scratch is overwritten before it is read).
-fn scratch(m: &mut Mutex<Scratch>) -> &mut Scratch {
-    m.get_mut().unwrap_or_else(|e| e.into_inner())
+fn scratch(m: &mut Own) -> &mut Scratch {
+    m.0.get_mut().unwrap_or_else(|e| e.into_inner())
 }
 
 impl FormationCost {
@@ -1001,6 +1019,7 @@ impl FormationCost {
 impl SharedCost for FormationCost {
     fn cost_rows(&self, worker: usize, rows: &[f64], out: &mut [f64]) {
         let mut s = self.scratch[worker]
+            .0
             .lock()
             .unwrap_or_else(|e| e.into_inner());
         evaluate_rows(
@@ -1022,6 +1041,7 @@ impl SharedCost for FormationCost {
             return false;
         }
         let mut s = self.scratch[worker]
+            .0
             .lock()
             .unwrap_or_else(|e| e.into_inner());
         evaluate_rows(self.isa, &self.core, &mut s, &[], rows, out, Pass::Bound);
