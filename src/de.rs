@@ -763,9 +763,24 @@ impl Generations {
         self.changed[i / CHUNK].0[i % CHUNK].store(win, Ordering::Relaxed);
     }
 
-    /// Costs of generation `round` (0 = the initial population).
-    fn costs(&self, round: usize) -> Vec<f64> {
-        self.cost[round % 2].iter().map(Self::load).collect()
+    /// Cost of member `i` of generation `round` (0 = the initial population).
+    fn cost(&self, round: usize, i: usize) -> f64 {
+        Self::load(&self.cost[round % 2][i])
+    }
+
+    /// The best member of generation `round`, as [`argmin`] finds it (between rounds, while
+    /// the workers wait: no allocation).
+    fn best(&self, round: usize) -> usize {
+        let cost = &self.cost[round % 2];
+        let mut best = 0;
+        let mut b = Self::load(&cost[0]);
+        for (i, c) in cost.iter().enumerate().skip(1) {
+            let c = Self::load(c);
+            if c < b || b.is_nan() {
+                (best, b) = (i, c);
+            }
+        }
+        best
     }
 
     fn member(&self, round: usize, i: usize) -> Vec<f64> {
@@ -990,9 +1005,8 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
     let mut next = |round: usize, best: &mut usize, history: &mut Vec<f64>| -> Option<StopReason> {
         if round > 0 {
             g.review_bound(round);
-            let costs = g.costs(round);
-            *best = argmin(&costs);
-            history.push(costs[*best]);
+            *best = g.best(round);
+            history.push(g.cost(round, *best));
         }
         let b = history[history.len() - 1];
         if round == params.generations {
@@ -1459,7 +1473,7 @@ mod tests {
             }
             let r = round as usize;
             assert_eq!(g.member(r, 4), want.0, "round {round}");
-            assert_eq!(g.costs(r)[4], want.1, "round {round}");
+            assert_eq!(g.cost(r, 4), want.1, "round {round}");
         }
     }
 
