@@ -741,6 +741,7 @@ impl Generations {
     /// two generations back, which is the target unless the target won its own selection
     /// last round: most members lose most rounds and are not written at all (with two
     /// threads, each write of a row the other core has read takes its cache line back).
+    #[inline(always)]
     fn select(&self, round: u64, i: usize, trial: &[f64], c: f64) {
         let dim = self.dim;
         let (src, dst) = ((round as usize + 1) % 2, round as usize % 2);
