@@ -1593,6 +1593,40 @@ mod tests {
         }
     }
 
+    #[test]
+    fn any_thread_count_stops_at_the_same_generation() {
+        let full = Bounded::new(1, false, false).minimize();
+        let target = full.history[25];
+        let bits = |r: &DeResult| r.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut first: Option<(DeResult, DeResult)> = None;
+        for threads in [1, 2, 3] {
+            let mut p = Bounded::new(threads, true, false);
+            let params = DeParams::new(37, 0.9, 0.5, 60).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(11);
+            let on_target = params.with_target(Some(target));
+            let t = minimize(&on_target, &mut p, &mut rng, &[], &mut never()).unwrap();
+            assert_eq!(t.stop, StopReason::Target);
+            assert!(t.history.len() <= 26);
+            assert_eq!(t.history[..], full.history[..t.history.len()]);
+            let mut calls = 0;
+            let mut after_ten = || {
+                calls += 1;
+                calls > 10
+            };
+            let mut rng = ChaCha8Rng::seed_from_u64(11);
+            let d = minimize(&params, &mut p, &mut rng, &[], &mut after_ten).unwrap();
+            assert_eq!(d.stop, StopReason::Deadline);
+            assert_eq!(d.history[..], full.history[..11]);
+            match &first {
+                None => first = Some((t, d)),
+                Some((t1, d1)) => {
+                    assert_eq!((bits(&t), t.evaluations), (bits(t1), t1.evaluations));
+                    assert_eq!((bits(&d), d.evaluations), (bits(d1), d1.evaluations));
+                }
+            }
+        }
+    }
+
     /// jDE and SHADE find the sphere's and Rosenbrock's optima, stop on target and deadline
     /// like the paper's variant, and give the same bits for the same seed.
     #[test]
