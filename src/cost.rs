@@ -615,29 +615,62 @@ fn dispatch(
     pairs: &[PairCheck],
     pass: Pass,
 ) -> [[f64; LANES]; 4] {
-    match isa {
-        // SAFETY: `isa` is only ever a build the CPU supports (Isa::detect, FormationCost::set_isa).
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { evaluate_avx512(core, s, cands, pairs, pass) },
-        // SAFETY: as above.
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { evaluate_avx2(core, s, cands, pairs, pass) },
-        _ => evaluate_either(core, s, cands, pairs, pass),
+    // One function per pass and build: the lower bound's is small, and a frame as large as
+    // the cost's (kilobytes, probed page by page) cost it several per cent.
+    match pass {
+        Pass::Cost => dispatch_pass::<COST>(isa, core, s, cands, pairs),
+        Pass::Stats => dispatch_pass::<STATS>(isa, core, s, cands, pairs),
+        Pass::Bound => dispatch_pass::<BOUND>(isa, core, s, cands, pairs),
     }
 }
 
+/// [`Pass`] as a constant, one function of each build per pass.
+const COST: u8 = 0;
+const STATS: u8 = 1;
+const BOUND: u8 = 2;
+
 #[inline(always)]
-fn evaluate_either(
+fn dispatch_pass<const PASS: u8>(
+    isa: Isa,
     core: &Core,
     s: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
-    pass: Pass,
 ) -> [[f64; LANES]; 4] {
-    match pass {
-        Pass::Cost => evaluate_lanes::<false>(core, s, cands, pairs),
-        Pass::Stats => evaluate_lanes::<true>(core, s, cands, pairs),
-        Pass::Bound => [
+    match isa {
+        // SAFETY: `isa` is only ever a build the CPU supports (Isa::detect, FormationCost::set_isa).
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { evaluate_avx512::<PASS>(core, s, cands, pairs) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { evaluate_avx2::<PASS>(core, s, cands, pairs) },
+        _ => evaluate_baseline::<PASS>(core, s, cands, pairs),
+    }
+}
+
+/// The baseline build, kept out of its callers (inlined, it gave them a stack frame of
+/// kilobytes that every call of the other builds paid for).
+#[inline(never)]
+fn evaluate_baseline<const PASS: u8>(
+    core: &Core,
+    s: &mut Scratch,
+    cands: &[&[f64]; LANES],
+    pairs: &[PairCheck],
+) -> [[f64; LANES]; 4] {
+    evaluate_either::<PASS>(core, s, cands, pairs)
+}
+
+#[inline(always)]
+fn evaluate_either<const PASS: u8>(
+    core: &Core,
+    s: &mut Scratch,
+    cands: &[&[f64]; LANES],
+    pairs: &[PairCheck],
+) -> [[f64; LANES]; 4] {
+    match PASS {
+        COST => evaluate_lanes::<false>(core, s, cands, pairs),
+        STATS => evaluate_lanes::<true>(core, s, cands, pairs),
+        _ => [
             bound_lanes(core, s, cands),
             [0.0; LANES],
             [0.0; LANES],
@@ -648,26 +681,24 @@ fn evaluate_either(
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn evaluate_avx2(
+unsafe fn evaluate_avx2<const PASS: u8>(
     core: &Core,
     s: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
-    pass: Pass,
 ) -> [[f64; LANES]; 4] {
-    evaluate_either(core, s, cands, pairs, pass)
+    evaluate_either::<PASS>(core, s, cands, pairs)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,fma")]
-unsafe fn evaluate_avx512(
+unsafe fn evaluate_avx512<const PASS: u8>(
     core: &Core,
     s: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
-    pass: Pass,
 ) -> [[f64; LANES]; 4] {
-    evaluate_either(core, s, cands, pairs, pass)
+    evaluate_either::<PASS>(core, s, cands, pairs)
 }
 
 /// Costs of the candidates of `population` (rows of `dim`) into `out`, in groups of [`LANES`]
