@@ -262,13 +262,19 @@ pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
         }
     }
     let mut cost = vec![0.0; np];
-    problem.cost_population(&pop, &mut cost);
+    // DE/rand/1/bin with workers costs the initial population with them (see `rand1bin`).
+    let costed = params.algorithm != Algorithm::Paper
+        || problem.shared().is_none_or(|(_, threads)| threads <= 1);
+    if costed {
+        problem.cost_population(&pop, &mut cost);
+    }
     let start = Start {
         lo,
         hi,
         dim,
         pop,
         cost,
+        costed,
         evaluations: np,
     };
     match params.algorithm {
@@ -278,13 +284,15 @@ pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
     }
 }
 
-/// The checked bounds and the evaluated initial population.
+/// The checked bounds and the initial population, evaluated unless `costed` is false (then
+/// `cost` is to be filled).
 struct Start {
     lo: Vec<f64>,
     hi: Vec<f64>,
     dim: usize,
     pop: Vec<f64>,
     cost: Vec<f64>,
+    costed: bool,
     evaluations: usize,
 }
 
@@ -622,6 +630,30 @@ impl Generations {
                 }
             }
         }
+    }
+
+    /// Round 0, with workers: the initial costs of chunk `chunk`'s members, by `eval`, into
+    /// both generations' costs (the members are in both). `rows` holds [`CHUNK`] rows.
+    fn initial(
+        &self,
+        chunk: usize,
+        rows: &mut [f64],
+        eval: &mut impl FnMut(&[f64], &mut [f64]),
+    ) -> u64 {
+        let (dim, first) = (self.dim, chunk * CHUNK);
+        let count = CHUNK.min(self.np - first);
+        let src = self.view(0);
+        for (k, row) in rows.chunks_exact_mut(dim).take(count).enumerate() {
+            row.copy_from_slice(&src[(first + k) * self.stride..][..dim]);
+        }
+        let mut costs = [0.0; CHUNK];
+        eval(&rows[..count * dim], &mut costs[..count]);
+        for (k, c) in costs[..count].iter().enumerate() {
+            for cost in &self.cost {
+                cost[first + k].store(c.to_bits(), Ordering::Relaxed);
+            }
+        }
+        count as u64
     }
 
     /// Round `round`'s chunk `chunk`: its trials and their selection into the generation it
@@ -991,15 +1023,27 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         hi,
         dim,
         pop,
-        cost,
+        mut cost,
+        costed,
         mut evaluations,
     } = start;
     let np = params.np;
+    let threads = problem.shared().map(|(_, t)| t).filter(|&t| t > 1);
+    let pool = threads.and_then(|t| crate::pool::workers(t - 1));
+    // The initial population is costed by the workers as round 0, so that the one that has to
+    // wake up does it while this thread works: a pool's scope of its own for it waited for
+    // the sleeping worker, and took twice as long as this thread alone.
+    let round0 = !costed && pool.is_some();
+    if !costed && !round0 {
+        problem.cost_population(&pop, &mut cost);
+    }
     let g = Generations::new(params, &lo, &hi, &pop, &cost, rng.next_u64());
     let chunks = np.div_ceil(CHUNK);
     let mut best = argmin(&cost);
     let mut history = Vec::with_capacity(params.generations + 1);
-    history.push(cost[best]);
+    if !round0 {
+        history.push(cost[best]);
+    }
     let mut stop = StopReason::Generations;
     let mut round = 0;
     // Between rounds: the best so far, and whether to go on.
@@ -1021,7 +1065,6 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         }
     };
     let shared = problem.shared().filter(|(_, t)| *t > 1);
-    let pool = shared.and_then(|(_, t)| crate::pool::workers(t - 1));
     let ran = match (shared, pool) {
         (Some((cost_fn, threads)), Some(pool)) => {
             let rounds = team::Rounds::new(chunks, np, threads.min(chunks));
@@ -1037,6 +1080,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                         let mut bound =
                             |rows: &[f64], out: &mut [f64]| cost_fn.lower_bounds(worker, rows, out);
                         rounds.serve(worker, &mut |r, c| match c {
+                            Some(c) if r == 0 => g.initial(c, &mut trials, &mut eval),
                             Some(c) => {
                                 g.chunk(r, c, &mut trials, &mut pending, &mut eval, &mut bound)
                             }
@@ -1048,6 +1092,16 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                 let mut pending = Pending::new(dim);
                 let mut eval = |rows: &[f64], out: &mut [f64]| cost_fn.cost_rows(0, rows, out);
                 let mut bound = |rows: &[f64], out: &mut [f64]| cost_fn.lower_bounds(0, rows, out);
+                let mut work = |r, c| match c {
+                    Some(c) if r == 0 => g.initial(c, &mut trials, &mut eval),
+                    Some(c) => g.chunk(r, c, &mut trials, &mut pending, &mut eval, &mut bound),
+                    None => g.finish(r, &mut pending, &mut eval),
+                };
+                if round0 {
+                    rounds.run(0, &mut work);
+                    best = g.best(0);
+                    history.push(g.cost(0, best));
+                }
                 loop {
                     match next(round, &mut best, &mut history) {
                         Some(StopReason::Generations) => {}
@@ -1058,10 +1112,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                         None => break,
                     }
                     round += 1;
-                    rounds.run(round as u64, &mut |r, c| match c {
-                        Some(c) => g.chunk(r, c, &mut trials, &mut pending, &mut eval, &mut bound),
-                        None => g.finish(r, &mut pending, &mut eval),
-                    });
+                    rounds.run(round as u64, &mut work);
                     evaluations += np;
                 }
                 rounds.stop();

@@ -48,8 +48,13 @@ pub(super) fn evolve<V: Variant, P: Problem + ?Sized, R: Rng + ?Sized>(
         dim,
         mut pop,
         mut cost,
+        costed,
         mut evaluations,
     } = start;
+    debug_assert!(
+        costed,
+        "only DE/rand/1/bin leaves the initial costs to its workers"
+    );
     let np = params.np;
     let mut best = argmin(&cost);
     let mut history = Vec::with_capacity(params.generations + 1);
