@@ -1,10 +1,10 @@
 //! Rounds of work shared by the calling thread and workers kept busy for one whole DE run
-//! (DE/rand/1/bin with [`super::Problem::shared`]): one round per generation, split into
-//! chunks that any thread may claim (each thread's own first, see [`Rounds`]), so a worker
-//! the OS has not scheduled holds up nobody and what a chunk computes never depends on which
-//! thread ran it. Between rounds
-//! the workers spin (then yield) instead of sleeping: waking a parked thread costs more than a
-//! whole generation of the paper's problem.
+//! (DE/rand/1/bin with [`super::Problem::shared`]): round 0 costs the initial population, then
+//! one round per generation, each split into chunks that any thread may claim (each thread's
+//! own first, see [`Rounds`]), so a worker the OS has not scheduled holds up nobody and what a
+//! chunk computes never depends on which thread ran it. Between rounds the workers spin (then
+//! yield) instead of sleeping: waking a parked thread costs more than a whole generation of the
+//! paper's problem.
 
 use std::hint::spin_loop;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -58,7 +58,7 @@ impl Rounds {
         self.chunks * (s as u64 + 1) / n as u64
     }
 
-    /// On the calling thread: start round `round` (1, 2, ...), do chunks of it with the
+    /// On the calling thread: start round `round` (0, 1, 2, ...), do chunks of it with the
     /// workers, and return once every unit is done (its writes are then visible here).
     pub fn run(&self, round: u64, work: &mut impl Work) {
         self.done.0.store(0, Ordering::Relaxed);
