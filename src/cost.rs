@@ -285,9 +285,9 @@ fn pairs(
 
 /// Working memory of one evaluation (one per thread), reused by every candidate so that
 /// evaluation allocates nothing.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 struct Scratch {
-    /// Each UAV's controls at each step, all lanes' together ([`transpose`]).
+    /// Each UAV's controls at each step, all lanes' together ([`begin`]).
     controls: Vec<ControlLanes>,
     states: Vec<StateLanes>,
     xs: Vec<Lanes>,
@@ -795,18 +795,22 @@ fn sample_step<const B: usize>(
     }
 }
 
-/// The candidates' controls into `controls`, lane by lane: the arcs read each UAV's as two
-/// vectors. Built here, long before they are read: read back at once, the narrow stores
-/// that build them stall the wide loads (with an array of controls built per UAV, that
-/// stall was a tenth of the lower bound's time).
+/// The start of an evaluation: every lane at the current states, and the candidates'
+/// controls into `controls`, lane by lane, for the arcs to read each UAV's as two vectors.
+/// Built here, long before they are read: read back at once, the narrow stores that build
+/// them stall the wide loads (with an array of controls built per UAV, that stall was a tenth
+/// of the lower bound's time).
 #[inline(always)]
-fn transpose(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) {
+fn begin(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) {
     let dim = core.lo.len();
     let cands = cands.map(|c| &c[..dim]);
     for (k, u) in sc.controls.iter_mut().enumerate() {
         for l in 0..LANES {
             (u.thrust[l], u.roll[l]) = (cands[l][2 * k], cands[l][2 * k + 1]);
         }
+    }
+    for (lanes, s) in sc.states.iter_mut().zip(&core.start) {
+        *lanes = StateLanes::splat(*s);
     }
 }
 
@@ -882,10 +886,7 @@ fn bound_lanes(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) -> Lanes 
     let p = core.params;
     let dt = p.horizon_s / p.samples_per_step as f64;
     let end = p.samples_per_step as f64 * dt;
-    transpose(core, sc, cands);
-    for (lanes, s) in sc.states.iter_mut().zip(&core.start) {
-        *lanes = StateLanes::splat(*s);
-    }
+    begin(core, sc, cands);
     let mut tracking = [0.0; LANES];
     for step in 0..p.prediction_steps {
         roll_change(core, cands, step, &mut tracking);
@@ -912,10 +913,7 @@ fn evaluate_lanes<const STATS: bool>(
     let dt = p.horizon_s / p.samples_per_step as f64;
     let safe2 = p.d_safe_m * p.d_safe_m;
     let com2 = p.d_com_m * p.d_com_m;
-    transpose(core, sc, cands);
-    for (lanes, s) in sc.states.iter_mut().zip(&core.start) {
-        *lanes = StateLanes::splat(*s);
-    }
+    begin(core, sc, cands);
     let mut tracking = [0.0; LANES];
     let mut penalty = [0.0; LANES];
     let mut min2 = [f64::INFINITY; LANES];

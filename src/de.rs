@@ -262,10 +262,8 @@ pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
         }
     }
     let mut cost = vec![0.0; np];
-    // DE/rand/1/bin with workers costs the initial population with them (see `rand1bin`).
-    let costed = params.algorithm != Algorithm::Paper
-        || problem.shared().is_none_or(|(_, threads)| threads <= 1);
-    if costed {
+    // DE/rand/1/bin costs the initial population itself (with its workers, if it has any).
+    if params.algorithm != Algorithm::Paper {
         problem.cost_population(&pop, &mut cost);
     }
     let start = Start {
@@ -274,7 +272,6 @@ pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
         dim,
         pop,
         cost,
-        costed,
         evaluations: np,
     };
     match params.algorithm {
@@ -284,15 +281,14 @@ pub fn minimize<P: Problem + ?Sized, R: Rng + ?Sized>(
     }
 }
 
-/// The checked bounds and the initial population, evaluated unless `costed` is false (then
-/// `cost` is to be filled).
+/// The checked bounds and the initial population with its costs (for DE/rand/1/bin, which
+/// costs them itself, zeros).
 struct Start {
     lo: Vec<f64>,
     hi: Vec<f64>,
     dim: usize,
     pop: Vec<f64>,
     cost: Vec<f64>,
-    costed: bool,
     evaluations: usize,
 }
 
@@ -801,19 +797,10 @@ impl Generations {
         Self::load(&self.cost[round % 2][i])
     }
 
-    /// The best member of generation `round`, as [`argmin`] finds it (between rounds, while
-    /// the workers wait: no allocation).
+    /// The best member of generation `round` (between rounds, while the workers wait: read
+    /// in place, not copied).
     fn best(&self, round: usize) -> usize {
-        let cost = &self.cost[round % 2];
-        let mut best = 0;
-        let mut b = Self::load(&cost[0]);
-        for (i, c) in cost.iter().enumerate().skip(1) {
-            let c = Self::load(c);
-            if c < b || b.is_nan() {
-                (best, b) = (i, c);
-            }
-        }
-        best
+        argmin(self.cost[round % 2].iter().map(Self::load))
     }
 
     fn member(&self, round: usize, i: usize) -> Vec<f64> {
@@ -1024,25 +1011,25 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         dim,
         pop,
         mut cost,
-        costed,
         mut evaluations,
     } = start;
     let np = params.np;
     let threads = problem.shared().map(|(_, t)| t).filter(|&t| t > 1);
     let pool = threads.and_then(|t| crate::pool::workers(t - 1));
-    // The initial population is costed by the workers as round 0, so that the one that has to
-    // wake up does it while this thread works: a pool's scope of its own for it waited for
-    // the sleeping worker, and took twice as long as this thread alone.
-    let round0 = !costed && pool.is_some();
-    if !costed && !round0 {
+    // With workers, they cost the initial population with this thread as round 0, so that
+    // the one that has to wake up does it while this thread works (through the cost's own
+    // pool scope, that waited for the sleeping worker and took twice as long as this thread
+    // alone).
+    if pool.is_none() {
         problem.cost_population(&pop, &mut cost);
     }
     let g = Generations::new(params, &lo, &hi, &pop, &cost, rng.next_u64());
     let chunks = np.div_ceil(CHUNK);
-    let mut best = argmin(&cost);
+    let mut best = 0;
     let mut history = Vec::with_capacity(params.generations + 1);
-    if !round0 {
-        history.push(cost[best]);
+    if pool.is_none() {
+        best = g.best(0);
+        history.push(g.cost(0, best));
     }
     let mut stop = StopReason::Generations;
     let mut round = 0;
@@ -1097,11 +1084,9 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                     Some(c) => g.chunk(r, c, &mut trials, &mut pending, &mut eval, &mut bound),
                     None => g.finish(r, &mut pending, &mut eval),
                 };
-                if round0 {
-                    rounds.run(0, &mut work);
-                    best = g.best(0);
-                    history.push(g.cost(0, best));
-                }
+                rounds.run(0, &mut work);
+                best = g.best(0);
+                history.push(g.cost(0, best));
                 loop {
                     match next(round, &mut best, &mut history) {
                         Some(StopReason::Generations) => {}
@@ -1178,11 +1163,14 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
 }
 
 /// Index of the smallest cost, NaN treated as worst.
-fn argmin(cost: &[f64]) -> usize {
-    let mut best = 0;
-    for (i, &c) in cost.iter().enumerate() {
-        if c < cost[best] || cost[best].is_nan() {
-            best = i;
+fn argmin(cost: impl IntoIterator<Item = f64>) -> usize {
+    let mut cost = cost.into_iter().enumerate();
+    let Some((mut best, mut b)) = cost.next() else {
+        return 0;
+    };
+    for (i, c) in cost {
+        if c < b || b.is_nan() {
+            (best, b) = (i, c);
         }
     }
     best

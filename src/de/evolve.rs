@@ -48,15 +48,10 @@ pub(super) fn evolve<V: Variant, P: Problem + ?Sized, R: Rng + ?Sized>(
         dim,
         mut pop,
         mut cost,
-        costed,
         mut evaluations,
     } = start;
-    debug_assert!(
-        costed,
-        "only DE/rand/1/bin leaves the initial costs to its workers"
-    );
     let np = params.np;
-    let mut best = argmin(&cost);
+    let mut best = argmin(cost.iter().copied());
     let mut history = Vec::with_capacity(params.generations + 1);
     history.push(cost[best]);
     let mut trials = vec![0.0; np * dim];
@@ -83,7 +78,7 @@ pub(super) fn evolve<V: Variant, P: Problem + ?Sized, R: Rng + ?Sized>(
             }
         }
         variant.generation_done();
-        best = argmin(&cost);
+        best = argmin(cost.iter().copied());
         history.push(cost[best]);
     }
     if stop == StopReason::Generations && params.target_cost.is_some_and(|t| cost[best] <= t) {

@@ -42,20 +42,22 @@ impl Rounds {
     /// Rounds of `chunks` chunks and `units` units of work each, for `threads` threads (the
     /// caller is thread 0); none has started.
     pub fn new(chunks: usize, units: usize, threads: usize) -> Self {
-        let mut r = Self {
-            segments: Vec::new(),
-            done: Line(AtomicU64::new(0)),
-            chunks: chunks as u64,
-            units: units as u64,
-        };
         let n = threads.clamp(1, chunks.max(1));
-        r.segments = (0..n).map(|s| Line(AtomicU64::new(r.end(s, n)))).collect();
-        r
+        let chunks = chunks as u64;
+        Self {
+            // Each segment past its end: no round has started.
+            segments: (0..n)
+                .map(|s| Line(AtomicU64::new(first(chunks, s + 1, n))))
+                .collect(),
+            done: Line(AtomicU64::new(0)),
+            chunks,
+            units: units as u64,
+        }
     }
 
-    /// The chunk after segment `s` of `n`.
-    fn end(&self, s: usize, n: usize) -> u64 {
-        self.chunks * (s as u64 + 1) / n as u64
+    /// The chunk after segment `s`.
+    fn end(&self, s: usize) -> u64 {
+        first(self.chunks, s + 1, self.segments.len())
     }
 
     /// On the calling thread: start round `round` (0, 1, 2, ...), do chunks of it with the
@@ -64,9 +66,9 @@ impl Rounds {
         self.done.0.store(0, Ordering::Relaxed);
         let n = self.segments.len();
         for (s, seg) in self.segments.iter().enumerate().rev() {
-            let first = if s == 0 { 0 } else { self.end(s - 1, n) };
             // Release: the workers that claim from this value see everything written before.
-            seg.0.store(round << 32 | first, Ordering::Release);
+            seg.0
+                .store(round << 32 | first(self.chunks, s, n), Ordering::Release);
         }
         let (_, n) = self.help(0, work);
         self.finish(round, n, work);
@@ -96,7 +98,7 @@ impl Rounds {
         let Some(own) = self.segments.get(me) else {
             return;
         };
-        let end = self.end(me, self.segments.len());
+        let end = self.end(me);
         let mut spins = 0;
         loop {
             let c = own.0.load(Ordering::Acquire);
@@ -126,7 +128,7 @@ impl Rounds {
         let (mut n, mut round) = (0, None);
         for k in 0..segs {
             let s = (me + k) % segs;
-            let (seg, end) = (&self.segments[s].0, self.end(s, segs));
+            let (seg, end) = (&self.segments[s].0, self.end(s));
             loop {
                 // Claim only when one seems left, so the counter never runs into the round
                 // bits.
@@ -152,6 +154,11 @@ impl Rounds {
         }
         (round, n)
     }
+}
+
+/// The first chunk of segment `s` of `n` (of `chunks`; `s = n` gives `chunks`).
+fn first(chunks: u64, s: usize, n: usize) -> u64 {
+    chunks * s as u64 / n as u64
 }
 
 fn backoff(spins: &mut u32) {
