@@ -500,13 +500,7 @@ impl Generations {
             f: params.f,
             cr_below: (params.cr * 4_294_967_296.0) as u64,
             key,
-            #[cfg(target_arch = "x86_64")]
-            avx512: std::is_x86_feature_detected!("avx512f")
-                && std::is_x86_feature_detected!("avx512vl")
-                && std::is_x86_feature_detected!("avx512dq")
-                && std::is_x86_feature_detected!("avx512bw"),
-            #[cfg(not(target_arch = "x86_64"))]
-            avx512: false,
+            avx512: avx512(),
             keys,
             pop: [atomics(&padded(pop)), atomics(&padded(pop))],
             cost: [atomics(cost), atomics(cost)],
@@ -809,6 +803,17 @@ impl Generations {
             .map(Self::load)
             .collect()
     }
+}
+
+/// Whether the CPU has the AVX-512 features the trials' build uses (F, VL, DQ and BW).
+fn avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::is_x86_feature_detected!("avx512f")
+        && std::is_x86_feature_detected!("avx512vl")
+        && std::is_x86_feature_detected!("avx512dq")
+        && std::is_x86_feature_detected!("avx512bw");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
 }
 
 /// [`Generations::trials`] in AVX-512 vectors, the same bits: a span's eight words of the
@@ -1394,13 +1399,10 @@ mod tests {
         ));
     }
 
-    /// The paper's variant on a problem evaluated by 1, 2 or 3 threads: the same bits, and
-    /// every member inside the bounds.
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn the_avx512_span_is_the_portable_one_bit_for_bit() {
-        if !has_avx512() {
-            eprintln!("skipped: this CPU has no AVX-512");
+        if !avx512_or_skip() {
             return;
         }
         let mut rng = ChaCha8Rng::seed_from_u64(9);
@@ -1432,18 +1434,19 @@ mod tests {
         }
     }
 
-    fn has_avx512() -> bool {
-        std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::arch::is_x86_feature_detected!("avx512bw")
+    /// Whether this CPU runs the AVX-512 build; if not, the test says it is skipped.
+    fn avx512_or_skip() -> bool {
+        let yes = avx512();
+        if !yes {
+            eprintln!("skipped: this CPU has no AVX-512");
+        }
+        yes
     }
 
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn the_avx512_words_are_the_streams_words() {
-        if !has_avx512() {
-            eprintln!("skipped: this CPU has no AVX-512");
+        if !avx512_or_skip() {
             return;
         }
         let mut rng = ChaCha8Rng::seed_from_u64(4);
@@ -1463,8 +1466,7 @@ mod tests {
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn the_avx512_trials_are_the_portable_ones_bit_for_bit() {
-        if !has_avx512() {
-            eprintln!("skipped: this CPU has no AVX-512");
+        if !avx512_or_skip() {
             return;
         }
         let mut rng = ChaCha8Rng::seed_from_u64(8);
@@ -1615,6 +1617,8 @@ mod tests {
         }
     }
 
+    /// The paper's variant on a problem evaluated by 1, 2 or 3 threads: the same bits, and
+    /// every member inside the bounds.
     #[test]
     fn any_thread_count_gives_the_same_bits() {
         let run = |threads| Bounded::new(threads, false, false).minimize();
