@@ -107,10 +107,11 @@ fn main() {
     ) / candidates.len() as f64;
     println!("one candidate's cost in a whole-population call (N = 5, p = 1, 10 samples): median {per_candidate:.0} ns");
     // The lower bound DE/rand/1/bin judges most trials by (the tracking part alone).
+    let mut exact = vec![false; candidates.len()];
     let per_bound = median_ns(
         || {
-            assert!(cost.lower_bounds(0, black_box(&population), &mut out));
-            black_box(&out);
+            assert!(cost.lower_bounds(0, black_box(&population), &mut out, &mut exact));
+            black_box((&out, &exact));
         },
         500,
         11,

@@ -31,10 +31,15 @@
 //!
 //! The tracking part of `J` alone, from each step's end state, is a lower bound of `J` that
 //! costs a fraction of it ([`SharedCost::lower_bounds`], paper model only): DE/rand/1/bin
-//! costs in full only the trials it cannot reject by it.
+//! costs in full only the trials it cannot reject by it. From the same end states the bound
+//! also proves, for most candidates near the formation, that the penalty is exactly zero
+//! (`clear`: how far an arc can stray from its chord); the bound is then the cost, bit for
+//! bit, and DE/rand/1/bin takes it as such.
 
 // Index loops over lanes are the point: they are what the vectorizer packs.
 #![allow(clippy::needless_range_loop)]
+
+mod clear;
 
 use crate::comm::{comm_pairs, CommMode};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -294,6 +299,9 @@ struct Scratch {
     ys: Vec<Lanes>,
     /// Largest speed of each UAV during the current step (speed is monotone over a step).
     vmax: Vec<Lanes>,
+    /// A bound of each UAV's acceleration during the current step, m/s^2 (infinite for the
+    /// lagged model, which has none).
+    accel: Vec<Lanes>,
 }
 
 impl Scratch {
@@ -312,6 +320,7 @@ impl Scratch {
             xs: padded(n * stride, [0.0; LANES]),
             ys: padded(n * stride, [0.0; LANES]),
             vmax: padded(n, [0.0; LANES]),
+            accel: padded(n, [0.0; LANES]),
         }
     }
 }
@@ -670,12 +679,12 @@ fn evaluate_either<const PASS: u8>(
     match PASS {
         COST => evaluate_lanes::<false>(core, s, cands, pairs),
         STATS => evaluate_lanes::<true>(core, s, cands, pairs),
-        _ => [
-            bound_lanes(core, s, cands),
-            [0.0; LANES],
-            [0.0; LANES],
-            [0.0; LANES],
-        ],
+        _ => {
+            // The penalty: zero where certainly zero, else unknown.
+            let (tracking, zero) = bound_lanes(core, s, cands, pairs);
+            let penalty = zero.map(|z| if z { 0.0 } else { f64::NAN });
+            [tracking, penalty, [0.0; LANES], [0.0; LANES]]
+        }
     }
 }
 
@@ -703,7 +712,8 @@ unsafe fn evaluate_avx512<const PASS: u8>(
 
 /// Costs of the candidates of `population` (rows of `dim`) into `out`, in groups of [`LANES`]
 /// (the last group padded with copies of its first candidate); with [`Pass::Bound`] their
-/// tracking parts instead.
+/// tracking parts instead, and into `exact` (as long as `out`) whether that is the cost.
+#[allow(clippy::too_many_arguments)]
 fn evaluate_rows(
     isa: Isa,
     core: &Core,
@@ -711,19 +721,26 @@ fn evaluate_rows(
     pairs: &[PairCheck],
     population: &[f64],
     out: &mut [f64],
+    exact: &mut [bool],
     pass: Pass,
 ) {
     let dim = core.lo.len();
-    for (group, costs) in population.chunks(dim * LANES).zip(out.chunks_mut(LANES)) {
+    for (g, group) in population.chunks(dim * LANES).enumerate() {
         let first = &group[..dim.min(group.len())];
         let cands: [&[f64]; LANES] =
             std::array::from_fn(|l| group.get(l * dim..(l + 1) * dim).unwrap_or(first));
         let [tracking, penalty, _, _] = dispatch(isa, core, s, &cands, pairs, pass);
-        for (l, c) in costs.iter_mut().enumerate() {
-            *c = match pass {
+        let n = LANES.min(out.len().saturating_sub(g * LANES));
+        for l in 0..n {
+            out[g * LANES + l] = match pass {
                 Pass::Bound => tracking[l],
                 _ => tracking[l] + core.params.omega * penalty[l],
             };
+        }
+        if pass == Pass::Bound {
+            for l in 0..n {
+                exact[g * LANES + l] = penalty[l] == 0.0;
+            }
         }
     }
 }
@@ -752,7 +769,7 @@ fn sample_step<const B: usize>(
         let end = if aircraft.is_paper_model() {
             // Every lane starts the first step from the same state.
             let start_sin_cos = (step == 0).then(|| core.start_sin_cos[i]);
-            let (mut end, series) = sample_lanes_from::<B>(
+            let (mut end, series, accel) = sample_lanes_from::<B>(
                 aircraft,
                 &start,
                 start_sin_cos,
@@ -776,8 +793,10 @@ fn sample_step<const B: usize>(
                     end.set_lane(l, s);
                 }
             }
+            sc.accel[i] = accel;
             end
         } else {
+            sc.accel[i] = [f64::INFINITY; LANES];
             StateLanes::from_states(&lagged::sample_lanes(
                 aircraft,
                 &start.to_states(),
@@ -880,21 +899,30 @@ fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
 /// alone: the closed form at the step's end, with the same arithmetic as its last sample,
 /// instead of at every sample. The cost adds `omega` times a penalty that is never negative
 /// to it, so it never exceeds the cost: a trial whose tracking is already above its target's
-/// cost loses the selection, and its samples and pairs need not be computed.
+/// cost loses the selection, and its samples and pairs need not be computed. Also returns,
+/// per lane, whether the penalty is certainly zero (see [`clear`]; never with an infinite
+/// `omega`, whose product with zero is NaN): then the tracking part is the cost itself.
 #[inline(always)]
-fn bound_lanes(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) -> Lanes {
+fn bound_lanes(
+    core: &Core,
+    sc: &mut Scratch,
+    cands: &[&[f64]; LANES],
+    pairs: &[PairCheck],
+) -> (Lanes, [bool; LANES]) {
     let p = core.params;
     let dt = p.horizon_s / p.samples_per_step as f64;
     let end = p.samples_per_step as f64 * dt;
     begin(core, sc, cands);
     let mut tracking = [0.0; LANES];
+    let mut zero = [if p.omega.is_finite() { 1.0 } else { 0.0 }; LANES];
     for step in 0..p.prediction_steps {
         roll_change(core, cands, step, &mut tracking);
         // One sample at `1 * end`: the same number as the last of `samples_per_step` at `dt`.
         sample_step::<1>(core, sc, step, 1, end);
         end_tracking(core, sc, step, &mut tracking);
+        clear::clear_step(core, sc, pairs, &mut zero);
     }
-    tracking
+    (tracking, zero.map(|z| z == 1.0))
 }
 
 /// The cost of [`LANES`] candidates, one per lane. Every lane's arithmetic is its own (no
@@ -1058,13 +1086,21 @@ impl SharedCost for FormationCost {
             self.pairs(),
             rows,
             out,
+            &mut [],
             Pass::Cost,
         );
     }
 
     /// The tracking part of each cost (the paper's aircraft model only): every term but the
-    /// penalty, which is never negative and weighs `omega >= 0`, so never above the cost.
-    fn lower_bounds(&self, worker: usize, rows: &[f64], out: &mut [f64]) -> bool {
+    /// penalty, which is never negative and weighs `omega >= 0`, so never above the cost. It
+    /// is the cost where the penalty is certainly zero (see [`clear`]).
+    fn lower_bounds(
+        &self,
+        worker: usize,
+        rows: &[f64],
+        out: &mut [f64],
+        exact: &mut [bool],
+    ) -> bool {
         let p = &self.core.params;
         if !(self.core.aircraft.is_paper_model() && p.omega >= 0.0 && p.horizon_s > 0.0) {
             return false;
@@ -1073,7 +1109,17 @@ impl SharedCost for FormationCost {
             .0
             .lock()
             .unwrap_or_else(|e| e.into_inner());
-        evaluate_rows(self.isa, &self.core, &mut s, &[], rows, out, Pass::Bound);
+        let pairs = self.pairs();
+        evaluate_rows(
+            self.isa,
+            &self.core,
+            &mut s,
+            pairs,
+            rows,
+            out,
+            exact,
+            Pass::Bound,
+        );
         true
     }
 }
@@ -1117,6 +1163,7 @@ impl Problem for FormationCost {
                 pairs,
                 population,
                 out,
+                &mut [],
                 Pass::Cost,
             );
             return;
@@ -1135,7 +1182,16 @@ impl Problem for FormationCost {
                 [..(LANES * dim).min(population.len().saturating_sub(g * LANES * dim))];
             let k = LANES.min(out.len() - g * LANES);
             let mut costs = [0.0; LANES];
-            evaluate_rows(isa, core, s, pairs, rows, &mut costs[..k], Pass::Cost);
+            evaluate_rows(
+                isa,
+                core,
+                s,
+                pairs,
+                rows,
+                &mut costs[..k],
+                &mut [],
+                Pass::Cost,
+            );
             for (r, c) in results[g * LANES..][..k].iter().zip(&costs) {
                 r.store(c.to_bits(), Ordering::Relaxed);
             }
@@ -1455,11 +1511,15 @@ mod simd_tests {
             for isa in Isa::available() {
                 cost.set_isa(isa);
                 let mut bounds = vec![0.0; count];
-                assert!(cost.lower_bounds(0, &rows, &mut bounds));
-                for (row, b) in rows.chunks_exact(dim).zip(&bounds) {
+                let mut exact = vec![false; count];
+                assert!(cost.lower_bounds(0, &rows, &mut bounds, &mut exact));
+                for ((row, b), e) in rows.chunks_exact(dim).zip(&bounds).zip(&exact) {
                     let parts = cost.breakdown(row);
                     assert_eq!(b.to_bits(), parts.tracking.to_bits(), "fleet {k}, {isa:?}");
                     assert!(*b <= parts.total);
+                    if *e {
+                        assert_eq!(b.to_bits(), parts.total.to_bits(), "fleet {k}, {isa:?}");
+                    }
                 }
             }
         }
@@ -1475,7 +1535,7 @@ mod simd_tests {
             0,
         );
         assert!(
-            !cost.lower_bounds(0, &[0.0; 4], &mut [0.0]),
+            !cost.lower_bounds(0, &[0.0; 4], &mut [0.0], &mut [false]),
             "no bound for the lagged model"
         );
     }

@@ -12,10 +12,10 @@
 //! selected in chunks in any order and on any number of threads ([`Problem::shared`]: the
 //! calling thread and workers kept spinning for the whole run, `team`), with the same result
 //! bits. A shared cost may also offer a cheap lower bound ([`SharedCost::lower_bounds`]): a
-//! trial bounded above its target's cost loses without being costed, and the rest are costed
-//! together in full SIMD groups, so the result is the same bits with or without one. jDE and
-//! SHADE draw from the injected RNG in order and evaluate whole generations through
-//! [`Problem::cost_population`].
+//! trial bounded above its target's cost loses without being costed, one whose bound is its
+//! cost (the bound says so) is selected by it, and the rest are costed together in full SIMD
+//! groups, so the result is the same bits with or without one. jDE and SHADE draw from the
+//! injected RNG in order and evaluate whole generations through [`Problem::cost_population`].
 //!
 //! Bounds: a mutant coordinate outside `[lo, hi]` is "bounced back" to a uniformly random point
 //! between the base vector's coordinate and the violated bound (`x_r1 + U(0,1) (lo - x_r1)`), as
@@ -82,11 +82,19 @@ pub trait SharedCost: Sync {
     /// bits as [`Problem::cost_population`] of the same rows.
     fn cost_rows(&self, worker: usize, rows: &[f64], out: &mut [f64]);
 
-    /// A lower bound of each row's cost into `out`, cheaper to compute than the cost, or
-    /// false (the default) when the problem has none. DE/rand/1/bin then costs only the trials
-    /// whose bound does not exceed their target's cost: the others lose the selection
-    /// whatever their cost, so the run is the same bits.
-    fn lower_bounds(&self, _worker: usize, _rows: &[f64], _out: &mut [f64]) -> bool {
+    /// A lower bound of each row's cost into `out`, cheaper to compute than the cost, and
+    /// into `exact` (as long as `out`) whether it is the cost itself, bit for bit; or false
+    /// (the default) when the problem has none. DE/rand/1/bin then costs only the trials
+    /// whose bound does not exceed their target's cost and is not exact: the others lose the
+    /// selection whatever their cost, or are selected by the cost the bound gave, so the run
+    /// is the same bits.
+    fn lower_bounds(
+        &self,
+        _worker: usize,
+        _rows: &[f64],
+        _out: &mut [f64],
+        _exact: &mut [bool],
+    ) -> bool {
         false
     }
 }
@@ -394,14 +402,20 @@ const SPAN: usize = 8;
 /// [`Generations::review_bound`]).
 const PROBE: usize = 8;
 
+/// A lower bound of a chunk's trials (see [`SharedCost::lower_bounds`]): `bound(rows, out,
+/// exact)`, false when there is none.
+trait Bound: FnMut(&[f64], &mut [f64], &mut [bool]) -> bool {}
+impl<F: FnMut(&[f64], &mut [f64], &mut [bool]) -> bool> Bound for F {}
+
 /// Trials whose lower bound did not decide their selection, waiting to be costed together,
-/// and how many it rejected in the thread's chunks of the round so far.
+/// and how many it decided (rejected, or gave the cost of) in the thread's chunks of the
+/// round so far.
 struct Pending {
     members: [usize; CHUNK],
     /// [`CHUNK`] rows of `dim`.
     rows: Vec<f64>,
     count: usize,
-    rejected: u64,
+    decided: u64,
 }
 
 impl Pending {
@@ -410,7 +424,7 @@ impl Pending {
             members: [0; CHUNK],
             rows: vec![0.0; CHUNK * dim],
             count: 0,
-            rejected: 0,
+            decided: 0,
         }
     }
 }
@@ -443,7 +457,7 @@ struct Generations {
     /// generation the next round writes holds an older member; see [`Self::select`]).
     /// Written in a round by the thread that selects the member, read in the next.
     changed: Vec<Flags>,
-    /// Whether this round judges trials by the cost's lower bound, and how many it rejected
+    /// Whether this round judges trials by the cost's lower bound, and how many it decided
     /// (see [`Self::review_bound`]).
     bound: BoundUse,
 }
@@ -458,7 +472,7 @@ struct Flags([AtomicBool; CHUNK]);
 #[repr(align(128))]
 struct BoundUse {
     on: AtomicBool,
-    rejected: AtomicU64,
+    decided: AtomicU64,
 }
 
 impl Generations {
@@ -509,7 +523,7 @@ impl Generations {
                 .collect(),
             bound: BoundUse {
                 on: AtomicBool::new(true),
-                rejected: AtomicU64::new(0),
+                decided: AtomicU64::new(0),
             },
         }
     }
@@ -648,9 +662,10 @@ impl Generations {
 
     /// Round `round`'s chunk `chunk`: its trials and their selection into the generation it
     /// writes. With a lower bound from `bound` (see [`SharedCost::lower_bounds`]), trials
-    /// bounded above their target's cost lose at once and the others wait in `pending` for
-    /// their cost by `eval`, [`CHUNK`] at a time (a full SIMD group, [`Self::flush`] for the
-    /// rest); without one, every trial is costed. Returns how many members were selected.
+    /// bounded above their target's cost lose at once, those whose bound is exact are
+    /// selected by it, and the others wait in `pending` for their cost by `eval`, [`CHUNK`] at
+    /// a time (a full SIMD group, [`Self::flush`] for the rest); without one, every trial is
+    /// costed. Returns how many members were selected.
     /// `trials` holds [`CHUNK`] rows.
     fn chunk(
         &self,
@@ -659,7 +674,7 @@ impl Generations {
         trials: &mut [f64],
         pending: &mut Pending,
         eval: &mut impl FnMut(&[f64], &mut [f64]),
-        bound: &mut impl FnMut(&[f64], &mut [f64]) -> bool,
+        bound: &mut impl Bound,
     ) -> u64 {
         let dim = self.dim;
         let first = chunk * CHUNK;
@@ -675,7 +690,9 @@ impl Generations {
         self.trials(round, first, count, trials);
         let trials = &trials[..count * dim];
         let mut values = [0.0; CHUNK];
-        if !self.bound.on.load(Ordering::Relaxed) || !bound(trials, &mut values[..count]) {
+        let mut exact = [false; CHUNK];
+        let on = self.bound.on.load(Ordering::Relaxed);
+        if !on || !bound(trials, &mut values[..count], &mut exact[..count]) {
             eval(trials, &mut values[..count]);
             for (k, (row, &c)) in trials.chunks_exact(dim).zip(&values).enumerate() {
                 self.select(round, first + k, row, c);
@@ -683,14 +700,15 @@ impl Generations {
             return count as u64;
         }
         let src = (round as usize + 1) % 2;
-        let (mut selected, mut rejected) = (0, 0);
+        let (mut selected, mut decided) = (0, 0);
         for (k, (row, &b)) in trials.chunks_exact(dim).zip(&values).enumerate() {
             let i = first + k;
-            if b > Self::load(&self.cost[src][i]) {
-                // Loses: the selection keeps the target (`b` is above its cost).
+            if b > Self::load(&self.cost[src][i]) || exact[k] {
+                // Decided by the bound: the trial loses (`b` is above the target's cost), or
+                // `b` is its cost.
                 self.select(round, i, row, b);
                 selected += 1;
-                rejected += 1;
+                decided += 1;
             } else {
                 pending.rows[pending.count * dim..][..dim].copy_from_slice(row);
                 pending.members[pending.count] = i;
@@ -700,7 +718,7 @@ impl Generations {
                 }
             }
         }
-        pending.rejected += rejected;
+        pending.decided += decided;
         selected
     }
 
@@ -714,23 +732,23 @@ impl Generations {
         eval: &mut impl FnMut(&[f64], &mut [f64]),
     ) -> u64 {
         let n = self.flush(round, pending, eval);
-        if pending.rejected > 0 {
+        if pending.decided > 0 {
             self.bound
-                .rejected
-                .fetch_add(pending.rejected, Ordering::Relaxed);
-            pending.rejected = 0;
+                .decided
+                .fetch_add(pending.decided, Ordering::Relaxed);
+            pending.decided = 0;
         }
         n
     }
 
     /// Between rounds (after round `round`): go on judging by the lower bound while it
-    /// rejects at least half the trials, below which computing it costs more than it saves
+    /// decides at least half the trials, below which computing it costs more than it saves
     /// (N = 50 at p = 3 was slower with it), and try it again every [`PROBE`] rounds. Either
     /// way the selections are the same.
     fn review_bound(&self, round: usize) {
-        let rejected = self.bound.rejected.swap(0, Ordering::Relaxed);
+        let decided = self.bound.decided.swap(0, Ordering::Relaxed);
         let on = if self.bound.on.load(Ordering::Relaxed) {
-            2 * rejected >= self.np as u64
+            2 * decided >= self.np as u64
         } else {
             round.is_multiple_of(PROBE)
         };
@@ -1069,8 +1087,9 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                         let mut pending = Pending::new(dim);
                         let mut eval =
                             |rows: &[f64], out: &mut [f64]| cost_fn.cost_rows(worker, rows, out);
-                        let mut bound =
-                            |rows: &[f64], out: &mut [f64]| cost_fn.lower_bounds(worker, rows, out);
+                        let mut bound = |rows: &[f64], out: &mut [f64], exact: &mut [bool]| {
+                            cost_fn.lower_bounds(worker, rows, out, exact)
+                        };
                         rounds.serve(worker, &mut |r, c| match c {
                             Some(c) if r == 0 => g.initial(c, &mut trials, &mut eval),
                             Some(c) => {
@@ -1083,7 +1102,9 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                 let mut trials = vec![0.0; CHUNK * dim];
                 let mut pending = Pending::new(dim);
                 let mut eval = |rows: &[f64], out: &mut [f64]| cost_fn.cost_rows(0, rows, out);
-                let mut bound = |rows: &[f64], out: &mut [f64]| cost_fn.lower_bounds(0, rows, out);
+                let mut bound = |rows: &[f64], out: &mut [f64], exact: &mut [bool]| {
+                    cost_fn.lower_bounds(0, rows, out, exact)
+                };
                 let mut work = |r, c| match c {
                     Some(c) if r == 0 => g.initial(c, &mut trials, &mut eval),
                     Some(c) => g.chunk(r, c, &mut trials, &mut pending, &mut eval, &mut bound),
@@ -1115,38 +1136,36 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         let mut trials = vec![0.0; CHUNK * dim];
         let mut pending = Pending::new(dim);
         // A shared cost on this thread alone (for its lower bound), else the problem's own.
-        let mut one =
-            |mut eval: &mut dyn FnMut(&[f64], &mut [f64]),
-             mut bound: &mut dyn FnMut(&[f64], &mut [f64]) -> bool| loop {
-                match next(round, &mut best, &mut history) {
-                    Some(StopReason::Generations) => {}
-                    Some(s) => {
-                        stop = s;
-                        break;
-                    }
-                    None => break,
+        let mut one = |mut eval: &mut dyn FnMut(&[f64], &mut [f64]), mut bound: &mut dyn Bound| loop {
+            match next(round, &mut best, &mut history) {
+                Some(StopReason::Generations) => {}
+                Some(s) => {
+                    stop = s;
+                    break;
                 }
-                round += 1;
-                for c in 0..chunks {
-                    g.chunk(
-                        round as u64,
-                        c,
-                        &mut trials,
-                        &mut pending,
-                        &mut eval,
-                        &mut bound,
-                    );
-                }
-                g.finish(round as u64, &mut pending, &mut eval);
-                evaluations += np;
-            };
+                None => break,
+            }
+            round += 1;
+            for c in 0..chunks {
+                g.chunk(
+                    round as u64,
+                    c,
+                    &mut trials,
+                    &mut pending,
+                    &mut eval,
+                    &mut bound,
+                );
+            }
+            g.finish(round as u64, &mut pending, &mut eval);
+            evaluations += np;
+        };
         match problem.shared() {
             Some((cost_fn, _)) => one(
                 &mut |rows, out| cost_fn.cost_rows(0, rows, out),
-                &mut |rows, out| cost_fn.lower_bounds(0, rows, out),
+                &mut |rows, out, exact| cost_fn.lower_bounds(0, rows, out, exact),
             ),
             None => {
-                let mut no_bound = |_: &[f64], _: &mut [f64]| false;
+                let mut no_bound = |_: &[f64], _: &mut [f64], _: &mut [bool]| false;
                 one(
                     &mut |rows, out| problem.cost_population(rows, out),
                     &mut no_bound,
@@ -1553,6 +1572,30 @@ mod tests {
         }
     }
 
+    /// A bound that says where it is the cost: the trials it marks are selected by it, never
+    /// costed, and the run is the same bits.
+    #[test]
+    fn a_bound_that_is_the_cost_is_not_costed_again() {
+        let plain = Bounded::new(1, false, false).minimize();
+        for threads in [1, 2, 3] {
+            let mut bound = Bounded::new(threads, true, false);
+            bound.minimize();
+            let mut exact = Bounded::new(threads, true, false);
+            exact.exact = true;
+            let r = exact.minimize();
+            assert_eq!(
+                r.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                plain.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+            );
+            assert_eq!(r.history, plain.history);
+            let (with, without) = (exact.costed.into_inner(), bound.costed.into_inner());
+            assert!(
+                with < without * 3 / 4,
+                "{threads} threads: {with} against {without}"
+            );
+        }
+    }
+
     // Cost: a bowl plus a weighted penalty that is never negative; bound: the bowl alone.
     struct Bounded {
         lo: Vec<f64>,
@@ -1561,6 +1604,8 @@ mod tests {
         bound: bool,
         /// A bound that never rejects (zero), which the run should stop asking for.
         useless: bool,
+        /// Say where the bound is the cost (where the penalty is zero).
+        exact: bool,
         costed: AtomicUsize,
         bounded: AtomicUsize,
     }
@@ -1574,9 +1619,17 @@ mod tests {
                 self.costed.fetch_add(1, Ordering::Relaxed);
             }
         }
-        fn lower_bounds(&self, _worker: usize, rows: &[f64], out: &mut [f64]) -> bool {
-            for (row, o) in rows.chunks_exact(self.lo.len()).zip(out.iter_mut()) {
+        fn lower_bounds(
+            &self,
+            _worker: usize,
+            rows: &[f64],
+            out: &mut [f64],
+            exact: &mut [bool],
+        ) -> bool {
+            let rows = rows.chunks_exact(self.lo.len());
+            for ((row, o), e) in rows.zip(out.iter_mut()).zip(exact.iter_mut()) {
                 *o = if self.useless { 0.0 } else { bowl(row) };
+                *e = self.exact && row[0] <= 0.25;
                 self.bounded.fetch_add(1, Ordering::Relaxed);
             }
             self.bound
@@ -1604,6 +1657,7 @@ mod tests {
                 threads,
                 bound,
                 useless,
+                exact: false,
                 costed: AtomicUsize::new(0),
                 bounded: AtomicUsize::new(0),
             }

@@ -241,7 +241,7 @@ pub fn sample_lanes(
     xs: &mut [Lanes],
     ys: &mut [Lanes],
 ) -> ([State; LANES], [bool; LANES]) {
-    let (end, series) = sample_lanes_from::<BLOCK>(
+    let (end, series, _) = sample_lanes_from::<BLOCK>(
         p,
         &StateLanes::from_states(start),
         None,
@@ -277,7 +277,9 @@ impl ControlLanes {
 /// As [`sample_lanes`], with `start_sin_cos = Some(sin_cos(psi))` when every lane starts at
 /// the same heading `psi` (the first step of a horizon: computed once, not per call), and
 /// `B` samples evaluated together ([`BLOCK`]; 1 when only the end is asked for). The same
-/// bits either way.
+/// bits either way. Also returns, per lane, a bound of the acceleration along the whole arc,
+/// `sqrt(a^2 + c^2)`, m/s^2: the arc's speed changes at `a` (0 at the floor) while it turns
+/// at `psi' = c / v`, an acceleration of `c` across the track.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn sample_lanes_from<const B: usize>(
@@ -289,7 +291,7 @@ pub fn sample_lanes_from<const B: usize>(
     count: usize,
     xs: &mut [Lanes],
     ys: &mut [Lanes],
-) -> (StateLanes, [bool; LANES]) {
+) -> (StateLanes, [bool; LANES], Lanes) {
     let (mut v0, mut psi0, mut x0, mut y0, mut a, mut c) = (
         [0.0; LANES],
         [0.0; LANES],
@@ -364,7 +366,11 @@ pub fn sample_lanes_from<const B: usize>(
         y,
         roll: [0.0; LANES],
     };
-    (end, series)
+    let mut max_accel = [0.0; LANES];
+    for l in 0..LANES {
+        max_accel[l] = (a[l] * a[l] + c[l] * c[l]).sqrt();
+    }
+    (end, series, max_accel)
 }
 
 /// Redo lane `l` of a [`sample_lanes`] call with the scalar [`ClosedArc`] (for lanes it flagged).
