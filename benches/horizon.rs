@@ -110,7 +110,7 @@ fn main() {
     let mut exact = vec![false; candidates.len()];
     let per_bound = median_ns(
         || {
-            assert!(cost.lower_bounds(0, black_box(&population), &mut out, &mut exact));
+            assert!(cost.lower_bounds(0, black_box(&population), &mut out, Some(&mut exact)));
             black_box((&out, &exact));
         },
         500,

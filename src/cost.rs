@@ -611,6 +611,8 @@ enum Pass {
     Stats,
     /// The tracking part alone, a lower bound of the cost ([`bound_lanes`]).
     Bound,
+    /// And whether it is the cost ([`clear`]).
+    Exact,
 }
 
 /// Per lane: (tracking, penalty integral, min squared pair distance, max squared; the last two
@@ -630,6 +632,7 @@ fn dispatch(
         Pass::Cost => dispatch_pass::<COST>(isa, core, s, cands, pairs),
         Pass::Stats => dispatch_pass::<STATS>(isa, core, s, cands, pairs),
         Pass::Bound => dispatch_pass::<BOUND>(isa, core, s, cands, pairs),
+        Pass::Exact => dispatch_pass::<EXACT>(isa, core, s, cands, pairs),
     }
 }
 
@@ -637,6 +640,7 @@ fn dispatch(
 const COST: u8 = 0;
 const STATS: u8 = 1;
 const BOUND: u8 = 2;
+const EXACT: u8 = 3;
 
 #[inline(always)]
 fn dispatch_pass<const PASS: u8>(
@@ -681,7 +685,7 @@ fn evaluate_either<const PASS: u8>(
         STATS => evaluate_lanes::<true>(core, s, cands, pairs),
         _ => {
             // The penalty: zero where certainly zero, else unknown.
-            let (tracking, zero) = bound_lanes(core, s, cands, pairs);
+            let (tracking, zero) = bound_lanes(core, s, cands, pairs, PASS == EXACT);
             let penalty = zero.map(|z| if z { 0.0 } else { f64::NAN });
             [tracking, penalty, [0.0; LANES], [0.0; LANES]]
         }
@@ -712,7 +716,8 @@ unsafe fn evaluate_avx512<const PASS: u8>(
 
 /// Costs of the candidates of `population` (rows of `dim`) into `out`, in groups of [`LANES`]
 /// (the last group padded with copies of its first candidate); with [`Pass::Bound`] their
-/// tracking parts instead, and into `exact` (as long as `out`) whether that is the cost.
+/// tracking parts instead, and with [`Pass::Exact`] also into `exact` (as long as `out`)
+/// whether that is the cost.
 #[allow(clippy::too_many_arguments)]
 fn evaluate_rows(
     isa: Isa,
@@ -733,11 +738,11 @@ fn evaluate_rows(
         let n = LANES.min(out.len().saturating_sub(g * LANES));
         for l in 0..n {
             out[g * LANES + l] = match pass {
-                Pass::Bound => tracking[l],
+                Pass::Bound | Pass::Exact => tracking[l],
                 _ => tracking[l] + core.params.omega * penalty[l],
             };
         }
-        if pass == Pass::Bound {
+        if pass == Pass::Exact {
             for l in 0..n {
                 exact[g * LANES + l] = penalty[l] == 0.0;
             }
@@ -899,28 +904,33 @@ fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
 /// alone: the closed form at the step's end, with the same arithmetic as its last sample,
 /// instead of at every sample. The cost adds `omega` times a penalty that is never negative
 /// to it, so it never exceeds the cost: a trial whose tracking is already above its target's
-/// cost loses the selection, and its samples and pairs need not be computed. Also returns,
-/// per lane, whether the penalty is certainly zero (see [`clear`]; never with an infinite
-/// `omega`, whose product with zero is NaN): then the tracking part is the cost itself.
+/// cost loses the selection, and its samples and pairs need not be computed. With `certify`
+/// it also returns, per lane, whether the penalty is certainly zero (see [`clear`]; never
+/// with an infinite `omega`, whose product with zero is NaN): then the tracking part is the
+/// cost itself.
 #[inline(always)]
 fn bound_lanes(
     core: &Core,
     sc: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
+    certify: bool,
 ) -> (Lanes, [bool; LANES]) {
     let p = core.params;
     let dt = p.horizon_s / p.samples_per_step as f64;
     let end = p.samples_per_step as f64 * dt;
     begin(core, sc, cands);
     let mut tracking = [0.0; LANES];
-    let mut zero = [if p.omega.is_finite() { 1.0 } else { 0.0 }; LANES];
+    let certify = certify && p.omega.is_finite();
+    let mut zero = [if certify { 1.0 } else { 0.0 }; LANES];
     for step in 0..p.prediction_steps {
         roll_change(core, cands, step, &mut tracking);
         // One sample at `1 * end`: the same number as the last of `samples_per_step` at `dt`.
         sample_step::<1>(core, sc, step, 1, end);
         end_tracking(core, sc, step, &mut tracking);
-        clear::clear_step(core, sc, pairs, &mut zero);
+        if certify {
+            clear::clear_step(core, sc, pairs, &mut zero);
+        }
     }
     (tracking, zero.map(|z| z == 1.0))
 }
@@ -1099,7 +1109,7 @@ impl SharedCost for FormationCost {
         worker: usize,
         rows: &[f64],
         out: &mut [f64],
-        exact: &mut [bool],
+        exact: Option<&mut [bool]>,
     ) -> bool {
         let p = &self.core.params;
         if !(self.core.aircraft.is_paper_model() && p.omega >= 0.0 && p.horizon_s > 0.0) {
@@ -1109,17 +1119,11 @@ impl SharedCost for FormationCost {
             .0
             .lock()
             .unwrap_or_else(|e| e.into_inner());
-        let pairs = self.pairs();
-        evaluate_rows(
-            self.isa,
-            &self.core,
-            &mut s,
-            pairs,
-            rows,
-            out,
-            exact,
-            Pass::Bound,
-        );
+        let (isa, core, pairs) = (self.isa, &self.core, self.pairs());
+        match exact {
+            Some(e) => evaluate_rows(isa, core, &mut s, pairs, rows, out, e, Pass::Exact),
+            None => evaluate_rows(isa, core, &mut s, pairs, rows, out, &mut [], Pass::Bound),
+        }
         true
     }
 }
@@ -1432,7 +1436,7 @@ mod simd_tests {
             let refs: [&[f64]; LANES] = std::array::from_fn(|l| cands[l].as_slice());
             let mut reversed = refs;
             reversed.reverse();
-            for pass in [Pass::Cost, Pass::Stats, Pass::Bound] {
+            for pass in [Pass::Cost, Pass::Stats, Pass::Bound, Pass::Exact] {
                 let run = |isa, refs: &[&[f64]; LANES], cost: &mut FormationCost| {
                     dispatch(
                         isa,
@@ -1448,6 +1452,8 @@ mod simd_tests {
                     Pass::Cost => 2,
                     Pass::Stats => 4,
                     Pass::Bound => 1,
+                    // The tracking part, and where the penalty is certainly zero.
+                    Pass::Exact => 2,
                 };
                 for &isa in &isas {
                     let wide = run(isa, &refs, &mut cost);
@@ -1512,7 +1518,7 @@ mod simd_tests {
                 cost.set_isa(isa);
                 let mut bounds = vec![0.0; count];
                 let mut exact = vec![false; count];
-                assert!(cost.lower_bounds(0, &rows, &mut bounds, &mut exact));
+                assert!(cost.lower_bounds(0, &rows, &mut bounds, Some(&mut exact)));
                 for ((row, b), e) in rows.chunks_exact(dim).zip(&bounds).zip(&exact) {
                     let parts = cost.breakdown(row);
                     assert_eq!(b.to_bits(), parts.tracking.to_bits(), "fleet {k}, {isa:?}");
@@ -1535,7 +1541,7 @@ mod simd_tests {
             0,
         );
         assert!(
-            !cost.lower_bounds(0, &[0.0; 4], &mut [0.0], &mut [false]),
+            !cost.lower_bounds(0, &[0.0; 4], &mut [0.0], None),
             "no bound for the lagged model"
         );
     }

@@ -83,8 +83,8 @@ pub trait SharedCost: Sync {
     fn cost_rows(&self, worker: usize, rows: &[f64], out: &mut [f64]);
 
     /// A lower bound of each row's cost into `out`, cheaper to compute than the cost, and
-    /// into `exact` (as long as `out`) whether it is the cost itself, bit for bit; or false
-    /// (the default) when the problem has none. DE/rand/1/bin then costs only the trials
+    /// when `exact` (as long as `out`) is given, into it whether the bound is the cost itself,
+    /// bit for bit; or false (the default) when the problem has none. DE/rand/1/bin then costs only the trials
     /// whose bound does not exceed their target's cost and is not exact: the others lose the
     /// selection whatever their cost, or are selected by the cost the bound gave, so the run
     /// is the same bits.
@@ -93,7 +93,7 @@ pub trait SharedCost: Sync {
         _worker: usize,
         _rows: &[f64],
         _out: &mut [f64],
-        _exact: &mut [bool],
+        _exact: Option<&mut [bool]>,
     ) -> bool {
         false
     }
@@ -404,18 +404,28 @@ const PROBE: usize = 8;
 
 /// A lower bound of a chunk's trials (see [`SharedCost::lower_bounds`]): `bound(rows, out,
 /// exact)`, false when there is none.
-trait Bound: FnMut(&[f64], &mut [f64], &mut [bool]) -> bool {}
-impl<F: FnMut(&[f64], &mut [f64], &mut [bool]) -> bool> Bound for F {}
+trait Bound: FnMut(&[f64], &mut [f64], Option<&mut [bool]>) -> bool {}
+impl<F: FnMut(&[f64], &mut [f64], Option<&mut [bool]>) -> bool> Bound for F {}
 
 /// Trials whose lower bound did not decide their selection, waiting to be costed together,
-/// and how many it decided (rejected, or gave the cost of) in the thread's chunks of the
-/// round so far.
+/// and what it did in the thread's chunks of the round so far.
 struct Pending {
     members: [usize; CHUNK],
     /// [`CHUNK`] rows of `dim`.
     rows: Vec<f64>,
     count: usize,
+    tally: Tally,
+}
+
+/// What a lower bound did with a round's trials.
+#[derive(Debug, Clone, Copy, Default)]
+struct Tally {
+    /// Decided: rejected, or given the cost of.
     decided: u64,
+    /// Not rejected.
+    survived: u64,
+    /// Given the cost of (exact).
+    exact: u64,
 }
 
 impl Pending {
@@ -424,7 +434,7 @@ impl Pending {
             members: [0; CHUNK],
             rows: vec![0.0; CHUNK * dim],
             count: 0,
-            decided: 0,
+            tally: Tally::default(),
         }
     }
 }
@@ -472,7 +482,11 @@ struct Flags([AtomicBool; CHUNK]);
 #[repr(align(128))]
 struct BoundUse {
     on: AtomicBool,
+    /// Whether the bound is asked where it is the cost.
+    exact: AtomicBool,
     decided: AtomicU64,
+    survived: AtomicU64,
+    exact_count: AtomicU64,
 }
 
 impl Generations {
@@ -523,7 +537,10 @@ impl Generations {
                 .collect(),
             bound: BoundUse {
                 on: AtomicBool::new(true),
+                exact: AtomicBool::new(true),
                 decided: AtomicU64::new(0),
+                survived: AtomicU64::new(0),
+                exact_count: AtomicU64::new(0),
             },
         }
     }
@@ -692,7 +709,14 @@ impl Generations {
         let mut values = [0.0; CHUNK];
         let mut exact = [false; CHUNK];
         let on = self.bound.on.load(Ordering::Relaxed);
-        if !on || !bound(trials, &mut values[..count], &mut exact[..count]) {
+        let ask = self.bound.exact.load(Ordering::Relaxed);
+        if !on
+            || !bound(
+                trials,
+                &mut values[..count],
+                ask.then_some(&mut exact[..count]),
+            )
+        {
             eval(trials, &mut values[..count]);
             for (k, (row, &c)) in trials.chunks_exact(dim).zip(&values).enumerate() {
                 self.select(round, first + k, row, c);
@@ -700,15 +724,19 @@ impl Generations {
             return count as u64;
         }
         let src = (round as usize + 1) % 2;
-        let (mut selected, mut decided) = (0, 0);
+        let mut selected = 0;
+        let mut tally = Tally::default();
         for (k, (row, &b)) in trials.chunks_exact(dim).zip(&values).enumerate() {
             let i = first + k;
-            if b > Self::load(&self.cost[src][i]) || exact[k] {
+            let rejected = b > Self::load(&self.cost[src][i]);
+            tally.survived += !rejected as u64;
+            tally.exact += (!rejected && exact[k]) as u64;
+            if rejected || exact[k] {
                 // Decided by the bound: the trial loses (`b` is above the target's cost), or
                 // `b` is its cost.
                 self.select(round, i, row, b);
                 selected += 1;
-                decided += 1;
+                tally.decided += 1;
             } else {
                 pending.rows[pending.count * dim..][..dim].copy_from_slice(row);
                 pending.members[pending.count] = i;
@@ -718,13 +746,18 @@ impl Generations {
                 }
             }
         }
-        pending.decided += decided;
+        let t = &mut pending.tally;
+        (t.decided, t.survived, t.exact) = (
+            t.decided + tally.decided,
+            t.survived + tally.survived,
+            t.exact + tally.exact,
+        );
         selected
     }
 
     /// The end of a thread's part of round `round`: its waiting trials costed and selected
-    /// (returns how many), its count of rejections added to the round's (once
-    /// a round: each addition moves a cache line between the threads).
+    /// (returns how many), its tally added to the round's (once a round: each addition
+    /// moves a cache line between the threads).
     fn finish(
         &self,
         round: u64,
@@ -732,27 +765,46 @@ impl Generations {
         eval: &mut impl FnMut(&[f64], &mut [f64]),
     ) -> u64 {
         let n = self.flush(round, pending, eval);
-        if pending.decided > 0 {
-            self.bound
-                .decided
-                .fetch_add(pending.decided, Ordering::Relaxed);
-            pending.decided = 0;
+        let t = std::mem::take(&mut pending.tally);
+        if t.decided + t.survived > 0 {
+            let b = &self.bound;
+            b.decided.fetch_add(t.decided, Ordering::Relaxed);
+            b.survived.fetch_add(t.survived, Ordering::Relaxed);
+            b.exact_count.fetch_add(t.exact, Ordering::Relaxed);
         }
         n
     }
 
     /// Between rounds (after round `round`): go on judging by the lower bound while it
     /// decides at least half the trials, below which computing it costs more than it saves
-    /// (N = 50 at p = 3 was slower with it), and try it again every [`PROBE`] rounds. Either
-    /// way the selections are the same.
+    /// (N = 50 at p = 3 was slower with it), and try it again every [`PROBE`] rounds. The
+    /// same for asking it where it is the cost, while it is for at least a quarter of the
+    /// trials it does not reject (in fleets of 50 it almost never was, and asking cost 6 to
+    /// 9 %). Either way the selections are the same.
     fn review_bound(&self, round: usize) {
-        let decided = self.bound.decided.swap(0, Ordering::Relaxed);
-        let on = if self.bound.on.load(Ordering::Relaxed) {
-            2 * decided >= self.np as u64
-        } else {
-            round.is_multiple_of(PROBE)
-        };
-        self.bound.on.store(on, Ordering::Relaxed);
+        let b = &self.bound;
+        let decided = b.decided.swap(0, Ordering::Relaxed);
+        let survived = b.survived.swap(0, Ordering::Relaxed);
+        let exact = b.exact_count.swap(0, Ordering::Relaxed);
+        let probe = round.is_multiple_of(PROBE);
+        let on = b.on.load(Ordering::Relaxed);
+        let ask = b.exact.load(Ordering::Relaxed);
+        b.exact.store(
+            if on && ask {
+                4 * exact >= survived
+            } else {
+                probe
+            },
+            Ordering::Relaxed,
+        );
+        b.on.store(
+            if on {
+                2 * decided >= self.np as u64
+            } else {
+                probe
+            },
+            Ordering::Relaxed,
+        );
     }
 
     /// Cost the trials waiting in `pending` and select them; returns how many.
@@ -1087,9 +1139,10 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                         let mut pending = Pending::new(dim);
                         let mut eval =
                             |rows: &[f64], out: &mut [f64]| cost_fn.cost_rows(worker, rows, out);
-                        let mut bound = |rows: &[f64], out: &mut [f64], exact: &mut [bool]| {
-                            cost_fn.lower_bounds(worker, rows, out, exact)
-                        };
+                        let mut bound =
+                            |rows: &[f64], out: &mut [f64], exact: Option<&mut [bool]>| {
+                                cost_fn.lower_bounds(worker, rows, out, exact)
+                            };
                         rounds.serve(worker, &mut |r, c| match c {
                             Some(c) if r == 0 => g.initial(c, &mut trials, &mut eval),
                             Some(c) => {
@@ -1102,7 +1155,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                 let mut trials = vec![0.0; CHUNK * dim];
                 let mut pending = Pending::new(dim);
                 let mut eval = |rows: &[f64], out: &mut [f64]| cost_fn.cost_rows(0, rows, out);
-                let mut bound = |rows: &[f64], out: &mut [f64], exact: &mut [bool]| {
+                let mut bound = |rows: &[f64], out: &mut [f64], exact: Option<&mut [bool]>| {
                     cost_fn.lower_bounds(0, rows, out, exact)
                 };
                 let mut work = |r, c| match c {
@@ -1165,7 +1218,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                 &mut |rows, out, exact| cost_fn.lower_bounds(0, rows, out, exact),
             ),
             None => {
-                let mut no_bound = |_: &[f64], _: &mut [f64], _: &mut [bool]| false;
+                let mut no_bound = |_: &[f64], _: &mut [f64], _: Option<&mut [bool]>| false;
                 one(
                     &mut |rows, out| problem.cost_population(rows, out),
                     &mut no_bound,
@@ -1624,12 +1677,13 @@ mod tests {
             _worker: usize,
             rows: &[f64],
             out: &mut [f64],
-            exact: &mut [bool],
+            mut exact: Option<&mut [bool]>,
         ) -> bool {
-            let rows = rows.chunks_exact(self.lo.len());
-            for ((row, o), e) in rows.zip(out.iter_mut()).zip(exact.iter_mut()) {
+            for (k, (row, o)) in rows.chunks_exact(self.lo.len()).zip(out).enumerate() {
                 *o = if self.useless { 0.0 } else { bowl(row) };
-                *e = self.exact && row[0] <= 0.25;
+                if let Some(e) = exact.as_deref_mut() {
+                    e[k] = self.exact && row[0] <= 0.25;
+                }
                 self.bounded.fetch_add(1, Ordering::Relaxed);
             }
             self.bound

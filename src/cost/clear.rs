@@ -144,7 +144,7 @@ mod tests {
             for isa in Isa::available() {
                 cost.set_isa(isa);
                 let (mut bounds, mut exact) = (vec![0.0; count], vec![false; count]);
-                assert!(cost.lower_bounds(0, &rows, &mut bounds, &mut exact));
+                assert!(cost.lower_bounds(0, &rows, &mut bounds, Some(&mut exact)));
                 for ((row, b), e) in rows.chunks_exact(lo.len()).zip(&bounds).zip(&exact) {
                     let parts = cost.breakdown(row);
                     if !*e {
