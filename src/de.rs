@@ -1626,26 +1626,36 @@ mod tests {
     }
 
     /// A bound that says where it is the cost: the trials it marks are selected by it, never
-    /// costed, and the run is the same bits.
+    /// costed, and the run is the same bits. One that never is the cost is asked in one
+    /// generation of eight or so.
     #[test]
     fn a_bound_that_is_the_cost_is_not_costed_again() {
         let plain = Bounded::new(1, false, false).minimize();
-        for threads in [1, 2, 3] {
-            let mut bound = Bounded::new(threads, true, false);
-            bound.minimize();
-            let mut exact = Bounded::new(threads, true, false);
-            exact.exact = true;
-            let r = exact.minimize();
+        let same = |r: &DeResult| {
             assert_eq!(
                 r.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
                 plain.best.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
             );
             assert_eq!(r.history, plain.history);
+        };
+        for threads in [1, 2, 3] {
+            let mut bound = Bounded::new(threads, true, false);
+            same(&bound.minimize());
+            let mut exact = Bounded::new(threads, true, false);
+            exact.exact_below = 0.25;
+            same(&exact.minimize());
             let (with, without) = (exact.costed.into_inner(), bound.costed.into_inner());
             assert!(
                 with < without * 3 / 4,
                 "{threads} threads: {with} against {without}"
             );
+            let (asked, all) = (exact.asked.into_inner(), exact.bounded.into_inner());
+            assert!(asked > all / 2, "{threads} threads: asked {asked} of {all}");
+            let mut never = Bounded::new(threads, true, false);
+            never.exact_below = -1.0;
+            same(&never.minimize());
+            let (asked, all) = (never.asked.into_inner(), never.bounded.into_inner());
+            assert!(asked < all / 4, "{threads} threads: asked {asked} of {all}");
         }
     }
 
@@ -1657,8 +1667,11 @@ mod tests {
         bound: bool,
         /// A bound that never rejects (zero), which the run should stop asking for.
         useless: bool,
-        /// Say where the bound is the cost (where the penalty is zero).
-        exact: bool,
+        /// Say that the bound is the cost where the first coordinate is at most this (at
+        /// 0.25 and below the penalty is zero; never when negative).
+        exact_below: f64,
+        /// Rows for which the bound was asked whether it is the cost.
+        asked: AtomicUsize,
         costed: AtomicUsize,
         bounded: AtomicUsize,
     }
@@ -1682,7 +1695,8 @@ mod tests {
             for (k, (row, o)) in rows.chunks_exact(self.lo.len()).zip(out).enumerate() {
                 *o = if self.useless { 0.0 } else { bowl(row) };
                 if let Some(e) = exact.as_deref_mut() {
-                    e[k] = self.exact && row[0] <= 0.25;
+                    e[k] = row[0] <= self.exact_below;
+                    self.asked.fetch_add(1, Ordering::Relaxed);
                 }
                 self.bounded.fetch_add(1, Ordering::Relaxed);
             }
@@ -1711,7 +1725,8 @@ mod tests {
                 threads,
                 bound,
                 useless,
-                exact: false,
+                exact_below: -1.0,
+                asked: AtomicUsize::new(0),
                 costed: AtomicUsize::new(0),
                 bounded: AtomicUsize::new(0),
             }
