@@ -1108,8 +1108,9 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
     }
     let mut stop = StopReason::Generations;
     let mut round = 0;
-    // Between rounds: the best so far, and whether to go on.
-    let mut next = |round: usize, best: &mut usize, history: &mut Vec<f64>| -> Option<StopReason> {
+    // Between rounds: the best so far, and whether to go on (if not for a target or a
+    // deadline, `stop` says so).
+    let mut next = |round: usize, best: &mut usize, history: &mut Vec<f64>| -> bool {
         if round > 0 {
             g.review_bound(round);
             *best = g.best(round);
@@ -1117,14 +1118,14 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         }
         let b = history[history.len() - 1];
         if round == params.generations {
-            None
-        } else if params.target_cost.is_some_and(|t| b <= t) {
-            Some(StopReason::Target)
-        } else if should_stop() {
-            Some(StopReason::Deadline)
-        } else {
-            Some(StopReason::Generations)
+            return false;
         }
+        if params.target_cost.is_some_and(|t| b <= t) {
+            stop = StopReason::Target;
+        } else if should_stop() {
+            stop = StopReason::Deadline;
+        }
+        stop == StopReason::Generations
     };
     let shared = problem.shared().filter(|(_, t)| *t > 1);
     let ran = match (shared, pool) {
@@ -1166,15 +1167,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                 rounds.run(0, &mut work);
                 best = g.best(0);
                 history.push(g.cost(0, best));
-                loop {
-                    match next(round, &mut best, &mut history) {
-                        Some(StopReason::Generations) => {}
-                        Some(s) => {
-                            stop = s;
-                            break;
-                        }
-                        None => break,
-                    }
+                while next(round, &mut best, &mut history) {
                     round += 1;
                     rounds.run(round as u64, &mut work);
                     evaluations += np;
@@ -1189,28 +1182,16 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         let mut trials = vec![0.0; CHUNK * dim];
         let mut pending = Pending::new(dim);
         // A shared cost on this thread alone (for its lower bound), else the problem's own.
-        let mut one = |mut eval: &mut dyn FnMut(&[f64], &mut [f64]), mut bound: &mut dyn Bound| loop {
-            match next(round, &mut best, &mut history) {
-                Some(StopReason::Generations) => {}
-                Some(s) => {
-                    stop = s;
-                    break;
+        let mut one = |mut eval: &mut dyn FnMut(&[f64], &mut [f64]), mut bound: &mut dyn Bound| {
+            while next(round, &mut best, &mut history) {
+                round += 1;
+                for c in 0..chunks {
+                    let r = round as u64;
+                    g.chunk(r, c, &mut trials, &mut pending, &mut eval, &mut bound);
                 }
-                None => break,
+                g.finish(round as u64, &mut pending, &mut eval);
+                evaluations += np;
             }
-            round += 1;
-            for c in 0..chunks {
-                g.chunk(
-                    round as u64,
-                    c,
-                    &mut trials,
-                    &mut pending,
-                    &mut eval,
-                    &mut bound,
-                );
-            }
-            g.finish(round as u64, &mut pending, &mut eval);
-            evaluations += np;
         };
         match problem.shared() {
             Some((cost_fn, _)) => one(
