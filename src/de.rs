@@ -84,10 +84,10 @@ pub trait SharedCost: Sync {
 
     /// A lower bound of each row's cost into `out`, cheaper to compute than the cost, and
     /// when `exact` (as long as `out`) is given, into it whether the bound is the cost itself,
-    /// bit for bit; or false (the default) when the problem has none. DE/rand/1/bin then costs only the trials
-    /// whose bound does not exceed their target's cost and is not exact: the others lose the
-    /// selection whatever their cost, or are selected by the cost the bound gave, so the run
-    /// is the same bits.
+    /// bit for bit; or false (the default) when the problem has none. DE/rand/1/bin then
+    /// costs only the trials whose bound does not exceed their target's cost and is not
+    /// exact: the others lose the selection whatever their cost, or are selected by the cost
+    /// the bound gave, so the run is the same bits.
     fn lower_bounds(
         &self,
         _worker: usize,
@@ -428,6 +428,14 @@ struct Tally {
     exact: u64,
 }
 
+impl Tally {
+    fn add(&mut self, o: Tally) {
+        self.decided += o.decided;
+        self.survived += o.survived;
+        self.exact += o.exact;
+    }
+}
+
 impl Pending {
     fn new(dim: usize) -> Self {
         Self {
@@ -746,12 +754,7 @@ impl Generations {
                 }
             }
         }
-        let t = &mut pending.tally;
-        (t.decided, t.survived, t.exact) = (
-            t.decided + tally.decided,
-            t.survived + tally.survived,
-            t.exact + tally.exact,
-        );
+        pending.tally.add(tally);
         selected
     }
 
@@ -779,8 +782,8 @@ impl Generations {
     /// decides at least half the trials, below which computing it costs more than it saves
     /// (N = 50 at p = 3 was slower with it), and try it again every [`PROBE`] rounds. The
     /// same for asking it where it is the cost, while it is for at least a quarter of the
-    /// trials it does not reject (in fleets of 50 it almost never was, and asking cost 6 to
-    /// 9 %). Either way the selections are the same.
+    /// trials it does not reject (in fleets of 50 and 100 it almost never was, and asking
+    /// made the solve 4 to 9 % slower). Either way the selections are the same.
     fn review_bound(&self, round: usize) {
         let b = &self.bound;
         let decided = b.decided.swap(0, Ordering::Relaxed);

@@ -8,9 +8,10 @@
 //! track (0 once at the speed floor) and at `c` across it (it turns at `psi' = c / v`), so its
 //! acceleration is at most `A = sqrt(a^2 + c^2)`. Its deviation from the chord between its
 //! start and its end vanishes at both ends and has a second derivative of at most `A`, so it
-//! is at most `A T^2 / 8` over a step of `T` seconds. A pair's relative track stays within the
-//! sum of the two of the relative chord, and so does every sample and every straight segment
-//! between two samples (its points are between two samples). So:
+//! is at most `A T^2 / 8` over a step of `T` seconds. A pair's relative track then stays within
+//! the sum of the two aircraft's margins of the relative chord, and so does every sample and
+//! every straight segment between two samples (each of its points is a weighted mean of two
+//! samples, within that margin of the same mean of two points of the chord). So:
 //! - if the relative chord keeps Dsafe plus that margin from the origin, no sampled closest
 //!   approach is below Dsafe;
 //! - if both its ends are within Dcom minus the margin, no sample is beyond Dcom;
