@@ -616,7 +616,9 @@ enum Pass {
 }
 
 /// Per lane: (tracking, penalty integral, min squared pair distance, max squared; the last two
-/// only with [`Pass::Stats`], the penalty not with [`Pass::Bound`]), in the build `isa`.
+/// only with [`Pass::Stats`]), in the build `isa`. With [`Pass::Bound`] and [`Pass::Exact`]
+/// the second is instead 1 where the penalty is certainly zero, else 0 (always 0 with
+/// [`Pass::Bound`]).
 #[inline(always)]
 fn dispatch(
     isa: Isa,
@@ -684,10 +686,8 @@ fn evaluate_either<const PASS: u8>(
         COST => evaluate_lanes::<false>(core, s, cands, pairs),
         STATS => evaluate_lanes::<true>(core, s, cands, pairs),
         _ => {
-            // The penalty: zero where certainly zero, else unknown.
             let (tracking, zero) = bound_lanes(core, s, cands, pairs, PASS == EXACT);
-            let penalty = zero.map(|z| if z { 0.0 } else { f64::NAN });
-            [tracking, penalty, [0.0; LANES], [0.0; LANES]]
+            [tracking, zero, [0.0; LANES], [0.0; LANES]]
         }
     }
 }
@@ -734,17 +734,19 @@ fn evaluate_rows(
         let first = &group[..dim.min(group.len())];
         let cands: [&[f64]; LANES] =
             std::array::from_fn(|l| group.get(l * dim..(l + 1) * dim).unwrap_or(first));
-        let [tracking, penalty, _, _] = dispatch(isa, core, s, &cands, pairs, pass);
+        let [tracking, second, _, _] = dispatch(isa, core, s, &cands, pairs, pass);
         let n = LANES.min(out.len().saturating_sub(g * LANES));
         for l in 0..n {
             out[g * LANES + l] = match pass {
                 Pass::Bound | Pass::Exact => tracking[l],
-                _ => tracking[l] + core.params.omega * penalty[l],
+                // `second` is the penalty.
+                _ => tracking[l] + core.params.omega * second[l],
             };
         }
         if pass == Pass::Exact {
             for l in 0..n {
-                exact[g * LANES + l] = penalty[l] == 0.0;
+                // `second` is 1 where the penalty is certainly zero.
+                exact[g * LANES + l] = second[l] == 1.0;
             }
         }
     }
@@ -905,9 +907,9 @@ fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
 /// instead of at every sample. The cost adds `omega` times a penalty that is never negative
 /// to it, so it never exceeds the cost: a trial whose tracking is already above its target's
 /// cost loses the selection, and its samples and pairs need not be computed. With `certify`
-/// it also returns, per lane, whether the penalty is certainly zero (see [`clear`]; never
-/// with an infinite `omega`, whose product with zero is NaN): then the tracking part is the
-/// cost itself.
+/// it also returns, per lane, 1 where the penalty is certainly zero, else 0 (see [`clear`];
+/// never with an infinite `omega`, whose product with zero is NaN): then the tracking part is
+/// the cost itself.
 #[inline(always)]
 fn bound_lanes(
     core: &Core,
@@ -915,7 +917,7 @@ fn bound_lanes(
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
     certify: bool,
-) -> (Lanes, [bool; LANES]) {
+) -> (Lanes, Lanes) {
     let p = core.params;
     let dt = p.horizon_s / p.samples_per_step as f64;
     let end = p.samples_per_step as f64 * dt;
@@ -932,7 +934,7 @@ fn bound_lanes(
             clear::clear_step(core, sc, pairs, &mut zero);
         }
     }
-    (tracking, zero.map(|z| z == 1.0))
+    (tracking, zero)
 }
 
 /// The cost of [`LANES`] candidates, one per lane. Every lane's arithmetic is its own (no
