@@ -32,6 +32,7 @@ use thiserror::Error;
 mod evolve;
 mod jde;
 mod shade;
+mod simd;
 mod team;
 
 /// Which DE variant [`minimize`] runs.
@@ -462,12 +463,10 @@ struct Generations {
     /// Crossover when the 32 random bits are below this (`cr * 2^32`).
     cr_below: u64,
     key: u64,
-    /// Make trials with the AVX-512 build (F, VL, DQ and BW, which every AVX-512 CPU since
-    /// Skylake-SP has; with F alone `cargo bench`'s DE-alone line was 11 % slower): the same
-    /// arithmetic, so the same bits.
-    avx512: bool,
+    /// The build that makes the trials (the same bits in each).
+    build: simd::Build,
     /// Per span of a row, `(k + 1) * P0` for the eight words `k` of a trial's stream that
-    /// make its coins and bounces (see [`trials_avx512`]).
+    /// make its coins and bounces (see [`simd::trials_avx512`]).
     keys: Vec<[u64; SPAN]>,
     pop: [Vec<AtomicU64>; 2],
     cost: [Vec<AtomicU64>; 2],
@@ -536,7 +535,7 @@ impl Generations {
             f: params.f,
             cr_below: (params.cr * 4_294_967_296.0) as u64,
             key,
-            avx512: avx512(),
+            build: simd::Build::detect(),
             keys,
             pop: [atomics(&padded(pop)), atomics(&padded(pop))],
             cost: [atomics(cost), atomics(cost)],
@@ -614,7 +613,7 @@ impl Generations {
     /// The trials of `count` members from `first` in round `round` (which reads generation
     /// `round - 1`) into `out` (rows of `dim`): each trial's picks, then its coordinates
     /// [`SPAN`] at a time from the four padded rows it mixes (the loop over a span is what
-    /// vectorizes). [`trials_avx512`] makes the same bits.
+    /// vectorizes). The vector builds of [`simd`] make the same bits.
     fn trials(&self, round: u64, first: usize, count: usize, out: &mut [f64]) {
         let (dim, stride) = (self.dim, self.stride);
         let src = self.view(round as usize + 1);
@@ -704,15 +703,7 @@ impl Generations {
         let dim = self.dim;
         let first = chunk * CHUNK;
         let count = CHUNK.min(self.np - first);
-        #[cfg(target_arch = "x86_64")]
-        if self.avx512 {
-            // SAFETY: `avx512` is set only where the CPU has AVX-512 F, VL, DQ and BW.
-            unsafe { trials_avx512(self, round, first, count, trials) };
-        } else {
-            self.trials(round, first, count, trials);
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        self.trials(round, first, count, trials);
+        simd::trials(self, round, first, count, trials);
         let trials = &trials[..count * dim];
         let mut values = [0.0; CHUNK];
         let mut exact = [false; CHUNK];
@@ -878,90 +869,6 @@ impl Generations {
     }
 }
 
-/// Whether the CPU has the AVX-512 features the trials' build uses (F, VL, DQ and BW).
-fn avx512() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    return std::is_x86_feature_detected!("avx512f")
-        && std::is_x86_feature_detected!("avx512vl")
-        && std::is_x86_feature_detected!("avx512dq")
-        && std::is_x86_feature_detected!("avx512bw");
-    #[cfg(not(target_arch = "x86_64"))]
-    false
-}
-
-/// [`Generations::trials`] in AVX-512 vectors, the same bits: a span's eight words of the
-/// trial's stream at once ([`words_avx512`]), its four rows loaded straight into registers.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
-unsafe fn trials_avx512(g: &Generations, round: u64, first: usize, count: usize, out: &mut [f64]) {
-    use std::arch::x86_64::*;
-    let (dim, stride) = (g.dim, g.stride);
-    let src = g.view(round as usize + 1);
-    let picks = g.picks(round, first, count, src);
-    for (l, row) in out.chunks_exact_mut(dim).take(count).enumerate() {
-        let (s, r1, r2, r3, forced) = picks[l];
-        let rows = [first + l, r1, r2, r3].map(|m| src[m * stride..][..stride].as_ptr());
-        for (span, keys) in g.keys.iter().enumerate() {
-            let d0 = span * SPAN;
-            // SAFETY (the loads): rows and bounds are padded to whole spans. No closure here:
-            // one would not have the target features, and each load would be a call.
-            let t = [
-                _mm512_loadu_pd(rows[0].add(d0)),
-                _mm512_loadu_pd(rows[1].add(d0)),
-                _mm512_loadu_pd(rows[2].add(d0)),
-                _mm512_loadu_pd(rows[3].add(d0)),
-            ];
-            let words = words_avx512(s, _mm512_loadu_si512(keys.as_ptr().cast()));
-            // Where the portable loop leaves a coin or bounce at 0 (past the row's last
-            // coordinate), this has a random one: it only makes padding, never stored.
-            let v = mix_avx512(
-                t,
-                _mm512_loadu_pd(g.lo.as_ptr().add(d0)),
-                _mm512_loadu_pd(g.hi.as_ptr().add(d0)),
-                _mm512_castsi512_si256(words),
-                _mm512_extracti64x4_epi64::<1>(words),
-                forced.wrapping_sub(d0),
-                g.f,
-                g.cr_below,
-            );
-            // One store, masked to the row's end (a copy of a variable length would be a
-            // call to memmove).
-            let n = (dim - d0).min(SPAN);
-            let out = &mut row[d0..d0 + n];
-            _mm512_mask_storeu_pd(out.as_mut_ptr(), 0xff >> (SPAN - n), v);
-        }
-    }
-}
-
-/// Words of stream `s` in AVX-512 vectors: lane `j` is [`TrialStream::word`]`(k)` where
-/// `keys[j] = (k + 1) * P0`, its 128-bit product made of four 32-bit ones.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
-#[inline]
-unsafe fn words_avx512(
-    s: TrialStream,
-    keys: std::arch::x86_64::__m512i,
-) -> std::arch::x86_64::__m512i {
-    use std::arch::x86_64::*;
-    let a = _mm512_add_epi64(_mm512_set1_epi64(s.0 as i64), keys);
-    let b = _mm512_xor_si512(a, _mm512_set1_epi64(TrialStream::P1 as i64));
-    let (ah, bh) = (_mm512_srli_epi64::<32>(a), _mm512_srli_epi64::<32>(b));
-    // a b = hh 2^64 + (lh + hl) 2^32 + ll, each product of two 32-bit halves.
-    let (ll, lh) = (_mm512_mul_epu32(a, b), _mm512_mul_epu32(a, bh));
-    let (hl, hh) = (_mm512_mul_epu32(ah, b), _mm512_mul_epu32(ah, bh));
-    let low = _mm512_set1_epi64(0xffff_ffff);
-    let mid = _mm512_add_epi64(
-        _mm512_srli_epi64::<32>(ll),
-        _mm512_add_epi64(_mm512_and_si512(lh, low), _mm512_and_si512(hl, low)),
-    );
-    let lo = _mm512_or_si512(_mm512_and_si512(ll, low), _mm512_slli_epi64::<32>(mid));
-    let hi = _mm512_add_epi64(
-        _mm512_add_epi64(hh, _mm512_srli_epi64::<32>(lh)),
-        _mm512_add_epi64(_mm512_srli_epi64::<32>(hl), _mm512_srli_epi64::<32>(mid)),
-    );
-    _mm512_xor_si512(lo, hi)
-}
-
 /// What one span of a trial is made from: the spans of its target `t[0]`, base `t[1]` and
 /// difference `t[2] - t[3]`, the bounds, the crossover coins and bounces; coordinate `forced`
 /// of the span (if it is in it) crosses whatever its coin; `f` is F, `cr_below` CR times 2^32.
@@ -1010,65 +917,6 @@ fn mix_span(s: &Span) -> [f64; SPAN] {
         v[j] = pick(cross, m, t0[j]);
     }
     v
-}
-
-/// [`mix_span`] in AVX-512 vectors: the same operations lane by lane, so the same
-/// bits (the compiler packed that loop two numbers at a time at best). [`trials_avx512`]
-/// calls [`mix_avx512`] on registers; this is for the tests.
-#[cfg(all(test, target_arch = "x86_64"))]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
-unsafe fn mix_span_avx512(s: &Span) -> [f64; SPAN] {
-    use std::arch::x86_64::*;
-    let load = |x: &[f64; SPAN]| _mm512_loadu_pd(x.as_ptr());
-    let words = |x: &[u32; SPAN]| _mm256_loadu_si256(x.as_ptr().cast::<__m256i>());
-    let v = mix_avx512(
-        s.t.map(load),
-        load(s.lo),
-        load(s.hi),
-        words(s.coins),
-        words(s.bounces),
-        s.forced,
-        s.f,
-        s.cr_below,
-    );
-    std::mem::transmute(v)
-}
-
-/// [`mix_span_avx512`] on vectors. `max(a, b)` is `_mm512_max_pd(b, a)` (b where b > a, else
-/// a) and `min(a, b)` `_mm512_min_pd(b, a)`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
-#[inline]
-#[allow(clippy::too_many_arguments)]
-unsafe fn mix_avx512(
-    [t0, t1, t2, t3]: [std::arch::x86_64::__m512d; 4],
-    lo: std::arch::x86_64::__m512d,
-    hi: std::arch::x86_64::__m512d,
-    coins: std::arch::x86_64::__m256i,
-    bounces: std::arch::x86_64::__m256i,
-    forced: usize,
-    f: f64,
-    cr_below: u64,
-) -> std::arch::x86_64::__m512d {
-    use std::arch::x86_64::*;
-    let coins = _mm512_cvtepu32_epi64(coins);
-    let lanes = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
-    let cross = _mm512_cmplt_epu64_mask(coins, _mm512_set1_epi64(cr_below as i64))
-        | _mm512_cmpeq_epi64_mask(lanes, _mm512_set1_epi64(forced as i64));
-    let m = _mm512_add_pd(t1, _mm512_mul_pd(_mm512_set1_pd(f), _mm512_sub_pd(t2, t3)));
-    let bound = _mm512_min_pd(hi, _mm512_max_pd(lo, m));
-    let uniform = _mm512_mul_pd(
-        _mm512_cvtepu32_pd(bounces),
-        _mm512_set1_pd(1.0 / 4_294_967_296.0),
-    );
-    let inside = _mm512_maskz_mov_pd(
-        _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(bound, m),
-        _mm512_set1_pd(1.0),
-    );
-    let u = _mm512_max_pd(inside, uniform);
-    let stepped = _mm512_add_pd(t1, _mm512_mul_pd(u, _mm512_sub_pd(bound, t1)));
-    let m = _mm512_min_pd(hi, _mm512_max_pd(lo, stepped));
-    _mm512_mask_blend_pd(cross, t0, m)
 }
 
 /// The paper's DE/rand/1/bin from the initial population. Each trial's random numbers come
@@ -1453,106 +1301,6 @@ mod tests {
                 dim: 2
             })
         ));
-    }
-
-    #[test]
-    #[cfg(target_arch = "x86_64")]
-    fn the_avx512_span_is_the_portable_one_bit_for_bit() {
-        if !avx512_or_skip() {
-            return;
-        }
-        let mut rng = ChaCha8Rng::seed_from_u64(9);
-        for case in 0..20_000 {
-            // Mutants inside, beyond either bound and exactly on one; coins either side of CR.
-            let mut row =
-                || -> [f64; SPAN] { std::array::from_fn(|_| rng.random_range(-2.0..2.0)) };
-            let t = [row(), row(), row(), row()];
-            let lo = [-1.0, -1.0, 0.0, -0.5, -1.0, -1.0, 0.0, -0.5];
-            let hi = [1.0, 1.0, 0.5, 0.5, 1.0, 1.0, 0.5, 0.5];
-            let coins: [u32; SPAN] = std::array::from_fn(|_| rng.random());
-            let bounces: [u32; SPAN] = std::array::from_fn(|_| rng.random());
-            let forced = case % (2 * SPAN);
-            let (f, cr_below) = (0.9, [0, 1 << 31, 1 << 32][case % 3]);
-            let span = Span {
-                t: [&t[0], &t[1], &t[2], &t[3]],
-                lo: &lo,
-                hi: &hi,
-                coins: &coins,
-                bounces: &bounces,
-                forced,
-                f,
-                cr_below,
-            };
-            let a = mix_span(&span);
-            // SAFETY: the CPU has the features (checked above).
-            let b = unsafe { mix_span_avx512(&span) };
-            assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "case {case}");
-        }
-    }
-
-    /// Whether this CPU runs the AVX-512 build; if not, the test says it is skipped.
-    fn avx512_or_skip() -> bool {
-        let yes = avx512();
-        if !yes {
-            eprintln!("skipped: this CPU has no AVX-512");
-        }
-        yes
-    }
-
-    #[test]
-    #[cfg(target_arch = "x86_64")]
-    fn the_avx512_words_are_the_streams_words() {
-        if !avx512_or_skip() {
-            return;
-        }
-        let mut rng = ChaCha8Rng::seed_from_u64(4);
-        for _ in 0..10_000 {
-            let s = TrialStream(rng.random());
-            let k: [u64; SPAN] = std::array::from_fn(|_| rng.random_range(0..1 << 20));
-            let keys = k.map(|k| (k + 1).wrapping_mul(TrialStream::P0));
-            // SAFETY: the CPU has the features (checked above).
-            let got: [u64; SPAN] = unsafe {
-                let keys = std::arch::x86_64::_mm512_loadu_si512(keys.as_ptr().cast());
-                std::mem::transmute(words_avx512(s, keys))
-            };
-            assert_eq!(got, k.map(|k| s.word(k)), "stream {:x}", s.0);
-        }
-    }
-
-    #[test]
-    #[cfg(target_arch = "x86_64")]
-    fn the_avx512_trials_are_the_portable_ones_bit_for_bit() {
-        if !avx512_or_skip() {
-            return;
-        }
-        let mut rng = ChaCha8Rng::seed_from_u64(8);
-        // Rows of less than a span, of whole spans and of a span and a bit.
-        for (dim, np) in [(1, 9), (7, 20), (8, 13), (10, 100), (16, 37), (19, 40)] {
-            let lo: Vec<f64> = (0..dim).map(|d| -1.0 - d as f64).collect();
-            let hi: Vec<f64> = (0..dim).map(|d| 0.5 + d as f64).collect();
-            // Members beyond the bounds too, so that mutants bounce.
-            let pop: Vec<f64> = (0..np * dim).map(|_| rng.random_range(-4.0..4.0)).collect();
-            let cost = vec![0.0; np];
-            for cr in [0.0, 0.5, 1.0] {
-                let params = DeParams::new(np, 0.9, cr, 1).unwrap();
-                let g = Generations::new(&params, &lo, &hi, &pop, &cost, rng.random());
-                assert!(g.avx512);
-                for round in 1..4 {
-                    for first in (0..np).step_by(CHUNK) {
-                        let count = CHUNK.min(np - first);
-                        // One spare row, which neither may write.
-                        let mut a = vec![7.0; (CHUNK + 1) * dim];
-                        let mut b = a.clone();
-                        g.trials(round, first, count, &mut a);
-                        // SAFETY: the CPU has the features (checked above).
-                        unsafe { trials_avx512(&g, round, first, count, &mut b) };
-                        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                        assert_eq!(bits(&a), bits(&b), "dim {dim}, cr {cr}, member {first}");
-                        assert!(a[count * dim..].iter().all(|&x| x == 7.0));
-                    }
-                }
-            }
-        }
     }
 
     #[test]
