@@ -767,8 +767,8 @@ fn sample_step<const B: usize>(
     let stride = core.params.samples_per_step + 1;
     let aircraft = &core.aircraft;
     for i in 0..n {
-        let start = sc.states[i];
-        let u = sc.controls[step * n + i];
+        let start = &sc.states[i];
+        let u = &sc.controls[step * n + i];
         let xs = &mut sc.xs[i * stride..(i + 1) * stride];
         let ys = &mut sc.ys[i * stride..(i + 1) * stride];
         xs[0] = start.x;
@@ -778,9 +778,9 @@ fn sample_step<const B: usize>(
             let start_sin_cos = (step == 0).then(|| core.start_sin_cos[i]);
             let (mut end, series, accel) = sample_lanes_from::<B>(
                 aircraft,
-                &start,
+                start,
                 start_sin_cos,
-                &u,
+                u,
                 dt,
                 s_count,
                 &mut xs[1..],
@@ -817,7 +817,9 @@ fn sample_step<const B: usize>(
         for l in 0..LANES {
             sc.vmax[i][l] = start.v[l].max(end.v[l]);
         }
-        sc.states[i] = end;
+        // Field by field: the whole struct was a call to memcpy, per aircraft and step.
+        let to = &mut sc.states[i];
+        (to.v, to.psi, to.x, to.y, to.roll) = (end.v, end.psi, end.x, end.y, end.roll);
     }
 }
 
@@ -865,7 +867,7 @@ fn roll_change(core: &Core, cands: &[&[f64]; LANES], step: usize, tracking: &mut
 #[inline(always)]
 fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
     let p = core.params;
-    let lead = sc.states[core.leader];
+    let lead = &sc.states[core.leader];
     // The formation's frame turns with the leader's course, or with its commanded
     // course when it has one (then the leader's own weaving does not swing the slots).
     let t_end = (step + 1) as f64 * p.horizon_s;

@@ -91,7 +91,6 @@ fn segment(
     psi0_sin_cos: Option<(f64, f64)>,
     series: &mut [bool; LANES],
 ) -> SegLanes {
-    let mut s = SegLanes::default();
     let (mut sn0, mut cs0) = ([0.0; LANES], [0.0; LANES]);
     match psi0_sin_cos {
         Some((sn, cs)) => (sn0, cs0) = ([sn; LANES], [cs; LANES]),
@@ -101,29 +100,39 @@ fn segment(
             }
         }
     }
+    // Field by field, not into a `SegLanes::default()`: zeroing that first was a call to
+    // memset, per aircraft and step.
+    let (mut inv_v0, mut k, mut b_re, mut b_im) =
+        ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
+    let (mut i_re, mut i_im) = ([0.0; LANES], [0.0; LANES]);
     for l in 0..LANES {
         let den = 4.0 * a[l] * a[l] + c[l] * c[l];
         let tiny = den < SERIES_EPS * SERIES_EPS;
         series[l] |= tiny;
         let den = if tiny { 1.0 } else { den };
-        let (i_re, i_im) = (2.0 * a[l] / den, -c[l] / den);
+        (i_re[l], i_im[l]) = (2.0 * a[l] / den, -c[l] / den);
         let (sn, cs) = (sn0[l], cs0[l]);
         let w2 = v0[l] * v0[l];
-        s.v0[l] = v0[l];
-        s.a[l] = a[l];
-        s.inv_v0[l] = 1.0 / v0[l];
-        s.k[l] = if a[l] == 0.0 {
+        inv_v0[l] = 1.0 / v0[l];
+        k[l] = if a[l] == 0.0 {
             c[l] / v0[l]
         } else {
             c[l] / a[l]
         };
-        s.psi0[l] = psi0[l];
-        s.b_re[l] = x0[l] - w2 * (cs * i_re - sn * i_im);
-        s.b_im[l] = y0[l] - w2 * (cs * i_im + sn * i_re);
-        s.i_re[l] = i_re;
-        s.i_im[l] = i_im;
+        b_re[l] = x0[l] - w2 * (cs * i_re[l] - sn * i_im[l]);
+        b_im[l] = y0[l] - w2 * (cs * i_im[l] + sn * i_re[l]);
     }
-    s
+    SegLanes {
+        v0: *v0,
+        a: *a,
+        inv_v0,
+        k,
+        psi0: *psi0,
+        b_re,
+        b_im,
+        i_re,
+        i_im,
+    }
 }
 
 /// (v, psi, x, y) of every lane at local times `t` on segment `s`.
