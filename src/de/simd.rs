@@ -206,7 +206,6 @@ pub(super) unsafe fn trials_avx2(
     let (dim, stride) = (g.dim, g.stride);
     let src = g.view(round as usize + 1);
     let picks = g.picks(round, first, count, src);
-    let lanes = _mm256_setr_epi64x(0, 1, 2, 3);
     for (l, row) in out.chunks_exact_mut(dim).take(count).enumerate() {
         let (s, r1, r2, r3, forced) = picks[l];
         let rows = [first + l, r1, r2, r3].map(|m| src[m * stride..][..stride].as_ptr());
@@ -249,9 +248,19 @@ pub(super) unsafe fn trials_avx2(
                     g.f,
                     g.cr_below,
                 );
-                // One store, masked to the row's end (`d < dim`, so lane 0 is in it).
-                let inside = _mm256_cmpgt_epi64(_mm256_set1_epi64x((dim - d) as i64), lanes);
-                _mm256_maskstore_pd(row.as_mut_ptr().add(d), inside, v);
+                // Stores to the row's end (`d < dim`): no masked store, which is slow on
+                // AMD's cores (with one, a one-thread solve was 2 % slower on Zen 3).
+                let to = row.as_mut_ptr().add(d);
+                let (low, high) = (_mm256_castpd256_pd128(v), _mm256_extractf128_pd::<1>(v));
+                match dim - d {
+                    1 => _mm_storel_pd(to, low),
+                    2 => _mm_storeu_pd(to, low),
+                    3 => {
+                        _mm_storeu_pd(to, low);
+                        _mm_storel_pd(to.add(2), high);
+                    }
+                    _ => _mm256_storeu_pd(to, v),
+                }
             }
         }
     }
