@@ -350,6 +350,8 @@ struct Core {
     pruned: Vec<PairCheck>,
     /// `sin_cos` of every start heading (shared by every candidate's first step).
     start_sin_cos: Vec<(f64, f64)>,
+    /// Every start state in every lane, where each candidate's first step reads it.
+    start_lanes: Vec<StateLanes>,
 }
 
 /// The formation cost of one horizon: the fleet's current states, slots and leader.
@@ -430,6 +432,7 @@ impl FormationCost {
         }
         let (all_pairs, pruned) = pairs(&aircraft, &params, &start, leader, neighbours, n);
         let start_sin_cos = start.iter().map(|s| sin_cos(s.psi_rad)).collect();
+        let start_lanes = start.iter().map(|&s| StateLanes::splat(s)).collect();
         let stride = params.samples_per_step + 1;
         Self {
             core: Core {
@@ -445,6 +448,7 @@ impl FormationCost {
                 all_pairs,
                 pruned,
                 start_sin_cos,
+                start_lanes,
             },
             scratch: (0..params.threads.max(1))
                 .map(|_| Own(Mutex::new(Scratch::new(n, params.prediction_steps, stride))))
@@ -767,7 +771,11 @@ fn sample_step<const B: usize>(
     let stride = core.params.samples_per_step + 1;
     let aircraft = &core.aircraft;
     for i in 0..n {
-        let start = &sc.states[i];
+        let start = if step == 0 {
+            &core.start_lanes[i]
+        } else {
+            &sc.states[i]
+        };
         let u = &sc.controls[step * n + i];
         let xs = &mut sc.xs[i * stride..(i + 1) * stride];
         let ys = &mut sc.ys[i * stride..(i + 1) * stride];
@@ -823,8 +831,7 @@ fn sample_step<const B: usize>(
     }
 }
 
-/// The start of an evaluation: every lane at the current states, and the candidates'
-/// controls into `controls`, lane by lane, for the arcs to read each UAV's as two vectors.
+/// The start of an evaluation: the candidates' controls into `controls`, lane by lane, for the arcs to read each UAV's as two vectors.
 /// Built here, long before they are read: read back at once, the narrow stores that build
 /// them stall the wide loads (with an array of controls built per UAV, that stall was a tenth
 /// of the lower bound's time).
@@ -836,9 +843,6 @@ fn begin(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) {
         for l in 0..LANES {
             (u.thrust[l], u.roll[l]) = (cands[l][2 * k], cands[l][2 * k + 1]);
         }
-    }
-    for (lanes, s) in sc.states.iter_mut().zip(&core.start) {
-        *lanes = StateLanes::splat(*s);
     }
 }
 
