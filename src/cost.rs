@@ -831,10 +831,11 @@ fn sample_step<const B: usize>(
     }
 }
 
-/// The start of an evaluation: the candidates' controls into `controls`, lane by lane, for the arcs to read each UAV's as two vectors.
-/// Built here, long before they are read: read back at once, the narrow stores that build
-/// them stall the wide loads (with an array of controls built per UAV, that stall was a tenth
-/// of the lower bound's time).
+/// The start of an evaluation: the candidates' controls into `controls`, lane by lane, for
+/// the arcs to read each UAV's as two vectors (the first step reads the start states from
+/// [`Core`], splatted once per cost). Built here, long before they are read: read back at
+/// once, the narrow stores that build them stall the wide loads (with an array of controls
+/// built per UAV, that stall was a tenth of the lower bound's time).
 #[inline(always)]
 fn begin(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) {
     let dim = core.lo.len();

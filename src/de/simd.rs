@@ -10,6 +10,7 @@ use super::{Generations, TrialStream, SPAN};
 
 /// The build that makes the trials.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(super) enum Build {
     Portable,
     /// AVX2: a span in two registers.
