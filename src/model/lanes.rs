@@ -64,7 +64,7 @@ impl StateLanes {
 }
 
 /// Closed-form constants of one segment, per lane.
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy)]
 struct SegLanes {
     v0: Lanes,
     a: Lanes,
