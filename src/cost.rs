@@ -594,6 +594,7 @@ impl FormationCost {
             &[x; LANES],
             &self.core.all_pairs,
             Pass::Stats,
+            false,
         );
         let pairs = self.fleet_size() >= 2;
         Breakdown {
@@ -622,7 +623,8 @@ enum Pass {
 /// Per lane: (tracking, penalty integral, min squared pair distance, max squared; the last two
 /// only with [`Pass::Stats`]), in the build `isa`. With [`Pass::Bound`] and [`Pass::Exact`]
 /// the second is instead 1 where the penalty is certainly zero, else 0 (always 0 with
-/// [`Pass::Bound`]).
+/// [`Pass::Bound`]). With `narrow`, only the first [`NARROW`] lanes are asked for (the
+/// AVX2 build then computes only those; the results of the others are not theirs).
 #[inline(always)]
 fn dispatch(
     isa: Isa,
@@ -631,14 +633,15 @@ fn dispatch(
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
     pass: Pass,
+    narrow: bool,
 ) -> [[f64; LANES]; 4] {
     // One function per pass and build: the lower bound's is small, and a frame as large as
     // the cost's (kilobytes, probed page by page) cost it several per cent.
     match pass {
-        Pass::Cost => dispatch_pass::<COST>(isa, core, s, cands, pairs),
-        Pass::Stats => dispatch_pass::<STATS>(isa, core, s, cands, pairs),
-        Pass::Bound => dispatch_pass::<BOUND>(isa, core, s, cands, pairs),
-        Pass::Exact => dispatch_pass::<EXACT>(isa, core, s, cands, pairs),
+        Pass::Cost => dispatch_pass::<COST>(isa, core, s, cands, pairs, narrow),
+        Pass::Stats => dispatch_pass::<STATS>(isa, core, s, cands, pairs, false),
+        Pass::Bound => dispatch_pass::<BOUND>(isa, core, s, cands, pairs, narrow),
+        Pass::Exact => dispatch_pass::<EXACT>(isa, core, s, cands, pairs, narrow),
     }
 }
 
@@ -648,6 +651,11 @@ const STATS: u8 = 1;
 const BOUND: u8 = 2;
 const EXACT: u8 = 3;
 
+/// Lanes the AVX2 build computes for a group of at most this many candidates (the last of a
+/// population, or of the trials a lower bound left): one register a number instead of two.
+/// Each lane's arithmetic is its own, so they are the same bits as in a full group.
+const NARROW: usize = LANES / 2;
+
 #[inline(always)]
 fn dispatch_pass<const PASS: u8>(
     isa: Isa,
@@ -655,6 +663,7 @@ fn dispatch_pass<const PASS: u8>(
     s: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
+    narrow: bool,
 ) -> [[f64; LANES]; 4] {
     match isa {
         // SAFETY: `isa` is only ever a build the CPU supports (Isa::detect, FormationCost::set_isa).
@@ -662,7 +671,10 @@ fn dispatch_pass<const PASS: u8>(
         Isa::Avx512 => unsafe { evaluate_avx512::<PASS>(core, s, cands, pairs) },
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { evaluate_avx2::<PASS>(core, s, cands, pairs) },
+        Isa::Avx2 if narrow => unsafe { evaluate_avx2::<PASS, NARROW>(core, s, cands, pairs) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { evaluate_avx2::<PASS, LANES>(core, s, cands, pairs) },
         _ => evaluate_baseline::<PASS>(core, s, cands, pairs),
     }
 }
@@ -676,21 +688,22 @@ fn evaluate_baseline<const PASS: u8>(
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
 ) -> [[f64; LANES]; 4] {
-    evaluate_either::<PASS>(core, s, cands, pairs)
+    evaluate_either::<PASS, LANES>(core, s, cands, pairs)
 }
 
+/// The pass `PASS` of the first `W` lanes of `cands` (the others' results are not theirs).
 #[inline(always)]
-fn evaluate_either<const PASS: u8>(
+fn evaluate_either<const PASS: u8, const W: usize>(
     core: &Core,
     s: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
 ) -> [[f64; LANES]; 4] {
     match PASS {
-        COST => evaluate_lanes::<false>(core, s, cands, pairs),
-        STATS => evaluate_lanes::<true>(core, s, cands, pairs),
+        COST => evaluate_lanes::<false, W>(core, s, cands, pairs),
+        STATS => evaluate_lanes::<true, W>(core, s, cands, pairs),
         _ => {
-            let (tracking, zero) = bound_lanes(core, s, cands, pairs, PASS == EXACT);
+            let (tracking, zero) = bound_lanes::<W>(core, s, cands, pairs, PASS == EXACT);
             [tracking, zero, [0.0; LANES], [0.0; LANES]]
         }
     }
@@ -698,13 +711,13 @@ fn evaluate_either<const PASS: u8>(
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn evaluate_avx2<const PASS: u8>(
+unsafe fn evaluate_avx2<const PASS: u8, const W: usize>(
     core: &Core,
     s: &mut Scratch,
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
 ) -> [[f64; LANES]; 4] {
-    evaluate_either::<PASS>(core, s, cands, pairs)
+    evaluate_either::<PASS, W>(core, s, cands, pairs)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -715,7 +728,7 @@ unsafe fn evaluate_avx512<const PASS: u8>(
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
 ) -> [[f64; LANES]; 4] {
-    evaluate_either::<PASS>(core, s, cands, pairs)
+    evaluate_either::<PASS, LANES>(core, s, cands, pairs)
 }
 
 /// Costs of the candidates of `population` (rows of `dim`) into `out`, in groups of [`LANES`]
@@ -738,8 +751,8 @@ fn evaluate_rows(
         let first = &group[..dim.min(group.len())];
         let cands: [&[f64]; LANES] =
             std::array::from_fn(|l| group.get(l * dim..(l + 1) * dim).unwrap_or(first));
-        let [tracking, second, _, _] = dispatch(isa, core, s, &cands, pairs, pass);
         let n = LANES.min(out.len().saturating_sub(g * LANES));
+        let [tracking, second, _, _] = dispatch(isa, core, s, &cands, pairs, pass, n <= NARROW);
         for l in 0..n {
             out[g * LANES + l] = match pass {
                 Pass::Bound | Pass::Exact => tracking[l],
@@ -760,7 +773,7 @@ fn evaluate_rows(
 /// `xs`/`ys` (index 0 = step start) and advance `states` to the step's end, evaluating `B`
 /// samples together ([`BLOCK`], or 1 for the end alone).
 #[inline(always)]
-fn sample_step<const B: usize>(
+fn sample_step<const B: usize, const W: usize>(
     core: &Core,
     sc: &mut Scratch,
     step: usize,
@@ -784,7 +797,7 @@ fn sample_step<const B: usize>(
         let end = if aircraft.is_paper_model() {
             // Every lane starts the first step from the same state.
             let start_sin_cos = (step == 0).then(|| core.start_sin_cos[i]);
-            let (mut end, series, accel) = sample_lanes_from::<B>(
+            let (mut end, series, accel) = sample_lanes_from::<B, W>(
                 aircraft,
                 start,
                 start_sin_cos,
@@ -794,7 +807,7 @@ fn sample_step<const B: usize>(
                 &mut xs[1..],
                 &mut ys[1..],
             );
-            for l in 0..LANES {
+            for l in 0..W {
                 if series[l] {
                     let s = resample_lane(
                         aircraft,
@@ -812,17 +825,22 @@ fn sample_step<const B: usize>(
             end
         } else {
             sc.accel[i] = [f64::INFINITY; LANES];
-            StateLanes::from_states(&lagged::sample_lanes(
+            let ends = lagged::sample_lanes::<W>(
                 aircraft,
-                &start.to_states(),
+                &std::array::from_fn(|l| start.lane(l)),
                 &std::array::from_fn(|l| u.lane(l)),
                 dt,
                 s_count,
                 &mut xs[1..],
                 &mut ys[1..],
-            ))
+            );
+            let mut end = StateLanes::default();
+            for (l, s) in ends.into_iter().enumerate() {
+                end.set_lane(l, s);
+            }
+            end
         };
-        for l in 0..LANES {
+        for l in 0..W {
             sc.vmax[i][l] = start.v[l].max(end.v[l]);
         }
         // Field by field: the whole struct was a call to memcpy, per aircraft and step.
@@ -837,11 +855,11 @@ fn sample_step<const B: usize>(
 /// once, the narrow stores that build them stall the wide loads (with an array of controls
 /// built per UAV, that stall was a tenth of the lower bound's time).
 #[inline(always)]
-fn begin(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) {
+fn begin<const W: usize>(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) {
     let dim = core.lo.len();
     let cands = cands.map(|c| &c[..dim]);
     for (k, u) in sc.controls.iter_mut().enumerate() {
-        for l in 0..LANES {
+        for l in 0..W {
             (u.thrust[l], u.roll[l]) = (cands[l][2 * k], cands[l][2 * k + 1]);
         }
     }
@@ -849,13 +867,18 @@ fn begin(core: &Core, sc: &mut Scratch, cands: &[&[f64]; LANES]) {
 
 /// The roll-change terms of step `step` (for the change from the roll before it).
 #[inline(always)]
-fn roll_change(core: &Core, cands: &[&[f64]; LANES], step: usize, tracking: &mut Lanes) {
+fn roll_change<const W: usize>(
+    core: &Core,
+    cands: &[&[f64]; LANES],
+    step: usize,
+    tracking: &mut Lanes,
+) {
     let n = core.start.len();
     let p = core.params;
     if p.roll_change_weight > 0.0 {
         for i in 0..n {
             let k = 2 * (step * n + i) + 1;
-            for l in 0..LANES {
+            for l in 0..W {
                 let before = if step == 0 {
                     core.start[i].roll_rad
                 } else {
@@ -870,7 +893,7 @@ fn roll_change(core: &Core, cands: &[&[f64]; LANES], step: usize, tracking: &mut
 
 /// The tracking terms at the end of step `step` (`states` are the step's end states).
 #[inline(always)]
-fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
+fn end_tracking<const W: usize>(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
     let p = core.params;
     let lead = &sc.states[core.leader];
     // The formation's frame turns with the leader's course, or with its commanded
@@ -881,14 +904,14 @@ fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
         match p.leader_reference {
             Some(r) => lead_sc = [sin_cos(r.course_at(t_end)); LANES],
             None => {
-                for l in 0..LANES {
+                for l in 0..W {
                     lead_sc[l] = sin_cos(lead.psi[l]);
                 }
             }
         }
     }
     for (s, slot) in sc.states[..core.members].iter().zip(&core.slots) {
-        for l in 0..LANES {
+        for l in 0..W {
             let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
             let e0 = slot[0] - (s.v[l] - lead.v[l]);
             let e1 = wrap_pi(slot[1] - (s.psi[l] - lead.psi[l]));
@@ -901,7 +924,7 @@ fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
         }
     }
     if let Some(r) = p.leader_reference {
-        for l in 0..LANES {
+        for l in 0..W {
             let ev = lead.v[l] - r.speed_mps;
             let ec = wrap_pi(lead.psi[l] - r.course_at(t_end));
             tracking[l] += r.speed_weight * ev * ev + r.course_weight * ec * ec;
@@ -918,7 +941,7 @@ fn end_tracking(core: &Core, sc: &Scratch, step: usize, tracking: &mut Lanes) {
 /// never with an infinite `omega`, whose product with zero is NaN): then the tracking part is
 /// the cost itself.
 #[inline(always)]
-fn bound_lanes(
+fn bound_lanes<const W: usize>(
     core: &Core,
     sc: &mut Scratch,
     cands: &[&[f64]; LANES],
@@ -928,17 +951,17 @@ fn bound_lanes(
     let p = core.params;
     let dt = p.horizon_s / p.samples_per_step as f64;
     let end = p.samples_per_step as f64 * dt;
-    begin(core, sc, cands);
+    begin::<W>(core, sc, cands);
     let mut tracking = [0.0; LANES];
     let certify = certify && p.omega.is_finite();
     let mut zero = [if certify { 1.0 } else { 0.0 }; LANES];
     for step in 0..p.prediction_steps {
-        roll_change(core, cands, step, &mut tracking);
+        roll_change::<W>(core, cands, step, &mut tracking);
         // One sample at `1 * end`: the same number as the last of `samples_per_step` at `dt`.
-        sample_step::<1>(core, sc, step, 1, end);
-        end_tracking(core, sc, step, &mut tracking);
+        sample_step::<1, W>(core, sc, step, 1, end);
+        end_tracking::<W>(core, sc, step, &mut tracking);
         if certify {
-            clear::clear_step(core, sc, pairs, &mut zero);
+            clear::clear_step::<W>(core, sc, pairs, &mut zero);
         }
     }
     (tracking, zero)
@@ -949,7 +972,7 @@ fn bound_lanes(
 /// pairs in `pairs` only (a pair left out contributes exactly nothing, see
 /// [`FormationCost::reach_m`]). With `STATS` the pair distance statistics are kept.
 #[inline(always)]
-fn evaluate_lanes<const STATS: bool>(
+fn evaluate_lanes<const STATS: bool, const W: usize>(
     core: &Core,
     sc: &mut Scratch,
     cands: &[&[f64]; LANES],
@@ -960,21 +983,21 @@ fn evaluate_lanes<const STATS: bool>(
     let dt = p.horizon_s / p.samples_per_step as f64;
     let safe2 = p.d_safe_m * p.d_safe_m;
     let com2 = p.d_com_m * p.d_com_m;
-    begin(core, sc, cands);
+    begin::<W>(core, sc, cands);
     let mut tracking = [0.0; LANES];
     let mut penalty = [0.0; LANES];
     let mut min2 = [f64::INFINITY; LANES];
     let mut max2 = [0.0f64; LANES];
     for step in 0..p.prediction_steps {
-        roll_change(core, cands, step, &mut tracking);
-        sample_step::<BLOCK>(core, sc, step, p.samples_per_step, dt);
-        end_tracking(core, sc, step, &mut tracking);
+        roll_change::<W>(core, cands, step, &mut tracking);
+        sample_step::<BLOCK, W>(core, sc, step, p.samples_per_step, dt);
+        end_tracking::<W>(core, sc, step, &mut tracking);
         if let Some(b) = p.speed_bounds {
             // Speed is monotone over a step: its worst value is at an end, and the start of
             // this step is the end of the last (or the current state, which no control
             // changes).
             for s in &sc.states[..core.members] {
-                for l in 0..LANES {
+                for l in 0..W {
                     let v = s.v[l];
                     let out = (b.floor_mps - v).max(0.0) + (v - b.ceiling_mps).max(0.0);
                     penalty[l] += out * p.horizon_s;
@@ -994,14 +1017,14 @@ fn evaluate_lanes<const STATS: bool>(
             // Squared distances at the sample instants; the start (q = 0) only bounds
             // the first interval.
             let mut start2 = [0.0; LANES];
-            for l in 0..LANES {
+            for l in 0..W {
                 let (rx, ry) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
                 start2[l] = rx * rx + ry * ry;
             }
             let mut lo2 = [f64::INFINITY; LANES];
             let mut hi2 = [0.0f64; LANES];
             for q in 1..stride {
-                for l in 0..LANES {
+                for l in 0..W {
                     let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
                     let d2 = rx * rx + ry * ry;
                     lo2[l] = if d2 < lo2[l] { d2 } else { lo2[l] };
@@ -1013,7 +1036,7 @@ fn evaluate_lanes<const STATS: bool>(
             // far beyond Dsafe no closest approach can violate it.
             let mut exact = [false; LANES];
             let mut far = [false; LANES];
-            for l in 0..LANES {
+            for l in 0..W {
                 let thr = p.d_safe_m + 0.5 * (sc.vmax[a][l] + sc.vmax[b][l]) * dt;
                 let lo = if start2[l] < lo2[l] {
                     start2[l]
@@ -1031,13 +1054,13 @@ fn evaluate_lanes<const STATS: bool>(
                     };
                 }
             }
-            let any_far = far.contains(&true);
-            let any_exact = exact.contains(&true);
+            let any_far = far[..W].contains(&true);
+            let any_exact = exact[..W].contains(&true);
             // Terms are added as `+ 0.0` where a lane has none: the penalty is never -0, so
             // that leaves it unchanged, and every lane's sum keeps the order of a scalar loop.
             if any_far {
                 for q in 1..stride {
-                    for l in 0..LANES {
+                    for l in 0..W {
                         let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
                         let d2 = rx * rx + ry * ry;
                         let term = 2.0 * (d2.sqrt() - p.d_com_m) * dt;
@@ -1048,11 +1071,11 @@ fn evaluate_lanes<const STATS: bool>(
             if any_exact {
                 let mut rx0 = [0.0; LANES];
                 let mut ry0 = [0.0; LANES];
-                for l in 0..LANES {
+                for l in 0..W {
                     (rx0[l], ry0[l]) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
                 }
                 for q in 1..stride {
-                    for l in 0..LANES {
+                    for l in 0..W {
                         let (rx1, ry1) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
                         // Closest approach on the segment from r0 to r1.
                         let (dx, dy) = (rx1 - rx0[l], ry1 - ry0[l]);
@@ -1419,8 +1442,9 @@ mod simd_tests {
     }
 
     /// The baseline, AVX2 and AVX-512 builds of the cost give the same bits (the same fused
-    /// multiply-adds, no reassociation), so a seed means the same plan on any x86-64 CPU; and
-    /// a candidate's cost does not depend on which lane of a group holds it.
+    /// multiply-adds, no reassociation), so a seed means the same plan on any x86-64 CPU; a
+    /// candidate's cost does not depend on which lane of a group holds it; and the narrow
+    /// group of [`NARROW`] lanes gives its lanes' bits.
     #[test]
     fn avx2_and_baseline_paths_agree_bit_for_bit() {
         let isas = Isa::available();
@@ -1446,7 +1470,7 @@ mod simd_tests {
             let mut reversed = refs;
             reversed.reverse();
             for pass in [Pass::Cost, Pass::Stats, Pass::Bound, Pass::Exact] {
-                let run = |isa, refs: &[&[f64]; LANES], cost: &mut FormationCost| {
+                let run = |isa, refs: &[&[f64]; LANES], cost: &mut FormationCost, narrow| {
                     dispatch(
                         isa,
                         &cost.core,
@@ -1454,9 +1478,10 @@ mod simd_tests {
                         refs,
                         &cost.core.all_pairs,
                         pass,
+                        narrow,
                     )
                 };
-                let base = run(Isa::Baseline, &refs, &mut cost);
+                let base = run(Isa::Baseline, &refs, &mut cost, false);
                 let parts = match pass {
                     Pass::Cost => 2,
                     Pass::Stats => 4,
@@ -1465,9 +1490,19 @@ mod simd_tests {
                     Pass::Exact => 2,
                 };
                 for &isa in &isas {
-                    let wide = run(isa, &refs, &mut cost);
-                    let back = run(isa, &reversed, &mut cost);
+                    let wide = run(isa, &refs, &mut cost, false);
+                    let back = run(isa, &reversed, &mut cost, false);
+                    // After a full group, so that its lanes beyond the narrow ones are left
+                    // as that group's.
+                    let narrow = run(isa, &refs, &mut cost, true);
                     for k in 0..parts {
+                        for l in 0..NARROW {
+                            assert_eq!(
+                                base[k][l].to_bits(),
+                                narrow[k][l].to_bits(),
+                                "{isa:?} part {k} lane {l} narrow"
+                            );
+                        }
                         for l in 0..LANES {
                             assert_eq!(
                                 base[k][l].to_bits(),

@@ -22,7 +22,7 @@
 //! pruning is ([`super::pairs`]).
 
 use super::{Core, PairCheck, Scratch};
-use crate::model::lanes::{Lanes, LANES};
+use crate::model::lanes::Lanes;
 
 /// Set to 0 the lanes of `clear` (1 or 0 each) whose step may have a non-zero penalty term.
 /// `sc` holds the step's start (sample 0) and end (sample 1) positions in `xs`/`ys`, the end
@@ -30,13 +30,18 @@ use crate::model::lanes::{Lanes, LANES};
 /// cost's. (Numbers, not booleans: a lane loop of selects between numbers is what the
 /// compiler packs into vectors; with an array of booleans it did not.)
 #[inline(always)]
-pub(super) fn clear_step(core: &Core, sc: &Scratch, pairs: &[PairCheck], clear: &mut Lanes) {
+pub(super) fn clear_step<const W: usize>(
+    core: &Core,
+    sc: &Scratch,
+    pairs: &[PairCheck],
+    clear: &mut Lanes,
+) {
     let p = core.params;
     let stride = p.samples_per_step + 1;
     let t2 = p.horizon_s * p.horizon_s / 8.0;
     if let Some(b) = p.speed_bounds {
         for s in &sc.states[..core.members] {
-            for l in 0..LANES {
+            for l in 0..W {
                 let within = (s.v[l] >= b.floor_mps) & (s.v[l] <= b.ceiling_mps);
                 clear[l] = if within { clear[l] } else { 0.0 };
             }
@@ -46,7 +51,7 @@ pub(super) fn clear_step(core: &Core, sc: &Scratch, pairs: &[PairCheck], clear: 
         let (a, b) = (pc.a * stride, pc.b * stride);
         let (xa, xb, ya, yb) = (&sc.xs[a..], &sc.xs[b..], &sc.ys[a..], &sc.ys[b..]);
         let (acc_a, acc_b): (&Lanes, &Lanes) = (&sc.accel[pc.a], &sc.accel[pc.b]);
-        for l in 0..LANES {
+        for l in 0..W {
             let margin = (acc_a[l] + acc_b[l]) * t2 * (1.0 + 1e-9) + 1e-6;
             let (x0, y0) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
             let (x1, y1) = (xa[1][l] - xb[1][l], ya[1][l] - yb[1][l]);

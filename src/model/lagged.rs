@@ -16,13 +16,13 @@
 //! exponential decay); speed, heading and position are integrated by classic RK4 in steps of at
 //! most [`MAX_STEP_S`], which keeps positions within 1e-3 m of a 0.1 ms integration over a
 //! horizon (tested below). One generic routine serves a single aircraft ([`Flight`]) and
-//! [`LANES`] DE candidates at once ([`sample_lanes`], for the cost), so both give the same bits.
+//! [`LANES`](super::lanes::LANES) DE candidates at once ([`sample_lanes`], for the cost), so both give the same bits.
 //! It is not the paper's model and has no closed form: [`super::ClosedArc`] stays for that.
 
 // Index loops over lanes are the point: they are what the vectorizer packs.
 #![allow(clippy::needless_range_loop)]
 
-use super::lanes::{Lanes, LANES};
+use super::lanes::Lanes;
 use super::{AircraftParams, Control, State, TurnLaw};
 use crate::fastmath::{exp, sin_cos};
 
@@ -217,27 +217,30 @@ impl Flight {
     }
 }
 
-/// Fly [`LANES`] candidates' aircraft from `start` under `u` and sample each at `t = q dt`,
-/// `q = 1..=count`, into `xs[q - 1]`, `ys[q - 1]`; returns the end states.
+/// Fly `W` (at most [`LANES`](super::lanes::LANES)) candidates' aircraft from `start` under `u` and sample each
+/// at `t = q dt`, `q = 1..=count`, into the first `W` lanes of `xs[q - 1]`, `ys[q - 1]`;
+/// returns the end states.
 #[inline(always)]
-pub fn sample_lanes(
+pub fn sample_lanes<const W: usize>(
     p: &AircraftParams,
-    start: &[State; LANES],
-    u: &[Control; LANES],
+    start: &[State; W],
+    u: &[Control; W],
     dt: f64,
     count: usize,
     xs: &mut [Lanes],
     ys: &mut [Lanes],
-) -> [State; LANES] {
+) -> [State; W] {
     fly(p, start, u, dt, count, |q, y| {
-        xs[q - 1] = y[2];
-        ys[q - 1] = y[3];
+        for l in 0..W {
+            (xs[q - 1][l], ys[q - 1][l]) = (y[2][l], y[3][l]);
+        }
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::lanes::LANES;
     use crate::model::DragLaw;
     use rand::{Rng, SeedableRng};
 

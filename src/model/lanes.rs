@@ -4,6 +4,8 @@
 //! and the speed floor's two segments are chosen per sample by selecting their constants. The
 //! rare near-singular case (`|2a + ic|` tiny, see [`ClosedArc`]) is reported per lane for the caller
 //! to redo with the scalar [`ClosedArc`].
+//! The stages take the number of lanes they compute, `W`, as a constant: all of them, or
+//! the first half for a group of a few candidates.
 
 // Index loops over lanes are the point: they are what the vectorizer packs.
 #![allow(clippy::needless_range_loop)]
@@ -81,7 +83,7 @@ struct SegLanes {
 /// numerator c; `series[l]` is set where the closed form cannot be used.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn segment(
+fn segment<const W: usize>(
     v0: &Lanes,
     psi0: &Lanes,
     x0: &Lanes,
@@ -95,7 +97,7 @@ fn segment(
     match psi0_sin_cos {
         Some((sn, cs)) => (sn0, cs0) = ([sn; LANES], [cs; LANES]),
         None => {
-            for l in 0..LANES {
+            for l in 0..W {
                 (sn0[l], cs0[l]) = sin_cos(psi0[l]);
             }
         }
@@ -105,7 +107,7 @@ fn segment(
     let (mut inv_v0, mut k, mut b_re, mut b_im) =
         ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
     let (mut i_re, mut i_im) = ([0.0; LANES], [0.0; LANES]);
-    for l in 0..LANES {
+    for l in 0..W {
         let den = 4.0 * a[l] * a[l] + c[l] * c[l];
         let tiny = den < SERIES_EPS * SERIES_EPS;
         series[l] |= tiny;
@@ -137,9 +139,9 @@ fn segment(
 
 /// (v, psi, x, y) of every lane at local times `t` on segment `s`.
 #[inline(always)]
-fn eval(s: &SegLanes, t: &Lanes) -> [Lanes; 4] {
+fn eval<const W: usize>(s: &SegLanes, t: &Lanes) -> [Lanes; 4] {
     let mut out = [[0.0; LANES]; 4];
-    for l in 0..LANES {
+    for l in 0..W {
         let v = s.v0[l] + s.a[l] * t[l];
         // psi - psi0 = k ln(v / v0), or k t at constant speed (ln(1) = 0 is then computed and
         // discarded: selecting keeps the loop free of branches).
@@ -175,7 +177,7 @@ pub const BLOCK: usize = 5;
 /// arithmetic value for value as [`eval`] on the lane's segment. Returns `(v, psi, x, y)` at
 /// `q = count`.
 #[inline(always)]
-fn sample_blocks<const TAIL: bool, const B: usize>(
+fn sample_blocks<const TAIL: bool, const B: usize, const W: usize>(
     first: &SegLanes,
     tail: &SegLanes,
     t_floor: &Lanes,
@@ -195,7 +197,7 @@ fn sample_blocks<const TAIL: bool, const B: usize>(
         let mut x = [[0.0; LANES]; B];
         let mut y = [[0.0; LANES]; B];
         for j in 0..B {
-            for l in 0..LANES {
+            for l in 0..W {
                 let tl = TAIL && t[j] > t_floor[l];
                 let pick = |a: &Lanes, b: &Lanes| blend(tl, a[l], b[l]);
                 let local = if tl { t[j] - t_floor[l] } else { t[j] };
@@ -213,7 +215,7 @@ fn sample_blocks<const TAIL: bool, const B: usize>(
             }
         }
         for j in 0..B {
-            for l in 0..LANES {
+            for l in 0..W {
                 let tl = TAIL && t[j] > t_floor[l];
                 let pick = |a: &Lanes, b: &Lanes| blend(tl, a[l], b[l]);
                 let (i_re, i_im) = (pick(&first.i_re, &tail.i_re), pick(&first.i_im, &tail.i_im));
@@ -250,7 +252,7 @@ pub fn sample_lanes(
     xs: &mut [Lanes],
     ys: &mut [Lanes],
 ) -> ([State; LANES], [bool; LANES]) {
-    let (end, series, _) = sample_lanes_from::<BLOCK>(
+    let (end, series, _) = sample_lanes_from::<BLOCK, LANES>(
         p,
         &StateLanes::from_states(start),
         None,
@@ -288,10 +290,11 @@ impl ControlLanes {
 /// `B` samples evaluated together ([`BLOCK`]; 1 when only the end is asked for). The same
 /// bits either way. Also returns, per lane, a bound of the acceleration along the whole arc,
 /// `sqrt(a^2 + c^2)`, m/s^2: the arc's speed changes at `a` (0 at the floor) while it turns
-/// at `psi' = c / v`, an acceleration of `c` across the track.
+/// at `psi' = c / v`, an acceleration of `c` across the track. Only the first `W` lanes
+/// (at most [`LANES`]) are computed: the numbers of the others are zeros, not theirs.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn sample_lanes_from<const B: usize>(
+pub fn sample_lanes_from<const B: usize, const W: usize>(
     p: &AircraftParams,
     start: &StateLanes,
     start_sin_cos: Option<(f64, f64)>,
@@ -310,7 +313,7 @@ pub fn sample_lanes_from<const B: usize>(
         [0.0; LANES],
     );
     let mut t_floor = [0.0; LANES];
-    for l in 0..LANES {
+    for l in 0..W {
         v0[l] = start.v[l].max(p.speed_min_mps);
         psi0[l] = start.psi[l];
         x0[l] = start.x[l];
@@ -336,23 +339,23 @@ pub fn sample_lanes_from<const B: usize>(
         };
     }
     let mut series = [false; LANES];
-    let first = segment(&v0, &psi0, &x0, &y0, &a, &c, start_sin_cos, &mut series);
+    let first = segment::<W>(&v0, &psi0, &x0, &y0, &a, &c, start_sin_cos, &mut series);
     let end_t = count as f64 * dt;
-    let last = if t_floor.iter().all(|&t| t >= end_t) {
+    let last = if t_floor[..W].iter().all(|&t| t >= end_t) {
         // No lane meets the speed floor within the samples: one segment, nothing to select.
-        sample_blocks::<false, B>(&first, &first, &t_floor, dt, count, xs, ys)
+        sample_blocks::<false, B, W>(&first, &first, &t_floor, dt, count, xs, ys)
     } else {
         // The tail at the floor speed, from the state where the floor is met (lanes that never
         // meet it get a tail from the end, which they never use).
         let mut tf = [0.0; LANES];
-        for l in 0..LANES {
+        for l in 0..W {
             tf[l] = t_floor[l].min(end_t);
         }
-        let at_floor = eval(&first, &tf);
+        let at_floor = eval::<W>(&first, &tf);
         let vmin = [p.speed_min_mps; LANES];
         let zero = [0.0; LANES];
         let mut tail_series = [false; LANES];
-        let tail = segment(
+        let tail = segment::<W>(
             &vmin,
             &at_floor[1],
             &at_floor[2],
@@ -362,10 +365,10 @@ pub fn sample_lanes_from<const B: usize>(
             None,
             &mut tail_series,
         );
-        for l in 0..LANES {
+        for l in 0..W {
             series[l] |= tail_series[l] && t_floor[l] < end_t;
         }
-        sample_blocks::<true, B>(&first, &tail, &t_floor, dt, count, xs, ys)
+        sample_blocks::<true, B, W>(&first, &tail, &t_floor, dt, count, xs, ys)
     };
     let [v, psi, x, y] = last;
     let end = StateLanes {
@@ -376,7 +379,7 @@ pub fn sample_lanes_from<const B: usize>(
         roll: [0.0; LANES],
     };
     let mut max_accel = [0.0; LANES];
-    for l in 0..LANES {
+    for l in 0..W {
         max_accel[l] = (a[l] * a[l] + c[l] * c[l]).sqrt();
     }
     (end, series, max_accel)
