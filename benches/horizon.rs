@@ -117,6 +117,29 @@ fn main() {
         11,
     ) / candidates.len() as f64;
     println!("one candidate's lower bound (its tracking part, the end states alone): median {per_bound:.0} ns");
+    // A whole group of eight, and one of four (the last group of a population or of the
+    // trials a bound left), which the AVX2 build computes in half the lanes.
+    for rows in [LANES, LANES / 2] {
+        let part = &population[..rows * 10];
+        let group = median_ns(
+            || {
+                cost.cost_population(black_box(part), &mut out[..rows]);
+                black_box(&out);
+            },
+            2000,
+            11,
+        );
+        let bound = median_ns(
+            || {
+                let (o, e) = (&mut out[..rows], &mut exact[..rows]);
+                assert!(cost.lower_bounds(0, black_box(part), o, Some(e)));
+                black_box((&out, &exact));
+            },
+            2000,
+            11,
+        );
+        println!("a group of {rows} candidates: cost median {group:.0} ns, lower bound median {bound:.0} ns");
+    }
     // The arcs' inputs, made before timing (the modulo arithmetic that picks them would
     // otherwise be a good part of what is timed).
     let inputs: Vec<([State; LANES], [Control; LANES])> = (0..candidates.len())
