@@ -1461,8 +1461,22 @@ mod simd_tests {
             [0.0, 0.0, -20.0, -20.0],
         ];
         let params = CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 50.0);
+        let lagged = AircraftParams {
+            roll_tau_s: 0.3,
+            ..AircraftParams::default()
+        };
+        // The paper's model, then the lagged one (fewer: it integrates).
         let mut cost = FormationCost::new(AircraftParams::default(), params, start, slots, 2);
-        for _ in 0..100 {
+        for case in 0..120 {
+            if case == 100 {
+                cost = FormationCost::new(
+                    lagged,
+                    params,
+                    cost.core.start.clone(),
+                    cost.core.slots.clone(),
+                    2,
+                );
+            }
             let cands: Vec<Vec<f64>> = (0..LANES)
                 .map(|_| random_candidate(&mut rng, 20, 6000.0, 1.0))
                 .collect();
