@@ -16,7 +16,8 @@
 //! exponential decay); speed, heading and position are integrated by classic RK4 in steps of at
 //! most [`MAX_STEP_S`], which keeps positions within 1e-3 m of a 0.1 ms integration over a
 //! horizon (tested below). One generic routine serves a single aircraft ([`Flight`]) and
-//! [`LANES`](super::lanes::LANES) DE candidates at once ([`sample_lanes`], for the cost), so both give the same bits.
+//! up to [`LANES`](super::lanes::LANES) DE candidates at once ([`sample_lanes`], for the
+//! cost), so both give the same bits.
 //! It is not the paper's model and has no closed form: [`super::ClosedArc`] stays for that.
 
 // Index loops over lanes are the point: they are what the vectorizer packs.
@@ -217,9 +218,9 @@ impl Flight {
     }
 }
 
-/// Fly `W` (at most [`LANES`](super::lanes::LANES)) candidates' aircraft from `start` under `u` and sample each
-/// at `t = q dt`, `q = 1..=count`, into the first `W` lanes of `xs[q - 1]`, `ys[q - 1]`;
-/// returns the end states.
+/// Fly `W` (at most [`LANES`](super::lanes::LANES)) candidates' aircraft from `start` under
+/// `u` and sample each at `t = q dt`, `q = 1..=count`, into the first `W` lanes of
+/// `xs[q - 1]`, `ys[q - 1]`; returns the end states.
 #[inline(always)]
 pub fn sample_lanes<const W: usize>(
     p: &AircraftParams,
