@@ -215,18 +215,29 @@ pub(super) unsafe fn trials_avx2(
             // Eight coins (the low 32 bits of a word are coordinate d's, d even, the high
             // d + 1's), then eight bounces; random ones past the row's end only make
             // padding, never stored.
-            let coins = words_avx2(s, _mm256_loadu_si256(keys.as_ptr().cast()));
-            let bounces = words_avx2(s, _mm256_loadu_si256(keys.as_ptr().add(4).cast()));
-            let halves = [
-                (
-                    _mm256_castsi256_si128(coins),
-                    _mm256_castsi256_si128(bounces),
-                ),
-                (
-                    _mm256_extracti128_si256::<1>(coins),
-                    _mm256_extracti128_si256::<1>(bounces),
-                ),
-            ];
+            let coin_keys = _mm256_loadu_si256(keys.as_ptr().cast());
+            let bounce_keys = _mm256_loadu_si256(keys.as_ptr().add(4).cast());
+            let halves = if dim - d0 <= SPAN / 2 {
+                // The row ends in the first half: its two coin words and two bounce words
+                // in one register.
+                let both = _mm256_permute2x128_si256::<0x20>(coin_keys, bounce_keys);
+                let w = words_avx2(s, both);
+                let half = (_mm256_castsi256_si128(w), _mm256_extracti128_si256::<1>(w));
+                [half, half]
+            } else {
+                let coins = words_avx2(s, coin_keys);
+                let bounces = words_avx2(s, bounce_keys);
+                [
+                    (
+                        _mm256_castsi256_si128(coins),
+                        _mm256_castsi256_si128(bounces),
+                    ),
+                    (
+                        _mm256_extracti128_si256::<1>(coins),
+                        _mm256_extracti128_si256::<1>(bounces),
+                    ),
+                ]
+            };
             for (h, (coins, bounces)) in halves.into_iter().enumerate() {
                 let d = d0 + 4 * h;
                 if d >= dim {
