@@ -193,7 +193,8 @@ unsafe fn mix_avx512(
 }
 
 /// [`Generations::trials`] in AVX2 vectors, the same bits: a span's eight words of the
-/// trial's stream in two registers ([`words_avx2`]), each half of its rows in one.
+/// trial's stream in two registers ([`words_avx2`]; only the four the span's first half needs,
+/// in one register, where the row ends there), each half of its rows in one.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn trials_avx2(
@@ -223,6 +224,7 @@ pub(super) unsafe fn trials_avx2(
                 let both = _mm256_permute2x128_si256::<0x20>(coin_keys, bounce_keys);
                 let w = words_avx2(s, both);
                 let half = (_mm256_castsi256_si128(w), _mm256_extracti128_si256::<1>(w));
+                // The second is past the row's end: the loop below stops before it.
                 [half, half]
             } else {
                 let coins = words_avx2(s, coin_keys);
