@@ -34,12 +34,15 @@
 //! costs in full only the trials it cannot reject by it. From the same end states the bound
 //! also proves, for most candidates near the formation, that the penalty is exactly zero
 //! (`clear`: how far an arc can stray from its chord); the bound is then the cost, bit for
-//! bit, and DE/rand/1/bin takes it as such.
+//! bit, and DE/rand/1/bin takes it as such. Otherwise the proof still clears most pairs, and
+//! the cost of such a trial is its bound plus the penalty of the pairs left open, from the
+//! samples of their aircraft alone (`rest`, [`SharedCost::costs_after_bounds`]).
 
 // Index loops over lanes are the point: they are what the vectorizer packs.
 #![allow(clippy::needless_range_loop)]
 
 mod clear;
+mod rest;
 
 use crate::comm::{comm_pairs, CommMode};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -302,6 +305,11 @@ struct Scratch {
     /// A bound of each UAV's acceleration during the current step, m/s^2 (infinite for the
     /// lagged model, which has none).
     accel: Vec<Lanes>,
+    /// [`rest`]: the pairs a group's lower bounds left open, and the UAVs in them.
+    rest_pairs: Vec<PairCheck>,
+    involved: Vec<usize>,
+    /// Per UAV, whether it is in `involved` (all false between groups).
+    seen: Vec<bool>,
 }
 
 impl Scratch {
@@ -321,6 +329,9 @@ impl Scratch {
             ys: padded(n * stride, [0.0; LANES]),
             vmax: padded(n, [0.0; LANES]),
             accel: padded(n, [0.0; LANES]),
+            rest_pairs: Vec::with_capacity(n * n.saturating_sub(1) / 2),
+            involved: Vec::with_capacity(n),
+            seen: vec![false; n],
         }
     }
 }
@@ -616,14 +627,16 @@ enum Pass {
     Stats,
     /// The tracking part alone, a lower bound of the cost ([`bound_lanes`]).
     Bound,
-    /// And whether it is the cost ([`clear`]).
+    /// And the pairs that keep it from being the cost ([`clear`]).
     Exact,
+    /// The penalty alone, of the pairs given and the aircraft in them ([`rest_lanes`]).
+    Rest,
 }
 
 /// Per lane: (tracking, penalty integral, min squared pair distance, max squared; the last two
 /// only with [`Pass::Stats`]), in the build `isa`. With [`Pass::Bound`] and [`Pass::Exact`]
-/// the second is instead 1 where the penalty is certainly zero, else 0 (always 0 with
-/// [`Pass::Bound`]). With `narrow`, only the first [`NARROW`] lanes are asked for (the
+/// the second is instead the bits of the pairs left open (see [`bound_lanes`]; all bits with
+/// [`Pass::Bound`]); with [`Pass::Rest`] the first is 0. With `narrow`, only the first [`NARROW`] lanes are asked for (the
 /// AVX2 build then computes only those; the results of the others are not theirs).
 #[inline(always)]
 fn dispatch(
@@ -642,6 +655,7 @@ fn dispatch(
         Pass::Stats => dispatch_pass::<STATS>(isa, core, s, cands, pairs, false),
         Pass::Bound => dispatch_pass::<BOUND>(isa, core, s, cands, pairs, narrow),
         Pass::Exact => dispatch_pass::<EXACT>(isa, core, s, cands, pairs, narrow),
+        Pass::Rest => dispatch_pass::<REST>(isa, core, s, cands, pairs, narrow),
     }
 }
 
@@ -650,6 +664,7 @@ const COST: u8 = 0;
 const STATS: u8 = 1;
 const BOUND: u8 = 2;
 const EXACT: u8 = 3;
+const REST: u8 = 4;
 
 /// Lanes the AVX2 build computes for a group of at most this many candidates (the last of a
 /// population, or of the trials a lower bound left): one register a number instead of two.
@@ -702,9 +717,16 @@ fn evaluate_either<const PASS: u8, const W: usize>(
     match PASS {
         COST => evaluate_lanes::<false, W>(core, s, cands, pairs),
         STATS => evaluate_lanes::<true, W>(core, s, cands, pairs),
+        REST => rest::rest_lanes::<W>(core, s, cands, pairs),
         _ => {
-            let (tracking, zero) = bound_lanes::<W>(core, s, cands, pairs, PASS == EXACT);
-            [tracking, zero, [0.0; LANES], [0.0; LANES]]
+            let (tracking, open) = bound_lanes::<W>(core, s, cands, pairs, PASS == EXACT);
+            // The open pairs as the bits of numbers, never computed with.
+            [
+                tracking,
+                open.map(f64::from_bits),
+                [0.0; LANES],
+                [0.0; LANES],
+            ]
         }
     }
 }
@@ -733,8 +755,8 @@ unsafe fn evaluate_avx512<const PASS: u8>(
 
 /// Costs of the candidates of `population` (rows of `dim`) into `out`, in groups of [`LANES`]
 /// (the last group padded with copies of its first candidate); with [`Pass::Bound`] their
-/// tracking parts instead, and with [`Pass::Exact`] also into `exact` (as long as `out`)
-/// whether that is the cost.
+/// tracking parts instead, and with [`Pass::Exact`] also into `open` (as long as `out`)
+/// the pairs that keep that from being the cost (none: it is the cost; see [`bound_lanes`]).
 #[allow(clippy::too_many_arguments)]
 fn evaluate_rows(
     isa: Isa,
@@ -743,7 +765,7 @@ fn evaluate_rows(
     pairs: &[PairCheck],
     population: &[f64],
     out: &mut [f64],
-    exact: &mut [bool],
+    open: &mut [u64],
     pass: Pass,
 ) {
     let dim = core.lo.len();
@@ -762,8 +784,8 @@ fn evaluate_rows(
         }
         if pass == Pass::Exact {
             for l in 0..n {
-                // `second` is 1 where the penalty is certainly zero.
-                exact[g * LANES + l] = second[l] == 1.0;
+                // `second` holds the open pairs.
+                open[g * LANES + l] = second[l].to_bits();
             }
         }
     }
@@ -780,73 +802,86 @@ fn sample_step<const B: usize, const W: usize>(
     s_count: usize,
     dt: f64,
 ) {
+    for i in 0..core.start.len() {
+        sample_one::<B, W>(core, sc, step, s_count, dt, i);
+    }
+}
+
+/// [`sample_step`] of UAV `i` alone (each UAV's arc is its own).
+#[inline(always)]
+fn sample_one<const B: usize, const W: usize>(
+    core: &Core,
+    sc: &mut Scratch,
+    step: usize,
+    s_count: usize,
+    dt: f64,
+    i: usize,
+) {
     let n = core.start.len();
     let stride = core.params.samples_per_step + 1;
     let aircraft = &core.aircraft;
-    for i in 0..n {
-        let start = if step == 0 {
-            &core.start_lanes[i]
-        } else {
-            &sc.states[i]
-        };
-        let u = &sc.controls[step * n + i];
-        let xs = &mut sc.xs[i * stride..(i + 1) * stride];
-        let ys = &mut sc.ys[i * stride..(i + 1) * stride];
-        xs[0] = start.x;
-        ys[0] = start.y;
-        let end = if aircraft.is_paper_model() {
-            // Every lane starts the first step from the same state.
-            let start_sin_cos = (step == 0).then(|| core.start_sin_cos[i]);
-            let (mut end, series, accel) = sample_lanes_from::<B, W>(
-                aircraft,
-                start,
-                start_sin_cos,
-                u,
-                dt,
-                s_count,
-                &mut xs[1..],
-                &mut ys[1..],
-            );
-            for l in 0..W {
-                if series[l] {
-                    let s = resample_lane(
-                        aircraft,
-                        &start.lane(l),
-                        &u.lane(l),
-                        dt,
-                        l,
-                        &mut xs[1..=s_count],
-                        &mut ys[1..=s_count],
-                    );
-                    end.set_lane(l, s);
-                }
-            }
-            sc.accel[i] = accel;
-            end
-        } else {
-            sc.accel[i] = [f64::INFINITY; LANES];
-            let ends = lagged::sample_lanes::<W>(
-                aircraft,
-                &std::array::from_fn(|l| start.lane(l)),
-                &std::array::from_fn(|l| u.lane(l)),
-                dt,
-                s_count,
-                &mut xs[1..],
-                &mut ys[1..],
-            );
-            let mut end = StateLanes::default();
-            for (l, s) in ends.into_iter().enumerate() {
+    let start = if step == 0 {
+        &core.start_lanes[i]
+    } else {
+        &sc.states[i]
+    };
+    let u = &sc.controls[step * n + i];
+    let xs = &mut sc.xs[i * stride..(i + 1) * stride];
+    let ys = &mut sc.ys[i * stride..(i + 1) * stride];
+    xs[0] = start.x;
+    ys[0] = start.y;
+    let end = if aircraft.is_paper_model() {
+        // Every lane starts the first step from the same state.
+        let start_sin_cos = (step == 0).then(|| core.start_sin_cos[i]);
+        let (mut end, series, accel) = sample_lanes_from::<B, W>(
+            aircraft,
+            start,
+            start_sin_cos,
+            u,
+            dt,
+            s_count,
+            &mut xs[1..],
+            &mut ys[1..],
+        );
+        for l in 0..W {
+            if series[l] {
+                let s = resample_lane(
+                    aircraft,
+                    &start.lane(l),
+                    &u.lane(l),
+                    dt,
+                    l,
+                    &mut xs[1..=s_count],
+                    &mut ys[1..=s_count],
+                );
                 end.set_lane(l, s);
             }
-            end
-        };
-        for l in 0..W {
-            sc.vmax[i][l] = start.v[l].max(end.v[l]);
         }
-        // Field by field: the whole struct was a call to memcpy, per aircraft and step.
-        let to = &mut sc.states[i];
-        (to.v, to.psi, to.x, to.y, to.roll) = (end.v, end.psi, end.x, end.y, end.roll);
+        sc.accel[i] = accel;
+        end
+    } else {
+        sc.accel[i] = [f64::INFINITY; LANES];
+        let ends = lagged::sample_lanes::<W>(
+            aircraft,
+            &std::array::from_fn(|l| start.lane(l)),
+            &std::array::from_fn(|l| u.lane(l)),
+            dt,
+            s_count,
+            &mut xs[1..],
+            &mut ys[1..],
+        );
+        let mut end = StateLanes::default();
+        for (l, s) in ends.into_iter().enumerate() {
+            end.set_lane(l, s);
+        }
+        end
+    };
+    for l in 0..W {
+        sc.vmax[i][l] = start.v[l].max(end.v[l]);
     }
+    // Field by field: the whole struct was a call to memcpy, per aircraft and step.
+    let to = &mut sc.states[i];
+    (to.v, to.psi, to.x, to.y, to.roll) = (end.v, end.psi, end.x, end.y, end.roll);
 }
 
 /// The start of an evaluation: the candidates' controls into `controls`, lane by lane, for
@@ -937,9 +972,9 @@ fn end_tracking<const W: usize>(core: &Core, sc: &Scratch, step: usize, tracking
 /// instead of at every sample. The cost adds `omega` times a penalty that is never negative
 /// to it, so it never exceeds the cost: a trial whose tracking is already above its target's
 /// cost loses the selection, and its samples and pairs need not be computed. With `certify`
-/// it also returns, per lane, 1 where the penalty is certainly zero, else 0 (see [`clear`];
-/// never with an infinite `omega`, whose product with zero is NaN): then the tracking part is
-/// the cost itself.
+/// it also returns, per lane, the pairs whose penalty terms may be non-zero in some step (see
+/// [`clear`]; all bits without `certify`, and with an infinite `omega`, whose product with
+/// zero is NaN): where none are, the tracking part is the cost itself.
 #[inline(always)]
 fn bound_lanes<const W: usize>(
     core: &Core,
@@ -947,24 +982,24 @@ fn bound_lanes<const W: usize>(
     cands: &[&[f64]; LANES],
     pairs: &[PairCheck],
     certify: bool,
-) -> (Lanes, Lanes) {
+) -> (Lanes, [u64; LANES]) {
     let p = core.params;
     let dt = p.horizon_s / p.samples_per_step as f64;
     let end = p.samples_per_step as f64 * dt;
     begin::<W>(core, sc, cands);
     let mut tracking = [0.0; LANES];
     let certify = certify && p.omega.is_finite();
-    let mut zero = [if certify { 1.0 } else { 0.0 }; LANES];
+    let mut open = [if certify { 0 } else { u64::MAX }; LANES];
     for step in 0..p.prediction_steps {
         roll_change::<W>(core, cands, step, &mut tracking);
         // One sample at `1 * end`: the same number as the last of `samples_per_step` at `dt`.
         sample_step::<1, W>(core, sc, step, 1, end);
         end_tracking::<W>(core, sc, step, &mut tracking);
         if certify {
-            clear::clear_step::<W>(core, sc, pairs, &mut zero);
+            clear::clear_step::<W>(core, sc, pairs, &mut open);
         }
     }
-    (tracking, zero)
+    (tracking, open)
 }
 
 /// The cost of [`LANES`] candidates, one per lane. Every lane's arithmetic is its own (no
@@ -979,10 +1014,7 @@ fn evaluate_lanes<const STATS: bool, const W: usize>(
     pairs: &[PairCheck],
 ) -> [[f64; LANES]; 4] {
     let p = core.params;
-    let stride = p.samples_per_step + 1;
     let dt = p.horizon_s / p.samples_per_step as f64;
-    let safe2 = p.d_safe_m * p.d_safe_m;
-    let com2 = p.d_com_m * p.d_com_m;
     begin::<W>(core, sc, cands);
     let mut tracking = [0.0; LANES];
     let mut penalty = [0.0; LANES];
@@ -1005,98 +1037,117 @@ fn evaluate_lanes<const STATS: bool, const W: usize>(
             }
         }
         for pc in pairs {
-            let (a, b) = (pc.a, pc.b);
-            let (xa, xb) = (
-                &sc.xs[a * stride..][..stride],
-                &sc.xs[b * stride..][..stride],
-            );
-            let (ya, yb) = (
-                &sc.ys[a * stride..][..stride],
-                &sc.ys[b * stride..][..stride],
-            );
-            // Squared distances at the sample instants; the start (q = 0) only bounds
-            // the first interval.
-            let mut start2 = [0.0; LANES];
-            for l in 0..W {
-                let (rx, ry) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
-                start2[l] = rx * rx + ry * ry;
-            }
-            let mut lo2 = [f64::INFINITY; LANES];
-            let mut hi2 = [0.0f64; LANES];
-            for q in 1..stride {
-                for l in 0..W {
-                    let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
-                    let d2 = rx * rx + ry * ry;
-                    lo2[l] = if d2 < lo2[l] { d2 } else { lo2[l] };
-                    hi2[l] = if d2 > hi2[l] { d2 } else { hi2[l] };
-                }
-            }
-            // Any point of a sample interval's relative segment lies within half its
-            // length (at most (vmax_a + vmax_b) dt) of an end, so if every end is that
-            // far beyond Dsafe no closest approach can violate it.
-            let mut exact = [false; LANES];
-            let mut far = [false; LANES];
-            for l in 0..W {
-                let thr = p.d_safe_m + 0.5 * (sc.vmax[a][l] + sc.vmax[b][l]) * dt;
-                let lo = if start2[l] < lo2[l] {
-                    start2[l]
-                } else {
-                    lo2[l]
-                };
-                exact[l] = pc.safe && lo < thr * thr;
-                far[l] = pc.com && hi2[l] > com2;
-                if STATS {
-                    max2[l] = if hi2[l] > max2[l] { hi2[l] } else { max2[l] };
-                    min2[l] = if !exact[l] && lo2[l] < min2[l] {
-                        lo2[l]
-                    } else {
-                        min2[l]
-                    };
-                }
-            }
-            let any_far = far[..W].contains(&true);
-            let any_exact = exact[..W].contains(&true);
-            // Terms are added as `+ 0.0` where a lane has none: the penalty is never -0, so
-            // that leaves it unchanged, and every lane's sum keeps the order of a scalar loop.
-            if any_far {
-                for q in 1..stride {
-                    for l in 0..W {
-                        let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
-                        let d2 = rx * rx + ry * ry;
-                        let term = 2.0 * (d2.sqrt() - p.d_com_m) * dt;
-                        penalty[l] += if far[l] && d2 > com2 { term } else { 0.0 };
-                    }
-                }
-            }
-            if any_exact {
-                let mut rx0 = [0.0; LANES];
-                let mut ry0 = [0.0; LANES];
-                for l in 0..W {
-                    (rx0[l], ry0[l]) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
-                }
-                for q in 1..stride {
-                    for l in 0..W {
-                        let (rx1, ry1) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
-                        // Closest approach on the segment from r0 to r1.
-                        let (dx, dy) = (rx1 - rx0[l], ry1 - ry0[l]);
-                        let len2 = dx * dx + dy * dy;
-                        let den = if len2 > 0.0 { len2 } else { 1.0 };
-                        let along = (-(rx0[l] * dx + ry0[l] * dy) / den).clamp(0.0, 1.0);
-                        let t = if len2 > 0.0 { along } else { 1.0 };
-                        let (cx, cy) = (rx0[l] + t * dx, ry0[l] + t * dy);
-                        let c2 = cx * cx + cy * cy;
-                        if STATS {
-                            min2[l] = if exact[l] { min2[l].min(c2) } else { min2[l] };
-                        }
-                        let term = 2.0 * (p.d_safe_m - c2.sqrt()) * dt;
-                        penalty[l] += if exact[l] && c2 < safe2 { term } else { 0.0 };
-                        (rx0[l], ry0[l]) = (rx1, ry1);
-                    }
-                }
-            }
+            pair_terms::<STATS, W>(&p, sc, pc, dt, &mut penalty, &mut min2, &mut max2);
         }
     }
     [tracking, penalty, min2, max2]
+}
+
+/// The penalty terms of pair `pc` in the current step into `penalty` (and its distance
+/// statistics into `min2`/`max2` with `STATS`), from the samples in `sc`, for
+/// [`evaluate_lanes`] and [`rest::rest_lanes`].
+#[inline(always)]
+fn pair_terms<const STATS: bool, const W: usize>(
+    p: &CostParams,
+    sc: &Scratch,
+    pc: &PairCheck,
+    dt: f64,
+    penalty: &mut Lanes,
+    min2: &mut Lanes,
+    max2: &mut Lanes,
+) {
+    let stride = p.samples_per_step + 1;
+    let safe2 = p.d_safe_m * p.d_safe_m;
+    let com2 = p.d_com_m * p.d_com_m;
+    let (a, b) = (pc.a, pc.b);
+    let (xa, xb) = (
+        &sc.xs[a * stride..][..stride],
+        &sc.xs[b * stride..][..stride],
+    );
+    let (ya, yb) = (
+        &sc.ys[a * stride..][..stride],
+        &sc.ys[b * stride..][..stride],
+    );
+    // Squared distances at the sample instants; the start (q = 0) only bounds
+    // the first interval.
+    let mut start2 = [0.0; LANES];
+    for l in 0..W {
+        let (rx, ry) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
+        start2[l] = rx * rx + ry * ry;
+    }
+    let mut lo2 = [f64::INFINITY; LANES];
+    let mut hi2 = [0.0f64; LANES];
+    for q in 1..stride {
+        for l in 0..W {
+            let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
+            let d2 = rx * rx + ry * ry;
+            lo2[l] = if d2 < lo2[l] { d2 } else { lo2[l] };
+            hi2[l] = if d2 > hi2[l] { d2 } else { hi2[l] };
+        }
+    }
+    // Any point of a sample interval's relative segment lies within half its
+    // length (at most (vmax_a + vmax_b) dt) of an end, so if every end is that
+    // far beyond Dsafe no closest approach can violate it.
+    let mut exact = [false; LANES];
+    let mut far = [false; LANES];
+    for l in 0..W {
+        let thr = p.d_safe_m + 0.5 * (sc.vmax[a][l] + sc.vmax[b][l]) * dt;
+        let lo = if start2[l] < lo2[l] {
+            start2[l]
+        } else {
+            lo2[l]
+        };
+        exact[l] = pc.safe && lo < thr * thr;
+        far[l] = pc.com && hi2[l] > com2;
+        if STATS {
+            max2[l] = if hi2[l] > max2[l] { hi2[l] } else { max2[l] };
+            min2[l] = if !exact[l] && lo2[l] < min2[l] {
+                lo2[l]
+            } else {
+                min2[l]
+            };
+        }
+    }
+    let any_far = far[..W].contains(&true);
+    let any_exact = exact[..W].contains(&true);
+    // Terms are added as `+ 0.0` where a lane has none: the penalty is never -0, so
+    // that leaves it unchanged, and every lane's sum keeps the order of a scalar loop.
+    if any_far {
+        for q in 1..stride {
+            for l in 0..W {
+                let (rx, ry) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
+                let d2 = rx * rx + ry * ry;
+                let term = 2.0 * (d2.sqrt() - p.d_com_m) * dt;
+                penalty[l] += if far[l] && d2 > com2 { term } else { 0.0 };
+            }
+        }
+    }
+    if any_exact {
+        let mut rx0 = [0.0; LANES];
+        let mut ry0 = [0.0; LANES];
+        for l in 0..W {
+            (rx0[l], ry0[l]) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
+        }
+        for q in 1..stride {
+            for l in 0..W {
+                let (rx1, ry1) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
+                // Closest approach on the segment from r0 to r1.
+                let (dx, dy) = (rx1 - rx0[l], ry1 - ry0[l]);
+                let len2 = dx * dx + dy * dy;
+                let den = if len2 > 0.0 { len2 } else { 1.0 };
+                let along = (-(rx0[l] * dx + ry0[l] * dy) / den).clamp(0.0, 1.0);
+                let t = if len2 > 0.0 { along } else { 1.0 };
+                let (cx, cy) = (rx0[l] + t * dx, ry0[l] + t * dy);
+                let c2 = cx * cx + cy * cy;
+                if STATS {
+                    min2[l] = if exact[l] { min2[l].min(c2) } else { min2[l] };
+                }
+                let term = 2.0 * (p.d_safe_m - c2.sqrt()) * dt;
+                penalty[l] += if exact[l] && c2 < safe2 { term } else { 0.0 };
+                (rx0[l], ry0[l]) = (rx1, ry1);
+            }
+        }
+    }
 }
 
 /// A thread's working memory (a poisoned lock only means a panic elsewhere mid-evaluation;
@@ -1135,13 +1186,14 @@ impl SharedCost for FormationCost {
 
     /// The tracking part of each cost (the paper's aircraft model only): every term but the
     /// penalty, which is never negative and weighs `omega >= 0`, so never above the cost. It
-    /// is the cost where the penalty is certainly zero (see [`clear`]).
+    /// is the cost where the penalty is certainly zero (see [`clear`]); elsewhere `open`
+    /// holds the pairs whose terms may not be.
     fn lower_bounds(
         &self,
         worker: usize,
         rows: &[f64],
         out: &mut [f64],
-        exact: Option<&mut [bool]>,
+        open: Option<&mut [u64]>,
     ) -> bool {
         let p = &self.core.params;
         if !(self.core.aircraft.is_paper_model() && p.omega >= 0.0 && p.horizon_s > 0.0) {
@@ -1152,11 +1204,28 @@ impl SharedCost for FormationCost {
             .lock()
             .unwrap_or_else(|e| e.into_inner());
         let (isa, core, pairs) = (self.isa, &self.core, self.pairs());
-        match exact {
-            Some(e) => evaluate_rows(isa, core, &mut s, pairs, rows, out, e, Pass::Exact),
+        match open {
+            Some(o) => evaluate_rows(isa, core, &mut s, pairs, rows, out, o, Pass::Exact),
             None => evaluate_rows(isa, core, &mut s, pairs, rows, out, &mut [], Pass::Bound),
         }
         true
+    }
+
+    /// The bound plus the penalty of the open pairs alone (see the module `rest`).
+    fn costs_after_bounds(
+        &self,
+        worker: usize,
+        rows: &[f64],
+        bounds: &[f64],
+        open: &[u64],
+        out: &mut [f64],
+    ) {
+        let mut s = self.scratch[worker]
+            .0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        let (isa, core, pairs) = (self.isa, &self.core, self.pairs());
+        rest::rest_rows(isa, core, &mut s, pairs, rows, bounds, open, out);
     }
 }
 
@@ -1502,6 +1571,8 @@ mod simd_tests {
                     Pass::Bound => 1,
                     // The tracking part, and where the penalty is certainly zero.
                     Pass::Exact => 2,
+                    // Not run here: it needs its pairs' UAVs (see `rest`'s test).
+                    Pass::Rest => 0,
                 };
                 for &isa in &isas {
                     let wide = run(isa, &refs, &mut cost, false);
@@ -1575,13 +1646,13 @@ mod simd_tests {
             for isa in Isa::available() {
                 cost.set_isa(isa);
                 let mut bounds = vec![0.0; count];
-                let mut exact = vec![false; count];
-                assert!(cost.lower_bounds(0, &rows, &mut bounds, Some(&mut exact)));
-                for ((row, b), e) in rows.chunks_exact(dim).zip(&bounds).zip(&exact) {
+                let mut open = vec![0; count];
+                assert!(cost.lower_bounds(0, &rows, &mut bounds, Some(&mut open)));
+                for ((row, b), &o) in rows.chunks_exact(dim).zip(&bounds).zip(&open) {
                     let parts = cost.breakdown(row);
                     assert_eq!(b.to_bits(), parts.tracking.to_bits(), "fleet {k}, {isa:?}");
                     assert!(*b <= parts.total);
-                    if *e {
+                    if o == 0 {
                         assert_eq!(b.to_bits(), parts.total.to_bits(), "fleet {k}, {isa:?}");
                     }
                 }

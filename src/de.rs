@@ -14,7 +14,8 @@
 //! bits. A shared cost may also offer a cheap lower bound ([`SharedCost::lower_bounds`]): a
 //! trial bounded above its target's cost loses without being costed, one whose bound is its
 //! cost (the bound says so) is selected by it, and the rest are costed together in full SIMD
-//! groups, so the result is the same bits with or without one. jDE and SHADE draw from the
+//! groups (given their bounds, and what each left open, for the cost to finish from:
+//! [`SharedCost::costs_after_bounds`]), so the result is the same bits with or without one. jDE and SHADE draw from the
 //! injected RNG in order and evaluate whole generations through [`Problem::cost_population`].
 //!
 //! Bounds: a mutant coordinate outside `[lo, hi]` is "bounced back" to a uniformly random point
@@ -84,19 +85,35 @@ pub trait SharedCost: Sync {
     fn cost_rows(&self, worker: usize, rows: &[f64], out: &mut [f64]);
 
     /// A lower bound of each row's cost into `out`, cheaper to compute than the cost, and
-    /// when `exact` (as long as `out`) is given, into it whether the bound is the cost itself,
-    /// bit for bit; or false (the default) when the problem has none. DE/rand/1/bin then
-    /// costs only the trials whose bound does not exceed their target's cost and is not
-    /// exact: the others lose the selection whatever their cost, or are selected by the cost
-    /// the bound gave, so the run is the same bits.
+    /// when `open` (as long as `out`) is given, into it 0 where the bound is the cost itself,
+    /// bit for bit, else what the bound left open (the problem's own words, for
+    /// [`costs_after_bounds`](Self::costs_after_bounds)); or false (the default) when the
+    /// problem has none. DE/rand/1/bin then costs only the trials whose bound does not exceed
+    /// their target's cost and is not exact: the others lose the selection whatever their
+    /// cost, or are selected by the cost the bound gave, so the run is the same bits.
     fn lower_bounds(
         &self,
         _worker: usize,
         _rows: &[f64],
         _out: &mut [f64],
-        _exact: Option<&mut [bool]>,
+        _open: Option<&mut [u64]>,
     ) -> bool {
         false
+    }
+
+    /// The costs of `rows` as [`cost_rows`](Self::cost_rows) gives them (the same bits),
+    /// knowing their lower bounds `bounds` and what [`lower_bounds`](Self::lower_bounds) left
+    /// open of each, `open` (`u64::MAX` where it was not asked): a problem may compute only
+    /// that. By default, [`cost_rows`](Self::cost_rows).
+    fn costs_after_bounds(
+        &self,
+        worker: usize,
+        rows: &[f64],
+        _bounds: &[f64],
+        _open: &[u64],
+        out: &mut [f64],
+    ) {
+        self.cost_rows(worker, rows, out)
     }
 }
 
@@ -404,9 +421,25 @@ const SPAN: usize = 8;
 const PROBE: usize = 8;
 
 /// A lower bound of a chunk's trials (see [`SharedCost::lower_bounds`]): `bound(rows, out,
-/// exact)`, false when there is none.
-trait Bound: FnMut(&[f64], &mut [f64], Option<&mut [bool]>) -> bool {}
-impl<F: FnMut(&[f64], &mut [f64], Option<&mut [bool]>) -> bool> Bound for F {}
+/// open)`, false when there is none.
+trait Bound: FnMut(&[f64], &mut [f64], Option<&mut [u64]>) -> bool {}
+impl<F: FnMut(&[f64], &mut [f64], Option<&mut [u64]>) -> bool> Bound for F {}
+
+/// What a lower bound gave rows that still need their costs: their bounds and what each left
+/// open (see [`SharedCost::costs_after_bounds`]).
+type After<'a> = Option<(&'a [f64], &'a [u64])>;
+
+/// The costs of rows: `eval(rows, after, out)` (see [`SharedCost::cost_rows`]).
+trait Eval: FnMut(&[f64], After, &mut [f64]) {}
+impl<F: FnMut(&[f64], After, &mut [f64])> Eval for F {}
+
+/// [`Eval`] by a shared cost, as worker `worker`.
+fn shared_eval(cost: &dyn SharedCost, worker: usize) -> impl Eval + '_ {
+    move |rows: &[f64], after: After, out: &mut [f64]| match after {
+        Some((bounds, open)) => cost.costs_after_bounds(worker, rows, bounds, open, out),
+        None => cost.cost_rows(worker, rows, out),
+    }
+}
 
 /// Trials whose lower bound did not decide their selection, waiting to be costed together,
 /// and what it did in the thread's chunks of the round so far.
@@ -414,6 +447,9 @@ struct Pending {
     members: [usize; CHUNK],
     /// [`CHUNK`] rows of `dim`.
     rows: Vec<f64>,
+    /// Their lower bounds, and what each left open.
+    bounds: [f64; CHUNK],
+    open: [u64; CHUNK],
     count: usize,
     tally: Tally,
 }
@@ -442,6 +478,8 @@ impl Pending {
         Self {
             members: [0; CHUNK],
             rows: vec![0.0; CHUNK * dim],
+            bounds: [0.0; CHUNK],
+            open: [0; CHUNK],
             count: 0,
             tally: Tally::default(),
         }
@@ -662,12 +700,7 @@ impl Generations {
 
     /// Round 0, with workers: the initial costs of chunk `chunk`'s members, by `eval`, into
     /// both generations' costs (the members are in both). `rows` holds [`CHUNK`] rows.
-    fn initial(
-        &self,
-        chunk: usize,
-        rows: &mut [f64],
-        eval: &mut impl FnMut(&[f64], &mut [f64]),
-    ) -> u64 {
+    fn initial(&self, chunk: usize, rows: &mut [f64], eval: &mut impl Eval) -> u64 {
         let (dim, first) = (self.dim, chunk * CHUNK);
         let count = CHUNK.min(self.np - first);
         let src = self.view(0);
@@ -675,7 +708,7 @@ impl Generations {
             row.copy_from_slice(&src[(first + k) * self.stride..][..dim]);
         }
         let mut costs = [0.0; CHUNK];
-        eval(&rows[..count * dim], &mut costs[..count]);
+        eval(&rows[..count * dim], None, &mut costs[..count]);
         for (k, c) in costs[..count].iter().enumerate() {
             for cost in &self.cost {
                 cost[first + k].store(c.to_bits(), Ordering::Relaxed);
@@ -697,7 +730,7 @@ impl Generations {
         chunk: usize,
         trials: &mut [f64],
         pending: &mut Pending,
-        eval: &mut impl FnMut(&[f64], &mut [f64]),
+        eval: &mut impl Eval,
         bound: &mut impl Bound,
     ) -> u64 {
         let dim = self.dim;
@@ -706,17 +739,17 @@ impl Generations {
         simd::trials(self, round, first, count, trials);
         let trials = &trials[..count * dim];
         let mut values = [0.0; CHUNK];
-        let mut exact = [false; CHUNK];
+        let mut open = [u64::MAX; CHUNK];
         let on = self.bound.on.load(Ordering::Relaxed);
         let ask = self.bound.exact.load(Ordering::Relaxed);
         if !on
             || !bound(
                 trials,
                 &mut values[..count],
-                ask.then_some(&mut exact[..count]),
+                ask.then_some(&mut open[..count]),
             )
         {
-            eval(trials, &mut values[..count]);
+            eval(trials, None, &mut values[..count]);
             for (k, (row, &c)) in trials.chunks_exact(dim).zip(&values).enumerate() {
                 self.select(round, first + k, row, c);
             }
@@ -728,9 +761,10 @@ impl Generations {
         for (k, (row, &b)) in trials.chunks_exact(dim).zip(&values).enumerate() {
             let i = first + k;
             let rejected = b > Self::load(&self.cost[src][i]);
+            let exact = open[k] == 0;
             tally.survived += !rejected as u64;
-            tally.exact += (!rejected && exact[k]) as u64;
-            if rejected || exact[k] {
+            tally.exact += (!rejected && exact) as u64;
+            if rejected || exact {
                 // Decided by the bound: the trial loses (`b` is above the target's cost), or
                 // `b` is its cost.
                 self.select(round, i, row, b);
@@ -739,6 +773,8 @@ impl Generations {
             } else {
                 pending.rows[pending.count * dim..][..dim].copy_from_slice(row);
                 pending.members[pending.count] = i;
+                pending.bounds[pending.count] = b;
+                pending.open[pending.count] = open[k];
                 pending.count += 1;
                 if pending.count == CHUNK {
                     selected += self.flush(round, pending, eval);
@@ -752,12 +788,7 @@ impl Generations {
     /// The end of a thread's part of round `round`: its waiting trials costed and selected
     /// (returns how many), its tally added to the round's (once a round: each addition
     /// moves a cache line between the threads).
-    fn finish(
-        &self,
-        round: u64,
-        pending: &mut Pending,
-        eval: &mut impl FnMut(&[f64], &mut [f64]),
-    ) -> u64 {
+    fn finish(&self, round: u64, pending: &mut Pending, eval: &mut impl Eval) -> u64 {
         let n = self.flush(round, pending, eval);
         let t = std::mem::take(&mut pending.tally);
         if t.decided + t.survived > 0 {
@@ -802,18 +833,14 @@ impl Generations {
     }
 
     /// Cost the trials waiting in `pending` and select them; returns how many.
-    fn flush(
-        &self,
-        round: u64,
-        pending: &mut Pending,
-        eval: &mut impl FnMut(&[f64], &mut [f64]),
-    ) -> u64 {
+    fn flush(&self, round: u64, pending: &mut Pending, eval: &mut impl Eval) -> u64 {
         let (n, dim) = (pending.count, self.dim);
         if n == 0 {
             return 0;
         }
         let mut costs = [0.0; CHUNK];
-        eval(&pending.rows[..n * dim], &mut costs[..n]);
+        let after = Some((&pending.bounds[..n], &pending.open[..n]));
+        eval(&pending.rows[..n * dim], after, &mut costs[..n]);
         let rows = pending.rows.chunks_exact(dim);
         for ((row, &i), &c) in rows.zip(&pending.members[..n]).zip(&costs[..n]) {
             self.select(round, i, row, c);
@@ -989,11 +1016,10 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                     scope.spawn(move |_| {
                         let mut trials = vec![0.0; CHUNK * dim];
                         let mut pending = Pending::new(dim);
-                        let mut eval =
-                            |rows: &[f64], out: &mut [f64]| cost_fn.cost_rows(worker, rows, out);
+                        let mut eval = shared_eval(cost_fn, worker);
                         let mut bound =
-                            |rows: &[f64], out: &mut [f64], exact: Option<&mut [bool]>| {
-                                cost_fn.lower_bounds(worker, rows, out, exact)
+                            |rows: &[f64], out: &mut [f64], open: Option<&mut [u64]>| {
+                                cost_fn.lower_bounds(worker, rows, out, open)
                             };
                         rounds.serve(worker, &mut |r, c| match c {
                             Some(c) if r == 0 => g.initial(c, &mut trials, &mut eval),
@@ -1006,9 +1032,9 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                 }
                 let mut trials = vec![0.0; CHUNK * dim];
                 let mut pending = Pending::new(dim);
-                let mut eval = |rows: &[f64], out: &mut [f64]| cost_fn.cost_rows(0, rows, out);
-                let mut bound = |rows: &[f64], out: &mut [f64], exact: Option<&mut [bool]>| {
-                    cost_fn.lower_bounds(0, rows, out, exact)
+                let mut eval = shared_eval(cost_fn, 0);
+                let mut bound = |rows: &[f64], out: &mut [f64], open: Option<&mut [u64]>| {
+                    cost_fn.lower_bounds(0, rows, out, open)
                 };
                 let mut work = |r, c| match c {
                     Some(c) if r == 0 => g.initial(c, &mut trials, &mut eval),
@@ -1033,7 +1059,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
         let mut trials = vec![0.0; CHUNK * dim];
         let mut pending = Pending::new(dim);
         // A shared cost on this thread alone (for its lower bound), else the problem's own.
-        let mut one = |mut eval: &mut dyn FnMut(&[f64], &mut [f64]), mut bound: &mut dyn Bound| {
+        let mut one = |mut eval: &mut dyn Eval, mut bound: &mut dyn Bound| {
             while next(round, &mut best, &mut history) {
                 round += 1;
                 for c in 0..chunks {
@@ -1045,14 +1071,15 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
             }
         };
         match problem.shared() {
-            Some((cost_fn, _)) => one(
-                &mut |rows, out| cost_fn.cost_rows(0, rows, out),
-                &mut |rows, out, exact| cost_fn.lower_bounds(0, rows, out, exact),
-            ),
+            Some((cost_fn, _)) => one(&mut shared_eval(cost_fn, 0), &mut |rows, out, open| {
+                cost_fn.lower_bounds(0, rows, out, open)
+            }),
             None => {
-                let mut no_bound = |_: &[f64], _: &mut [f64], _: Option<&mut [bool]>| false;
+                let mut no_bound = |_: &[f64], _: &mut [f64], _: Option<&mut [u64]>| false;
                 one(
-                    &mut |rows, out| problem.cost_population(rows, out),
+                    &mut |rows: &[f64], _: After, out: &mut [f64]| {
+                        problem.cost_population(rows, out)
+                    },
                     &mut no_bound,
                 )
             }
@@ -1376,6 +1403,8 @@ mod tests {
             let mut exact = Bounded::new(threads, true, false);
             exact.exact_below = 0.25;
             same(&exact.minimize());
+            // Each costed after its bound, with its own bound and open word (asserted there).
+            assert!(exact.after.load(Ordering::Relaxed) > 0, "{threads} threads");
             let (with, without) = (exact.costed.into_inner(), bound.costed.into_inner());
             assert!(
                 with < without * 3 / 4,
@@ -1406,6 +1435,8 @@ mod tests {
         asked: AtomicUsize,
         costed: AtomicUsize,
         bounded: AtomicUsize,
+        /// Rows costed after their bound.
+        after: AtomicUsize,
     }
     fn bowl(row: &[f64]) -> f64 {
         row.iter().map(|x| (x - 0.3) * (x - 0.3)).sum()
@@ -1422,17 +1453,40 @@ mod tests {
             _worker: usize,
             rows: &[f64],
             out: &mut [f64],
-            mut exact: Option<&mut [bool]>,
+            mut open: Option<&mut [u64]>,
         ) -> bool {
             for (k, (row, o)) in rows.chunks_exact(self.lo.len()).zip(out).enumerate() {
                 *o = if self.useless { 0.0 } else { bowl(row) };
-                if let Some(e) = exact.as_deref_mut() {
-                    e[k] = row[0] <= self.exact_below;
+                if let Some(e) = open.as_deref_mut() {
+                    // A word of the row's own, to come back with it.
+                    e[k] = if row[0] <= self.exact_below {
+                        0
+                    } else {
+                        row[0].to_bits()
+                    };
                     self.asked.fetch_add(1, Ordering::Relaxed);
                 }
                 self.bounded.fetch_add(1, Ordering::Relaxed);
             }
             self.bound
+        }
+        /// Each row comes back with its own bound and what it left open.
+        fn costs_after_bounds(
+            &self,
+            worker: usize,
+            rows: &[f64],
+            bounds: &[f64],
+            open: &[u64],
+            out: &mut [f64],
+        ) {
+            let dim = self.lo.len();
+            for ((row, &b), &o) in rows.chunks_exact(dim).zip(bounds).zip(open) {
+                let expected = if self.useless { 0.0 } else { bowl(row) };
+                assert_eq!(b.to_bits(), expected.to_bits());
+                assert!(o == u64::MAX || o == row[0].to_bits(), "{o:x}");
+                self.after.fetch_add(1, Ordering::Relaxed);
+            }
+            self.cost_rows(worker, rows, out)
         }
     }
     impl Problem for Bounded {
@@ -1461,6 +1515,7 @@ mod tests {
                 asked: AtomicUsize::new(0),
                 costed: AtomicUsize::new(0),
                 bounded: AtomicUsize::new(0),
+                after: AtomicUsize::new(0),
             }
         }
 

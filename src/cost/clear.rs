@@ -1,8 +1,9 @@
 //! When a candidate's penalty is certainly zero, from each step's start and end states alone
 //! (what the lower bound computes anyway): then every penalty term of
 //! [`super::evaluate_lanes`] is `+ 0.0`, the lower bound is the cost bit for bit, and the
-//! candidate needs neither samples nor pair distances. This is not a cost of its own; it only
-//! says when the cost's penalty cannot be anything but zero, and otherwise nothing.
+//! candidate needs neither samples nor pair distances. Where it does, the same proof, pair by
+//! pair, says which pairs' terms are zero, and only the others are computed (`super::rest`).
+//! This is not a cost of its own; it only says which terms cannot be anything but zero.
 //!
 //! Why it holds. Over a step an aircraft of the paper's model accelerates at `a` along its
 //! track (0 once at the speed floor) and at `c` across it (it turns at `psi' = c / v`), so its
@@ -22,19 +23,28 @@
 //! pruning is ([`super::pairs`]).
 
 use super::{Core, PairCheck, Scratch};
-use crate::model::lanes::Lanes;
+use crate::model::lanes::{Lanes, LANES};
 
-/// Set to 0 the lanes of `clear` (1 or 0 each) whose step may have a non-zero penalty term.
-/// `sc` holds the step's start (sample 0) and end (sample 1) positions in `xs`/`ys`, the end
-/// states in `states` and each aircraft's acceleration bound in `accel`; `pairs` are the
-/// cost's. (Numbers, not booleans: a lane loop of selects between numbers is what the
-/// compiler packs into vectors; with an array of booleans it did not.)
+/// The bit of a set of open pairs that stands for pair `k` of the cost's pairs: its own below
+/// 63, the last for every pair from 63 on.
+#[inline(always)]
+pub(super) fn pair_bit(k: usize) -> u64 {
+    1 << k.min(63)
+}
+
+/// Mark in `open` (per lane, a set of pair bits, see [`pair_bit`]) the pairs whose terms in
+/// this step may be non-zero, and every bit of a lane whose speed terms may be. `sc` holds the
+/// step's start (sample 0) and end (sample 1) positions in `xs`/`ys`, the end states in
+/// `states` and each aircraft's acceleration bound in `accel`; `pairs` are the cost's. A lane
+/// left 0 has a penalty of zero; any other lane's terms are zero for the pairs it has no bit
+/// of (selects between integers, not branches: a lane loop of them is what the compiler packs
+/// into vectors).
 #[inline(always)]
 pub(super) fn clear_step<const W: usize>(
     core: &Core,
     sc: &Scratch,
     pairs: &[PairCheck],
-    clear: &mut Lanes,
+    open: &mut [u64; LANES],
 ) {
     let p = core.params;
     let stride = p.samples_per_step + 1;
@@ -43,11 +53,12 @@ pub(super) fn clear_step<const W: usize>(
         for s in &sc.states[..core.members] {
             for l in 0..W {
                 let within = (s.v[l] >= b.floor_mps) & (s.v[l] <= b.ceiling_mps);
-                clear[l] = if within { clear[l] } else { 0.0 };
+                open[l] |= if within { 0 } else { u64::MAX };
             }
         }
     }
-    for pc in pairs {
+    for (k, pc) in pairs.iter().enumerate() {
+        let bit = pair_bit(k);
         let (a, b) = (pc.a * stride, pc.b * stride);
         let (xa, xb, ya, yb) = (&sc.xs[a..], &sc.xs[b..], &sc.ys[a..], &sc.ys[b..]);
         let (acc_a, acc_b): (&Lanes, &Lanes) = (&sc.accel[pc.a], &sc.accel[pc.b]);
@@ -73,29 +84,25 @@ pub(super) fn clear_step<const W: usize>(
             let w2 = within * within;
             let com = (within > 0.0) & (n0 <= w2) & (n1 <= w2);
             let ok = (!pc.safe | safe) & (!pc.com | com);
-            clear[l] = if ok { clear[l] } else { 0.0 };
+            open[l] |= if ok { 0 } else { bit };
         }
     }
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use crate::cost::{CostParams, FormationCost, Isa, SpeedBounds};
     use crate::de::{Problem, SharedCost};
     use crate::model::{AircraftParams, Control, State};
     use rand::{Rng, SeedableRng};
 
-    /// Wherever the bound says the penalty is zero, the cost's penalty is zero and the bound
-    /// is the cost, bit for bit. Random fleets of 2 to 6 aircraft packed so that pairs pass
-    /// near Dsafe and near Dcom, controls from the whole box, one or three steps, speed bounds
-    /// and an obstacle in some, every build. The certificate is not idle either: it holds for
-    /// candidates whose closest approach is within a metre of Dsafe, or whose farthest pair
-    /// is within a metre of Dcom.
-    #[test]
-    fn a_penalty_certified_zero_is_zero() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    /// Random fleets of 2 to 6 aircraft packed so that pairs pass near Dsafe and near Dcom,
+    /// one or three steps, speed bounds and an obstacle in some, each with 40 candidates from
+    /// the whole box (rows of the cost's dimension).
+    pub(in crate::cost) fn packed_fleets(seed: u64) -> Vec<(FormationCost, Vec<f64>)> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let aircraft = AircraftParams::default();
-        let (mut certified, mut penalized, mut close, mut far) = (0, 0, 0, 0);
+        let mut fleets = Vec::new();
         for fleet in 0..600 {
             let n = rng.random_range(2..=6);
             let side = rng.random_range(8.0..40.0);
@@ -146,14 +153,29 @@ mod tests {
                         .collect::<Vec<_>>()
                 })
                 .collect();
-            let count = rows.len() / lo.len();
+            fleets.push((cost, rows));
+        }
+        fleets
+    }
+
+    /// Wherever the bound says the penalty is zero, the cost's penalty is zero and the bound
+    /// is the cost, bit for bit, in the fleets of [`packed_fleets`] and every build. The
+    /// certificate is not idle either: it holds for candidates whose closest approach is
+    /// within a metre of Dsafe, or whose farthest pair is within a metre of Dcom.
+    #[test]
+    fn a_penalty_certified_zero_is_zero() {
+        let (mut certified, mut penalized, mut close, mut far) = (0, 0, 0, 0);
+        for (fleet, (mut cost, rows)) in packed_fleets(21).into_iter().enumerate() {
+            let params = cost.core.params;
+            let dim = cost.bounds().0.len();
+            let count = rows.len() / dim;
             for isa in Isa::available() {
                 cost.set_isa(isa);
-                let (mut bounds, mut exact) = (vec![0.0; count], vec![false; count]);
-                assert!(cost.lower_bounds(0, &rows, &mut bounds, Some(&mut exact)));
-                for ((row, b), e) in rows.chunks_exact(lo.len()).zip(&bounds).zip(&exact) {
+                let (mut bounds, mut open) = (vec![0.0; count], vec![0; count]);
+                assert!(cost.lower_bounds(0, &rows, &mut bounds, Some(&mut open)));
+                for ((row, b), &o) in rows.chunks_exact(dim).zip(&bounds).zip(&open) {
                     let parts = cost.breakdown(row);
-                    if !*e {
+                    if o != 0 {
                         penalized += (parts.penalty_integral > 0.0) as usize;
                         continue;
                     }
