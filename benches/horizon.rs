@@ -5,7 +5,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 
 use wingman::config::PlanConfig;
 use wingman::cost::FormationCost;
@@ -50,19 +50,19 @@ fn main() {
         cfg.fleet.slots.clone(),
         2,
     );
-    let candidates: Vec<Vec<f64>> = (0..64)
-        .map(|i| {
-            (0..10)
-                .map(|d| {
-                    if d % 2 == 0 {
-                        (i * 977 + d * 131) as f64 % 6000.0
-                    } else {
-                        ((i * 37 + d * 11) % 200) as f64 / 100.0 - 1.0
-                    }
-                })
-                .collect()
-        })
-        .collect();
+    // Deterministic candidates from the whole box.
+    let candidate = |i: usize| -> Vec<f64> {
+        (0..10)
+            .map(|d| {
+                if d % 2 == 0 {
+                    (i * 977 + d * 131) as f64 % 6000.0
+                } else {
+                    ((i * 37 + d * 11) % 200) as f64 / 100.0 - 1.0
+                }
+            })
+            .collect()
+    };
+    let candidates: Vec<Vec<f64>> = (0..64).map(candidate).collect();
     let population: Vec<f64> = candidates.iter().flatten().copied().collect();
 
     // DE alone: the same bounds, trials and selection, a cost of (almost) nothing.
@@ -107,18 +107,37 @@ fn main() {
     ) / candidates.len() as f64;
     println!("one candidate's cost in a whole-population call (N = 5, p = 1, 10 samples): median {per_candidate:.0} ns");
     // The lower bound DE/rand/1/bin judges most trials by (the tracking part alone).
-    let mut exact = vec![false; candidates.len()];
+    let mut open = vec![0; candidates.len()];
     let per_bound = median_ns(
         || {
-            assert!(cost.lower_bounds(0, black_box(&population), &mut out, Some(&mut exact)));
-            black_box((&out, &exact));
+            assert!(cost.lower_bounds(0, black_box(&population), &mut out, Some(&mut open)));
+            black_box((&out, &open));
         },
         500,
         11,
     ) / candidates.len() as f64;
     println!("one candidate's lower bound (its tracking part, the end states alone): median {per_bound:.0} ns");
     // A whole group of eight, and one of four (the last group of a population or of the
-    // trials a bound left), which the AVX2 build computes in half the lanes.
+    // trials a bound left), which the AVX2 build computes in half the lanes; and the cost of
+    // the cost after their bounds of candidates that the bounds left some pairs open of.
+    let (mut left_rows, mut left_bounds, mut left_open) = (vec![], vec![], vec![]);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (lo, hi) = cost.bounds();
+    let (lo, hi) = (lo.to_vec(), hi.to_vec());
+    while left_open.len() < LANES {
+        let row: Vec<f64> = lo
+            .iter()
+            .zip(&hi)
+            .map(|(&a, &b)| rng.random_range(a..=b))
+            .collect();
+        let (mut b, mut o) = ([0.0], [0]);
+        assert!(cost.lower_bounds(0, &row, &mut b, Some(&mut o)));
+        if o[0] != 0 {
+            left_rows.extend(row);
+            left_bounds.push(b[0]);
+            left_open.push(o[0]);
+        }
+    }
     for rows in [LANES, LANES / 2] {
         let part = &population[..rows * 10];
         let group = median_ns(
@@ -131,14 +150,29 @@ fn main() {
         );
         let bound = median_ns(
             || {
-                let (o, e) = (&mut out[..rows], &mut exact[..rows]);
+                let (o, e) = (&mut out[..rows], &mut open[..rows]);
                 assert!(cost.lower_bounds(0, black_box(part), o, Some(e)));
-                black_box((&out, &exact));
+                black_box((&out, &open));
             },
             2000,
             11,
         );
-        println!("a group of {rows} candidates: cost median {group:.0} ns, lower bound median {bound:.0} ns");
+        let (b, o) = (&left_bounds[..rows], &left_open[..rows]);
+        let after = median_ns(
+            || {
+                let part = &left_rows[..rows * 10];
+                cost.costs_after_bounds(0, black_box(part), b, o, &mut out[..rows]);
+                black_box(&out);
+            },
+            2000,
+            11,
+        );
+        let opened = o.iter().fold(0u64, |a, &b| a | b).count_ones();
+        println!(
+            "a group of {rows} candidates: cost median {group:.0} ns, lower bound median {bound:.0} ns, \
+             cost after the bounds median {after:.0} ns (of others, {opened} of {} pairs open)",
+            cost.pair_counts().0
+        );
     }
     // The arcs' inputs, made before timing (the modulo arithmetic that picks them would
     // otherwise be a good part of what is timed).
