@@ -636,8 +636,9 @@ enum Pass {
 /// Per lane: (tracking, penalty integral, min squared pair distance, max squared; the last two
 /// only with [`Pass::Stats`]), in the build `isa`. With [`Pass::Bound`] and [`Pass::Exact`]
 /// the second is instead the bits of the pairs left open (see [`bound_lanes`]; all bits with
-/// [`Pass::Bound`]); with [`Pass::Rest`] the first is 0. With `narrow`, only the first [`NARROW`] lanes are asked for (the
-/// AVX2 build then computes only those; the results of the others are not theirs).
+/// [`Pass::Bound`]); with [`Pass::Rest`] the first is 0. With `narrow`, only the first
+/// [`NARROW`] lanes are asked for (the AVX2 build then computes only those; the results of the
+/// others are not theirs).
 #[inline(always)]
 fn dispatch(
     isa: Isa,

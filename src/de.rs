@@ -15,8 +15,9 @@
 //! trial bounded above its target's cost loses without being costed, one whose bound is its
 //! cost (the bound says so) is selected by it, and the rest are costed together in full SIMD
 //! groups (given their bounds, and what each left open, for the cost to finish from:
-//! [`SharedCost::costs_after_bounds`]), so the result is the same bits with or without one. jDE and SHADE draw from the
-//! injected RNG in order and evaluate whole generations through [`Problem::cost_population`].
+//! [`SharedCost::costs_after_bounds`]), so the result is the same bits with or without one.
+//! jDE and SHADE draw from the injected RNG in order and evaluate whole generations through
+//! [`Problem::cost_population`].
 //!
 //! Bounds: a mutant coordinate outside `[lo, hi]` is "bounced back" to a uniformly random point
 //! between the base vector's coordinate and the violated bound (`x_r1 + U(0,1) (lo - x_r1)`), as
