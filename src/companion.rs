@@ -339,7 +339,7 @@ fn run_record(
             .map(|v| format!("sys {}", v.sys_id))
             .collect(),
         leader: cfg.index_of(cfg.formation.leader).unwrap_or(0),
-        slots: cfg.slots().unwrap_or_default(),
+        slots: driver.slots().to_vec(),
         d_safe_m: cfg.controller.d_safe_m,
         d_com_m: cfg.controller.d_com_m,
         horizon_s: driver.horizon_s(),

@@ -97,14 +97,14 @@ pub async fn run(
     };
     let truth = fleet.true_states();
     let min_pair = min_pair.get().min(true_min_pair(&truth));
-    let worst = true_max_slot_error(&truth_of, &truth);
     fleet.shutdown().await;
     if let Some(p) = pacer {
         p.abort();
     }
+    let record = record?;
     Ok(DemoOutcome {
-        record: record?,
-        true_max_slot_error_m: worst,
+        true_max_slot_error_m: true_max_slot_error(&truth_of, &record.slots, &truth),
+        record,
         true_min_pair_m: min_pair,
     })
 }
@@ -138,15 +138,18 @@ fn true_min_pair(truth: &[(u8, wingman_sitl::TrueState)]) -> f64 {
     crate::closest::pair_range(&states).0
 }
 
-/// The same largest slot error the controller uses, on the simulator's ground truth.
-fn true_max_slot_error(mission: &MissionConfig, truth: &[(u8, wingman_sitl::TrueState)]) -> f64 {
+/// The same largest slot error the controller uses, on the simulator's ground truth, against
+/// the slots the run ended with (`slots`, per vehicle of `mission`: those an optimal
+/// assignment dealt, not the config's order).
+fn true_max_slot_error(
+    mission: &MissionConfig,
+    slots: &[[f64; 4]],
+    truth: &[(u8, wingman_sitl::TrueState)],
+) -> f64 {
     let mut states = Vec::new();
     let mut own_slots = Vec::new();
     let mut leader_pos = None;
-    let Ok(slots) = mission.slots() else {
-        return f64::NAN;
-    };
-    for (v, slot) in mission.vehicles.iter().zip(slots) {
+    for (v, &slot) in mission.vehicles.iter().zip(slots) {
         if let Some((_, t)) = truth.iter().find(|(q, _)| *q == v.sys_id) {
             if v.sys_id == mission.formation.leader {
                 leader_pos = Some(states.len());
@@ -163,5 +166,65 @@ fn true_max_slot_error(mission: &MissionConfig, truth: &[(u8, wingman_sitl::True
                 .fold(0.0, f64::max)
         }
         None => f64::NAN,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The ground truth is judged against the slots the controller dealt: with the slots of
+    /// the two outer wingmen swapped in the mission and an optimal assignment, which gives
+    /// them back, the true largest slot error at the end is the controller's own (judged
+    /// against the config's order it was 40 m).
+    #[test]
+    fn the_ground_truth_judges_the_dealt_slots() {
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let text = std::fs::read_to_string(configs.join("mission_paper_exp1.toml"))
+            .expect("the shipped mission");
+        let (left, right) = (
+            "slot = [0.0, 0.0, -20.0, 20.0]",
+            "slot = [0.0, 0.0, -20.0, -20.0]",
+        );
+        assert!(text.contains(left) && text.contains(right) && text.contains("[formation]"));
+        let swapped = text
+            .replace(left, "SWAP")
+            .replace(right, left)
+            .replace("SWAP", right)
+            .replace("[formation]", "[formation]\nassignment = \"optimal\"");
+        let dir = std::env::temp_dir().join(format!("wingman-demo-truth-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let mission = dir.join("mission.toml");
+        std::fs::write(&mission, swapped).expect("write the mission");
+        let setup = DemoSetup {
+            fleet: configs.join("fleet_paper_exp1.toml"),
+            mission,
+            speedup: None,
+            lockstep: true,
+        };
+        // The controller's largest slot error at the end of each horizon.
+        let errors = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let seen = errors.clone();
+        let on_horizon: HorizonCallback = Box::new(move |h| {
+            seen.lock().expect("errors").push(h.max_slot_error_m);
+        });
+        let rt = wingman_common::lockstep_runtime().expect("runtime");
+        let o = rt
+            .block_on(run(
+                &setup,
+                None,
+                Some(on_horizon),
+                None,
+                std::future::pending(),
+            ))
+            .expect("the demo flies");
+        let _ = std::fs::remove_dir_all(&dir);
+        let last = *errors.lock().expect("errors").last().expect("horizons");
+        assert!(o.record.reached, "{}", o.record.verdict);
+        assert!(
+            (o.true_max_slot_error_m - last).abs() < 0.5,
+            "truth {} m, controller {last} m",
+            o.true_max_slot_error_m
+        );
     }
 }

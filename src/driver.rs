@@ -557,6 +557,13 @@ impl Driver {
         self.setup.slots = slots;
         self.assigned = self.setup.assignment == Assignment::Fixed;
     }
+
+    /// The slots in force, per vehicle in the setup's order: with an optimal assignment, those
+    /// it dealt (relative to the leader it dealt them for) once every vehicle was live, and
+    /// after a change of formation once they are dealt again.
+    pub fn slots(&self) -> &[[f64; 4]] {
+        &self.setup.slots
+    }
 }
 
 /// How long after they are sent the live vehicles' new controls take effect: the largest link

@@ -70,7 +70,8 @@ pub struct RunRecord {
     pub names: Vec<String>,
     /// Leader's fleet index.
     pub leader: usize,
-    /// Slot offsets from the leader, `[v, psi, x, y]` per UAV.
+    /// Slot offsets from the leader, `[v, psi, x, y]` per UAV: at the end of the run (as an
+    /// optimal assignment dealt them, after the last change of formation).
     pub slots: Vec<[f64; 4]>,
     pub d_safe_m: f64,
     pub d_com_m: f64,
