@@ -50,19 +50,19 @@ fn main() {
         cfg.fleet.slots.clone(),
         2,
     );
-    // Deterministic candidates from the whole box.
-    let candidate = |i: usize| -> Vec<f64> {
-        (0..10)
-            .map(|d| {
-                if d % 2 == 0 {
-                    (i * 977 + d * 131) as f64 % 6000.0
-                } else {
-                    ((i * 37 + d * 11) % 200) as f64 / 100.0 - 1.0
-                }
-            })
-            .collect()
-    };
-    let candidates: Vec<Vec<f64>> = (0..64).map(candidate).collect();
+    let candidates: Vec<Vec<f64>> = (0..64)
+        .map(|i| {
+            (0..10)
+                .map(|d| {
+                    if d % 2 == 0 {
+                        (i * 977 + d * 131) as f64 % 6000.0
+                    } else {
+                        ((i * 37 + d * 11) % 200) as f64 / 100.0 - 1.0
+                    }
+                })
+                .collect()
+        })
+        .collect();
     let population: Vec<f64> = candidates.iter().flatten().copied().collect();
 
     // DE alone: the same bounds, trials and selection, a cost of (almost) nothing.

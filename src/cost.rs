@@ -754,6 +754,14 @@ unsafe fn evaluate_avx512<const PASS: u8>(
     evaluate_either::<PASS, LANES>(core, s, cands, pairs)
 }
 
+/// The rows of `group` (at most [`LANES`] of `dim`) one per lane; lanes past its end repeat
+/// its first row (computed, never used).
+#[inline]
+fn lanes_of(group: &[f64], dim: usize) -> [&[f64]; LANES] {
+    let first = &group[..dim.min(group.len())];
+    std::array::from_fn(|l| group.get(l * dim..(l + 1) * dim).unwrap_or(first))
+}
+
 /// Costs of the candidates of `population` (rows of `dim`) into `out`, in groups of [`LANES`]
 /// (the last group padded with copies of its first candidate); with [`Pass::Bound`] their
 /// tracking parts instead, and with [`Pass::Exact`] also into `open` (as long as `out`)
@@ -771,9 +779,7 @@ fn evaluate_rows(
 ) {
     let dim = core.lo.len();
     for (g, group) in population.chunks(dim * LANES).enumerate() {
-        let first = &group[..dim.min(group.len())];
-        let cands: [&[f64]; LANES] =
-            std::array::from_fn(|l| group.get(l * dim..(l + 1) * dim).unwrap_or(first));
+        let cands = lanes_of(group, dim);
         let n = LANES.min(out.len().saturating_sub(g * LANES));
         let [tracking, second, _, _] = dispatch(isa, core, s, &cands, pairs, pass, n <= NARROW);
         for l in 0..n {

@@ -11,8 +11,8 @@
 
 use super::clear::pair_bit;
 use super::{
-    begin, dispatch, evaluate_rows, pair_terms, sample_one, Core, Isa, PairCheck, Pass, Scratch,
-    BLOCK, LANES, NARROW,
+    begin, dispatch, evaluate_rows, lanes_of, pair_terms, sample_one, Core, Isa, PairCheck, Pass,
+    Scratch, BLOCK, LANES, NARROW,
 };
 
 /// Costs of `rows` (of `core.lo.len()`, as many as `out`) into `out`, given each one's lower
@@ -52,9 +52,7 @@ pub(super) fn rest_rows(
                 }
             }
         }
-        let first = &group[..dim.min(group.len())];
-        let cands: [&[f64]; LANES] =
-            std::array::from_fn(|l| group.get(l * dim..(l + 1) * dim).unwrap_or(first));
+        let cands = lanes_of(group, dim);
         let [_, penalty, _, _] = dispatch(isa, core, s, &cands, &chosen, Pass::Rest, n <= NARROW);
         for l in 0..n {
             out[l] = bounds[l] + omega * penalty[l];
