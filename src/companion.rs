@@ -118,6 +118,7 @@ fn driver_for(cfg: &MissionConfig) -> Result<Driver, RunError> {
     };
     let mut driver = Driver::new(setup, cfg.vehicles.len());
     driver.set_obstacle_prediction_s(cfg.mission.obstacle_prediction_s);
+    driver.set_change_duration_s(cfg.formation.change_duration_s);
     driver.set_fallback_roll_rad(cfg.mission.fallback_roll_rad);
     driver.set_names(
         cfg.vehicles

@@ -19,6 +19,7 @@ use crate::horizon::{prepare, Snapshot, VehicleView};
 use crate::model::{AircraftParams, Arc, Control, State};
 use crate::record::HorizonRecord;
 use crate::rhc::{rebase_slots, slot_errors_in, Planner, PlannerParams, SlotError, Tolerances};
+use crate::transition::SlotChange;
 use crate::verdict::{Judge, Verdict};
 
 /// What the driver is given once.
@@ -142,6 +143,13 @@ pub struct Driver {
     /// The controls sent to each vehicle (fleet order) with when each took effect, s: for
     /// predicting one that stops hearing us ([`crate::obstacle`]).
     commanded: Vec<Vec<(f64, Control)>>,
+    /// How long a formation change takes, s (0: at once; [`Self::set_change_duration_s`]).
+    change_s: f64,
+    /// The formation change under way.
+    change: Option<SlotChange>,
+    /// The slots the last solve planned for (fleet order, relative to the configured leader;
+    /// empty before the first).
+    planned: Vec<[f64; 4]>,
 }
 
 /// Default of [`Driver::set_obstacle_prediction_s`], s.
@@ -166,7 +174,16 @@ impl Driver {
             missing: Vec::new(),
             obstacles: Vec::new(),
             commanded: vec![Vec::new(); fleet_size],
+            change_s: 0.0,
+            change: None,
+            planned: Vec::new(),
         }
+    }
+
+    /// Fly each formation change over this long, s: each vehicle's slot moves from the one it
+    /// flew to its new one in a straight line ([`crate::transition`]); 0 (default): at once.
+    pub fn set_change_duration_s(&mut self, s: f64) {
+        self.change_s = s;
     }
 
     /// Keep a stale vehicle in the plan as an obstacle for this long after its last report, s
@@ -232,6 +249,7 @@ impl Driver {
                 snap = self.prepare(&views, now_s);
             }
         }
+        let planned = self.planning_slots(now_s);
         let closed = self.close(snap.as_ref());
         let reached_stop =
             self.setup.stop_when_reached && closed.as_ref().is_some_and(|r| r.within_tolerance);
@@ -248,7 +266,10 @@ impl Driver {
         self.k += 1;
         let step = match snap {
             None => Step::Idle { k },
-            Some(snap) => {
+            Some(mut snap) => {
+                let own: Vec<[f64; 4]> = snap.ids.iter().map(|&i| planned[i]).collect();
+                snap.slots = rebase_slots(&own, snap.leader_pos);
+                self.planned = planned;
                 let c = self.solve(k, now_s, &views, &snap, should_stop)?;
                 Step::Fly(Commands {
                     apply_at_s: sent_s,
@@ -552,10 +573,35 @@ impl Driver {
     }
 
     /// Fly to new slots (relative to the configured leader) from the next horizon on; with an
-    /// optimal assignment they are dealt again.
+    /// optimal assignment they are dealt again. With a change duration the slots planned for
+    /// move there from the ones last planned for over that time.
     pub fn set_slots(&mut self, slots: Vec<[f64; 4]>) {
         self.setup.slots = slots;
         self.assigned = self.setup.assignment == Assignment::Fixed;
+        self.change = (self.change_s > 0.0 && !self.planned.is_empty())
+            .then(|| SlotChange::new(self.planned.clone(), self.change_s));
+    }
+
+    /// The slots to plan the horizon that starts at `now_s` for (fleet order, relative to the
+    /// configured leader): the setup's, or on the way to them while a change is under way,
+    /// taken at the end of the prediction's middle step (where the plan is centred).
+    fn planning_slots(&mut self, now_s: f64) -> Vec<[f64; 4]> {
+        let c = &self.setup.params.cost;
+        let at_s = now_s + c.horizon_s * (c.prediction_steps + 1) as f64 / 2.0;
+        let moving = self
+            .change
+            .as_mut()
+            .and_then(|ch| ch.slots_at(&self.setup.slots, now_s, at_s));
+        if moving.is_none() {
+            self.change = None;
+        }
+        moving.unwrap_or_else(|| self.setup.slots.clone())
+    }
+
+    /// The slots the last horizon was planned for (fleet order, relative to the configured
+    /// leader): the setup's, or on the way to them during a formation change.
+    pub fn planned_slots(&self) -> &[[f64; 4]] {
+        &self.planned
     }
 
     /// The slots in force, per vehicle in the setup's order: with an optimal assignment, those

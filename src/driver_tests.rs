@@ -153,6 +153,46 @@ fn an_autonomous_leader_is_never_commanded_and_new_slots_are_flown() {
     );
 }
 
+#[test]
+fn a_change_with_a_duration_plans_for_slots_on_the_way_and_judges_the_new_ones() {
+    let mut d = Driver::new(setup(20, false), 2);
+    d.set_change_duration_s(4.0);
+    // Before any horizon there is nothing to move from: the slots are taken at once.
+    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, -10.0]]);
+    d.step(0.0, &views(0.0, 0.0, false), &mut stop())
+        .expect("solves");
+    assert_eq!(d.planned_slots(), &[[0.0; 4], [0.0, 0.0, 0.0, -10.0]]);
+    // The wingman's slot moves 20 m East over 4 s; each horizon (p = 1) is planned for the
+    // slot at its end, and judged against the new slot.
+    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, 10.0]]);
+    for (t, east) in [
+        (1.0, -5.0),
+        (2.0, 0.0),
+        (3.0, 5.0),
+        (4.0, 10.0),
+        (5.0, 10.0),
+    ] {
+        let out = d
+            .step(t, &views(t, 0.0, false), &mut stop())
+            .expect("steps");
+        assert_eq!(d.planned_slots()[1], [0.0, 0.0, 0.0, east], "at {t} s");
+        let r = out.closed.expect("the last horizon closed");
+        if t == 1.0 {
+            assert!((r.max_slot_error_m - 20.0).abs() < 1e-9, "{r:?}");
+        }
+    }
+    // A change asked for a quarter of the way through another starts from where that one
+    // had got to (5 m East).
+    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, -10.0]]);
+    d.step(6.0, &views(6.0, 0.0, false), &mut stop())
+        .expect("steps");
+    assert_eq!(d.planned_slots()[1], [0.0, 0.0, 0.0, 5.0]);
+    d.set_slots(vec![[0.0; 4], [0.0, 0.0, -20.0, 10.0]]);
+    d.step(7.0, &views(7.0, 0.0, false), &mut stop())
+        .expect("steps");
+    assert_eq!(d.planned_slots()[1], [0.0, 0.0, -5.0, 6.25]);
+}
+
 /// Leader at the origin and a wingman 5.5 m West of its slot (10 m West of the leader), both
 /// North at 2 m/s; a third vehicle sits in the wingman's slot, `third` says how it is seen.
 fn crowded(third: Option<VehicleView>) -> (Driver, Vec<VehicleView>) {

@@ -35,5 +35,6 @@ pub mod reform;
 pub mod rhc;
 pub mod sweep;
 pub mod table;
+pub mod transition;
 pub mod vehicle;
 pub mod verdict;

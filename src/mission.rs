@@ -69,6 +69,12 @@ pub struct FormationSection {
     /// A file watched in flight for a new formation (see [`crate::reform`]); default none.
     #[serde(default)]
     pub change_file: Option<std::path::PathBuf>,
+    /// How long a formation change takes, s: each wingman's slot moves in a straight line at
+    /// a steady rate from the one it flew to its new one, and the planner flies to that
+    /// moving slot (see [`crate::transition`]); the tolerance is judged against the new
+    /// slots. Default 0: the new slots at once.
+    #[serde(default)]
+    pub change_duration_s: f64,
 }
 
 fn custom() -> Shape {
@@ -309,6 +315,12 @@ impl MissionConfig {
             }
         }
         crate::config::within("formation.spacing_m", f.spacing_m, 1e-3, 1e6)?;
+        crate::config::within(
+            "formation.change_duration_s",
+            f.change_duration_s,
+            0.0,
+            3600.0,
+        )?;
         if !(f.angle_deg.is_finite() && f.angle_deg >= 0.0 && f.angle_deg <= 90.0) {
             return Err(Invalid::new(
                 "formation.angle_deg",
