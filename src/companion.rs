@@ -225,6 +225,7 @@ fn change_formation(w: &mut crate::reform::ChangeFile, cfg: &MissionConfig, driv
                     "new formation {:?}, spacing {} m",
                     next.formation.shape, next.formation.spacing_m
                 );
+                d.set_change_duration_s(next.formation.change_duration_s);
                 d.set_slots(slots);
             }
             (Err(e), _) => warn!("formation change refused, flying on: {}", e.message),

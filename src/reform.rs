@@ -9,6 +9,7 @@
 //! shape = "echelon_right"   # or v, line_abreast, column, echelon_left, diamond
 //! spacing_m = 35.0
 //! angle_deg = 45.0
+//! change_duration_s = 16.0  # this change only (see crate::transition)
 //! ```
 //!
 //! Write it whole (e.g. to a temporary name, then rename) so that a half-written file is
@@ -31,6 +32,8 @@ pub struct FormationChange {
     pub spacing_m: Option<f64>,
     /// degrees (default: the mission's).
     pub angle_deg: Option<f64>,
+    /// How long this change takes, s (default: the mission's `change_duration_s`).
+    pub change_duration_s: Option<f64>,
 }
 
 impl FormationChange {
@@ -43,6 +46,9 @@ impl FormationChange {
         }
         if let Some(a) = self.angle_deg {
             m.formation.angle_deg = a;
+        }
+        if let Some(d) = self.change_duration_s {
+            m.formation.change_duration_s = d;
         }
         if self.shape == Shape::Custom {
             return Err(Invalid::new(
@@ -120,6 +126,12 @@ mod tests {
         std::fs::write(&path, "shape = \"column\"\nspacing_m = 5.0\n").expect("write");
         let e = watch.poll(&next).expect("changed").expect_err("too close");
         assert!(e.to_string().contains("formation.spacing_m"), "{e}");
+        std::fs::write(&path, "shape = \"v\"\nchange_duration_s = -3.0\n").expect("write");
+        let e = watch.poll(&next).expect("changed").expect_err("negative");
+        assert!(e.to_string().contains("formation.change_duration_s"), "{e}");
+        std::fs::write(&path, "shape = \"v\"\nchange_duration_s = 8.0\n").expect("write");
+        let v = watch.poll(&next).expect("changed").expect("valid");
+        assert_eq!(v.formation.change_duration_s, 8.0);
         std::fs::write(&path, "shap = \"v\"\n").expect("write");
         let e = watch.poll(&next).expect("changed").expect_err("typo");
         assert!(e.to_string().contains("shap"), "{e}");
