@@ -104,6 +104,11 @@ fn formation_and_leader_errors_name_the_key() {
             "roll_delay_s = -0.21",
             "aircraft.roll_delay_s",
         ),
+        (
+            "change_duration_s = 16.0",
+            "change_duration_s = -16.0",
+            "formation.change_duration_s",
+        ),
         ("drag = \"quadratic\"", "drag = \"cubic\"", "cubic"),
         ("slot_frame = \"leader\"", "slot_frame = \"body\"", "body"),
         (
