@@ -222,8 +222,10 @@ fn change_formation(w: &mut crate::reform::ChangeFile, cfg: &MissionConfig, driv
             (Ok(slots), Some(d)) => {
                 warn!(
                     shape = ?next.formation.shape,
-                    "new formation {:?}, spacing {} m",
-                    next.formation.shape, next.formation.spacing_m
+                    "new formation {:?}, spacing {} m, flown to over {} s",
+                    next.formation.shape,
+                    next.formation.spacing_m,
+                    next.formation.change_duration_s
                 );
                 d.set_change_duration_s(next.formation.change_duration_s);
                 d.set_slots(slots);
