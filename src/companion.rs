@@ -118,7 +118,6 @@ fn driver_for(cfg: &MissionConfig) -> Result<Driver, RunError> {
     };
     let mut driver = Driver::new(setup, cfg.vehicles.len());
     driver.set_obstacle_prediction_s(cfg.mission.obstacle_prediction_s);
-    driver.set_change_duration_s(cfg.formation.change_duration_s);
     driver.set_fallback_roll_rad(cfg.mission.fallback_roll_rad);
     driver.set_names(
         cfg.vehicles
@@ -227,8 +226,7 @@ fn change_formation(w: &mut crate::reform::ChangeFile, cfg: &MissionConfig, driv
                     next.formation.spacing_m,
                     next.formation.change_duration_s
                 );
-                d.set_change_duration_s(next.formation.change_duration_s);
-                d.set_slots(slots);
+                d.set_slots(slots, next.formation.change_duration_s);
             }
             (Err(e), _) => warn!("formation change refused, flying on: {}", e.message),
             (_, None) => {}

@@ -143,8 +143,6 @@ pub struct Driver {
     /// The controls sent to each vehicle (fleet order) with when each took effect, s: for
     /// predicting one that stops hearing us ([`crate::obstacle`]).
     commanded: Vec<Vec<(f64, Control)>>,
-    /// How long a formation change takes, s (0: at once; [`Self::set_change_duration_s`]).
-    change_s: f64,
     /// The formation change under way.
     change: Option<SlotChange>,
     /// The slots the last solve planned for (fleet order, relative to the configured leader;
@@ -174,16 +172,9 @@ impl Driver {
             missing: Vec::new(),
             obstacles: Vec::new(),
             commanded: vec![Vec::new(); fleet_size],
-            change_s: 0.0,
             change: None,
             planned: Vec::new(),
         }
-    }
-
-    /// Fly each formation change over this long, s: each vehicle's slot moves from the one it
-    /// flew to its new one in a straight line ([`crate::transition`]); 0 (default): at once.
-    pub fn set_change_duration_s(&mut self, s: f64) {
-        self.change_s = s;
     }
 
     /// Keep a stale vehicle in the plan as an obstacle for this long after its last report, s
@@ -573,13 +564,14 @@ impl Driver {
     }
 
     /// Fly to new slots (relative to the configured leader) from the next horizon on; with an
-    /// optimal assignment they are dealt again. With a change duration the slots planned for
-    /// move there from the ones last planned for over that time.
-    pub fn set_slots(&mut self, slots: Vec<[f64; 4]>) {
+    /// optimal assignment they are dealt again. Over `over_s` seconds (0: at once) the slots
+    /// planned for move there in a straight line from the ones last planned for
+    /// ([`crate::transition`]).
+    pub fn set_slots(&mut self, slots: Vec<[f64; 4]>, over_s: f64) {
         self.setup.slots = slots;
         self.assigned = self.setup.assignment == Assignment::Fixed;
-        self.change = (self.change_s > 0.0 && !self.planned.is_empty())
-            .then(|| SlotChange::new(self.planned.clone(), self.change_s));
+        self.change = (over_s > 0.0 && !self.planned.is_empty())
+            .then(|| SlotChange::new(self.planned.clone(), over_s));
     }
 
     /// The slots to plan the horizon that starts at `now_s` for (fleet order, relative to the

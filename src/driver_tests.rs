@@ -134,7 +134,7 @@ fn an_autonomous_leader_is_never_commanded_and_new_slots_are_flown() {
     assert!(c.controls[0][1].is_some(), "the wingman is commanded");
     // New slots (the wingman 10 m East of the leader instead of West): from the next
     // boundary on the fleet is judged against them and the wingman is flown to them.
-    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, 10.0]]);
+    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, 10.0]], 0.0);
     let out = d
         .step(1.0, &views(1.0, 0.0, false), &mut stop())
         .expect("steps");
@@ -156,15 +156,14 @@ fn an_autonomous_leader_is_never_commanded_and_new_slots_are_flown() {
 #[test]
 fn a_change_with_a_duration_plans_for_slots_on_the_way_and_judges_the_new_ones() {
     let mut d = Driver::new(setup(20, false), 2);
-    d.set_change_duration_s(4.0);
     // Before any horizon there is nothing to move from: the slots are taken at once.
-    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, -10.0]]);
+    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, -10.0]], 4.0);
     d.step(0.0, &views(0.0, 0.0, false), &mut stop())
         .expect("solves");
     assert_eq!(d.planned_slots(), &[[0.0; 4], [0.0, 0.0, 0.0, -10.0]]);
     // The wingman's slot moves 20 m East over 4 s; each horizon (p = 1) is planned for the
     // slot at its end, and judged against the new slot.
-    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, 10.0]]);
+    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, 10.0]], 4.0);
     for (t, east) in [
         (1.0, -5.0),
         (2.0, 0.0),
@@ -183,11 +182,11 @@ fn a_change_with_a_duration_plans_for_slots_on_the_way_and_judges_the_new_ones()
     }
     // A change asked for a quarter of the way through another starts from where that one
     // had got to (5 m East).
-    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, -10.0]]);
+    d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, -10.0]], 4.0);
     d.step(6.0, &views(6.0, 0.0, false), &mut stop())
         .expect("steps");
     assert_eq!(d.planned_slots()[1], [0.0, 0.0, 0.0, 5.0]);
-    d.set_slots(vec![[0.0; 4], [0.0, 0.0, -20.0, 10.0]]);
+    d.set_slots(vec![[0.0; 4], [0.0, 0.0, -20.0, 10.0]], 4.0);
     d.step(7.0, &views(7.0, 0.0, false), &mut stop())
         .expect("steps");
     assert_eq!(d.planned_slots()[1], [0.0, 0.0, -5.0, 6.25]);
@@ -358,7 +357,7 @@ fn pairs_are_kept_farther_apart_while_far_from_the_slots_and_again_after_new_slo
     // than twice the position tolerance from a slot.
     for (t, dy) in [(0.0, 20.0), (1.0, 20.0), (2.0, 0.0), (3.0, 0.0), (4.0, 0.0)] {
         if t == 4.0 {
-            d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, -30.0]]);
+            d.set_slots(vec![[0.0; 4], [0.0, 0.0, 0.0, -30.0]], 0.0);
         }
         let out = d
             .step(t, &views(t, dy, false), &mut stop())
