@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::comm::CommMode;
-use crate::cost::{CostParams, LeaderReference, SlotFrame, SpeedBounds};
+use crate::cost::{Approach, CostParams, LeaderReference, SlotFrame, SpeedBounds};
 use crate::de::DeParams;
 use crate::model::AircraftParams;
 use crate::rhc::{PlannerParams, Tolerances};
@@ -87,6 +87,14 @@ pub struct RhcSection {
     /// Weight of each squared change of roll command, per rad^2 (default 0): from the roll
     /// flown now to the first step's, then step to step.
     pub roll_change_weight: f64,
+    /// A wingman far from its slot pays for pointing away from it, per m (default 0: off): at
+    /// the end of the prediction, each aircraft more than `approach_radius_m` from its slot
+    /// adds `approach_weight (d - approach_radius_m) (1 - cos a)`, `d` its distance from the
+    /// slot and `a` the angle between its course and the line to the slot. A prediction of a
+    /// few seconds cannot see which way round a wingman flying away from its slot should turn.
+    pub approach_weight: f64,
+    /// Distance from its slot within which `approach_weight` adds nothing, m (default 60).
+    pub approach_radius_m: f64,
     /// The solver keeps pairs this much farther apart than `d_safe_m`, m (default 0): room
     /// for what the prediction gets wrong on a real airframe. Dsafe itself is what the
     /// formation is checked against.
@@ -315,6 +323,8 @@ impl Default for RhcSection {
             speed_floor_mps: None,
             speed_ceiling_mps: None,
             roll_change_weight: 0.0,
+            approach_weight: 0.0,
+            approach_radius_m: 60.0,
             d_safe_margin_m: 0.0,
             d_safe_forming_margin_m: None,
             comm: CommMode::AllPairs,
@@ -706,6 +716,13 @@ impl ControllerConfig {
             0.0,
             1e12,
         )?;
+        within("controller.approach_weight", c.approach_weight, 0.0, 1e12)?;
+        within(
+            "controller.approach_radius_m",
+            c.approach_radius_m,
+            0.0,
+            1e6,
+        )?;
         if let Some(v) = c.speed_floor_mps {
             within("controller.speed_floor_mps", v, 0.01, 1e4)?;
         }
@@ -778,6 +795,10 @@ impl ControllerConfig {
                 leader_reference: None,
                 leader_fixed: None,
                 roll_change_weight: c.roll_change_weight,
+                approach: (c.approach_weight > 0.0).then_some(Approach {
+                    weight_per_m: c.approach_weight,
+                    radius_m: c.approach_radius_m,
+                }),
                 speed_bounds: c.speed_bounds(),
                 comm: c.comm,
                 threads: s.threads,

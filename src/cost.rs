@@ -119,6 +119,37 @@ pub struct SpeedBounds {
     pub ceiling_mps: f64,
 }
 
+/// A terminal cost that turns a wingman far from its slot towards it (paper: none): at the end
+/// of the prediction, each aircraft more than `radius_m` from its slot adds
+/// `weight_per_m (d - radius_m) (1 - cos a)`, `d` its distance from the slot and `a` the angle
+/// between its course and the line to the slot. A prediction of a few seconds cannot see which
+/// way round a wingman that flies away from its slot should turn, nor that a turn begun the
+/// long way round stays long; this term prices the turn still to fly, more the farther the
+/// slot. Within `radius_m` it is zero, so it leaves a formed formation alone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Approach {
+    /// Weight per m of distance beyond `radius_m` (1 - cos a is at most 2).
+    pub weight_per_m: f64,
+    pub radius_m: f64,
+}
+
+impl Approach {
+    /// The term of an aircraft flying course `psi` (given as its sine and cosine) with its
+    /// slot `north_m`, `east_m` away.
+    #[inline(always)]
+    fn term(self, (sin_psi, cos_psi): (f64, f64), north_m: f64, east_m: f64) -> f64 {
+        let d = (north_m * north_m + east_m * east_m).sqrt();
+        let beyond = d - self.radius_m;
+        // Within the radius (or on the slot, where the line has no direction): nothing.
+        let cos_a = (cos_psi * north_m + sin_psi * east_m) / d.max(f64::MIN_POSITIVE);
+        if beyond > 0.0 {
+            self.weight_per_m * beyond * (1.0 - cos_a)
+        } else {
+            0.0
+        }
+    }
+}
+
 /// Weights and limits of the cost.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CostParams {
@@ -146,6 +177,8 @@ pub struct CostParams {
     /// Weight of each squared change of roll command, per rad^2: from the roll flown now to the
     /// first step's command, and from step to step (paper: 0). Damps bang-bang roll.
     pub roll_change_weight: f64,
+    /// A far wingman's terminal cost for pointing away from its slot (paper: none).
+    pub approach: Option<Approach>,
     /// Which pairs must stay within Dcom (paper: all pairs).
     pub comm: CommMode,
     /// Threads that evaluate a population at once (paper: 1). The results are the same bits
@@ -178,6 +211,7 @@ impl CostParams {
             speed_bounds: None,
             leader_fixed: None,
             roll_change_weight: 0.0,
+            approach: None,
             comm: CommMode::AllPairs,
             threads: 1,
         }
@@ -952,6 +986,8 @@ fn end_tracking<const W: usize>(core: &Core, sc: &Scratch, step: usize, tracking
             }
         }
     }
+    // The approach term: at the prediction's end only.
+    let approach = p.approach.filter(|_| step + 1 == p.prediction_steps);
     for (s, slot) in sc.states[..core.members].iter().zip(&core.slots) {
         for l in 0..W {
             let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
@@ -963,6 +999,14 @@ fn end_tracking<const W: usize>(core: &Core, sc: &Scratch, step: usize, tracking
                 + p.q_diag[1] * e1 * e1
                 + p.q_diag[2] * e2 * e2
                 + p.q_diag[3] * e3 * e3;
+        }
+        if let Some(a) = approach {
+            for l in 0..W {
+                let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
+                let e2 = dx - (s.x[l] - lead.x[l]);
+                let e3 = dy - (s.y[l] - lead.y[l]);
+                tracking[l] += a.term(sin_cos(s.psi[l]), e2, e3);
+            }
         }
     }
     if let Some(r) = p.leader_reference {
@@ -1453,6 +1497,66 @@ mod tests {
         assert_eq!(cost.cost(&x), b.total);
     }
 
+    /// The approach term: an aircraft beyond the radius from its slot adds `weight (d - r)
+    /// (1 - cos a)` at the prediction's end (from the end states, not the first step's), and
+    /// nothing within the radius.
+    #[test]
+    fn the_approach_term_prices_a_far_wingman_pointing_away_from_its_slot() {
+        let p = AircraftParams::default();
+        let approach = Approach {
+            weight_per_m: 3.0,
+            radius_m: 50.0,
+        };
+        // The leader flies North; the wingman's slot is 100 m behind it. Two steps.
+        let leader = State::new(2.0, 0.0, 0.0, 0.0);
+        let slots = vec![[0.0; 4], [0.0, 0.0, -100.0, 0.0]];
+        // Wings level: each keeps its course.
+        let u = Control::new(2500.0, 0.0);
+        let row = [2500.0, 0.0, 2500.0, 0.0, 2500.0, 0.0, 2500.0, 0.0];
+        let tracking = |wingman: State| {
+            let base = CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 1000.0);
+            let with = CostParams {
+                approach: Some(approach),
+                ..base
+            };
+            let start = vec![leader, wingman];
+            let t = [base, with].map(|params| {
+                FormationCost::new(p, params, start.clone(), slots.clone(), 0)
+                    .breakdown(&row)
+                    .tracking
+            });
+            (t[0], t[1])
+        };
+        let mut terms = Vec::new();
+        for psi in [0.0, 0.5 * PI, PI] {
+            // 300 m behind its slot, 30 m to the side.
+            let wingman = State::new(2.0, psi, -400.0, 30.0);
+            let (without, with) = tracking(wingman);
+            let (mut l, mut f) = (leader, wingman);
+            for _ in 0..2 {
+                (l, f) = (p.propagate(&l, &u, 1.0), p.propagate(&f, &u, 1.0));
+            }
+            let (north, east) = (l.x_m - 100.0 - f.x_m, l.y_m - f.y_m);
+            let d = north.hypot(east);
+            let cos_a = (f.psi_rad.cos() * north + f.psi_rad.sin() * east) / d;
+            let want = 3.0 * (d - 50.0) * (1.0 - cos_a);
+            let got = with - without;
+            assert!(
+                (got - want).abs() < 1e-9 * want.max(1.0),
+                "psi {psi}: {got} vs {want}"
+            );
+            terms.push(got);
+        }
+        // Pointing at its slot (about), across, away: about 0, w (d - r), 2 w (d - r).
+        assert!(
+            terms[0] < 30.0 && terms[1] > 600.0 && terms[2] > 1400.0,
+            "{terms:?}"
+        );
+        // Within the radius the cost is the same bits, pointing away or not.
+        let (without, with) = tracking(State::new(2.0, PI, -130.0, 0.0));
+        assert_eq!(without.to_bits(), with.to_bits());
+    }
+
     #[test]
     fn a_fixed_leader_has_no_freedom_and_frames_rotate_slots() {
         let start = vec![
@@ -1541,13 +1645,25 @@ mod simd_tests {
             roll_tau_s: 0.3,
             ..AircraftParams::default()
         };
+        // From case 50 on with the approach term (every wingman beyond its radius here).
+        let approach = CostParams {
+            approach: Some(Approach {
+                weight_per_m: 7.0,
+                radius_m: 2.0,
+            }),
+            ..params
+        };
         // The paper's model, then the lagged one (fewer: it integrates).
         let mut cost = FormationCost::new(AircraftParams::default(), params, start, slots, 2);
         for case in 0..120 {
-            if case == 100 {
+            if case == 50 || case == 100 {
                 cost = FormationCost::new(
-                    lagged,
-                    params,
+                    if case == 50 {
+                        AircraftParams::default()
+                    } else {
+                        lagged
+                    },
+                    approach,
                     cost.core.start.clone(),
                     cost.core.slots.clone(),
                     2,
@@ -1625,6 +1741,10 @@ mod simd_tests {
             let mut params =
                 CostParams::paper(1.0, 1 + k % 3, 10, [1.0, 3.0, 1.0, 1.0], 1e6, 5.0, 50.0);
             params.roll_change_weight = if k == 1 { 40.0 } else { 0.0 };
+            params.approach = (k != 1).then_some(Approach {
+                weight_per_m: 5.0,
+                radius_m: 3.0,
+            });
             if k == 2 {
                 params.slot_frame = SlotFrame::Leader;
                 params.leader_reference = Some(LeaderReference {
