@@ -20,7 +20,9 @@
 //! before and after the loss, the lost plane's own track, which the relay records as
 //! `lost.tlog`, included), `ARDUPLANE_LATENCY_MS=N` (every plane's SERIAL1 relay delays what
 //! it carries by N ms each way: a link with latency, which the companion measures with
-//! TIMESYNC; the flight is judged as without it).
+//! TIMESYNC; the flight is judged as without it), `ARDUPLANE_LOITER_S=S` (default 0: the
+//! planes loiter S seconds more before the companion starts, so that it finds them at another
+//! point of their loiter circles, on other headings).
 
 mod common;
 
@@ -387,6 +389,11 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
         "ARDUPLANE_LATENCY_MS={latency_ms}: expected 0 to 10000 ms"
     );
     let latency = Duration::from_secs_f64(latency_ms / 1000.0);
+    let loiter_s = env_f64("ARDUPLANE_LOITER_S", 0.0);
+    assert!(
+        (0.0..=600.0).contains(&loiter_s),
+        "ARDUPLANE_LOITER_S={loiter_s}: expected 0 to 600 s"
+    );
     let out = std::env::var_os("ARDUPLANE_OUT")
         .map(PathBuf::from)
         .unwrap_or_else(|| {
@@ -478,6 +485,8 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
     std::fs::write(&mission_path, toml::to_string(&mission).expect("TOML")).expect("write");
     let cfg = wingman::mission::MissionConfig::load(&mission_path).expect("mission loads");
 
+    let wall = |s: f64| Duration::from_secs_f64(s / speedup);
+    std::thread::sleep(wall(loiter_s));
     let record = out.join("record");
     let mut run = Command::new(env!("CARGO_BIN_EXE_wingman"))
         .arg("run")
@@ -487,7 +496,6 @@ fn five_arduplanes_form_a_v_hold_it_through_a_turn_and_change_to_an_echelon() {
         .stdout(Stdio::null())
         .spawn()
         .expect("start wingman run");
-    let wall = |s: f64| Duration::from_secs_f64(s / speedup);
     if let Some((sys, at)) = lose {
         let _ = cut_at.set(Instant::now() + wall(at));
         std::thread::sleep(wall(at + 40.0));
