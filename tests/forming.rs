@@ -43,7 +43,7 @@ fn form(m: &MissionConfig, heading_deg: f64) -> RunRecord {
 }
 
 /// With the approach term the V is reached within 40 horizons, no pair below Dsafe; without
-/// it (printed, not asserted) this start took 65.
+/// it (printed, not asserted) this start took 63.
 #[test]
 fn a_wingman_flying_away_from_its_slot_turns_round_the_short_way() {
     let m = mission();
