@@ -1,9 +1,11 @@
-//! Forming the V from a loiter with the shipped ArduPlane mission's model and controller
+//! Forming the V from a loiter with the ArduPlane mission's model and controller
 //! (`configs/mission_ardupilot_5.toml`), offline: `wingman plan`'s loop with the model as the
 //! plant. Five planes in a line abreast 120 m apart East to West, as the ArduPlane SITL rig
 //! launches them, all on the same loiter heading, the leader commanded North. On a heading of
 //! 75 degrees the outer right wingman starts 240 m to the leader's right flying away from its
-//! slot, and must turn round; with a 3 s prediction the planner alone took the long way.
+//! slot, and must turn round; with a 3 s prediction the planner alone takes the long way. The
+//! approach term (`[controller] approach_weight`, which the mission leaves off: on ArduPlane
+//! SITL it did not help, see the README) turns it the short way here.
 
 use std::path::PathBuf;
 
@@ -42,15 +44,22 @@ fn form(m: &MissionConfig, heading_deg: f64) -> RunRecord {
     wingman::plan::run(&cfg, &mut |_| {}).expect("plan runs")
 }
 
+/// The mission with the approach term: 3000 per m beyond 100 m.
+fn with_approach(m: &MissionConfig) -> MissionConfig {
+    let mut on = m.clone();
+    on.controller.approach_weight = 3000.0;
+    on.controller.approach_radius_m = 100.0;
+    on
+}
+
 /// With the approach term the V is reached within 40 horizons, no pair below Dsafe; without
 /// it (printed, not asserted) this start took 63.
 #[test]
 fn a_wingman_flying_away_from_its_slot_turns_round_the_short_way() {
     let m = mission();
-    assert!(m.controller.approach_weight > 0.0, "the mission sets it");
-    let with = form(&m, 75.0);
     let mut off = m.clone();
     off.controller.approach_weight = 0.0;
+    let with = form(&with_approach(&m), 75.0);
     let without = form(&off, 75.0);
     let closest = |r: &RunRecord| {
         r.horizons
@@ -88,11 +97,12 @@ fn a_wingman_flying_away_from_its_slot_turns_round_the_short_way() {
 #[ignore = "slow: every loiter heading, both ways"]
 fn forming_from_every_loiter_heading() {
     let m = mission();
+    let on = with_approach(&m);
     let mut off = m.clone();
     off.controller.approach_weight = 0.0;
     let (mut with, mut without) = (Vec::new(), Vec::new());
     for heading in (0..360).step_by(15) {
-        let (a, b) = (form(&m, heading as f64), form(&off, heading as f64));
+        let (a, b) = (form(&on, heading as f64), form(&off, heading as f64));
         let closest = a
             .horizons
             .iter()
