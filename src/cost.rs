@@ -1731,8 +1731,8 @@ mod simd_tests {
 
     /// The lower bound is the cost's tracking part, bit for bit, so never above the cost:
     /// with the speed floor met mid-step, a reference course and speed for the leader, roll
-    /// changes weighed, several steps, an obstacle, and in every build. Only the paper's model
-    /// has one.
+    /// changes weighed, the approach term, several steps, an obstacle, and in every build. Only
+    /// the paper's model has one.
     #[test]
     fn the_lower_bound_is_the_tracking_part_bit_for_bit() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
