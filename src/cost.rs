@@ -986,8 +986,6 @@ fn end_tracking<const W: usize>(core: &Core, sc: &Scratch, step: usize, tracking
             }
         }
     }
-    // The approach term: at the prediction's end only.
-    let approach = p.approach.filter(|_| step + 1 == p.prediction_steps);
     for (s, slot) in sc.states[..core.members].iter().zip(&core.slots) {
         for l in 0..W {
             let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
@@ -1000,13 +998,10 @@ fn end_tracking<const W: usize>(core: &Core, sc: &Scratch, step: usize, tracking
                 + p.q_diag[2] * e2 * e2
                 + p.q_diag[3] * e3 * e3;
         }
-        if let Some(a) = approach {
-            for l in 0..W {
-                let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
-                let e2 = dx - (s.x[l] - lead.x[l]);
-                let e3 = dy - (s.y[l] - lead.y[l]);
-                tracking[l] += a.term(sin_cos(s.psi[l]), e2, e3);
-            }
+    }
+    if let Some(a) = p.approach {
+        if step + 1 == p.prediction_steps {
+            approach_terms::<W>(core, sc, &lead_sc, a, tracking);
         }
     }
     if let Some(r) = p.leader_reference {
@@ -1014,6 +1009,30 @@ fn end_tracking<const W: usize>(core: &Core, sc: &Scratch, step: usize, tracking
             let ev = lead.v[l] - r.speed_mps;
             let ec = wrap_pi(lead.psi[l] - r.course_at(t_end));
             tracking[l] += r.speed_weight * ev * ev + r.course_weight * ec * ec;
+        }
+    }
+}
+
+/// The approach terms ([`Approach`]) of the members at the prediction's end (`states`) into
+/// `tracking`, in the formation's frame of [`end_tracking`] (`lead_sc`). Out of line, so that
+/// the tracking loop of a cost without them compiles as it did (inlined into it, even unused,
+/// they made the paper's solve 6 % slower); the same bits in every build, as ever.
+#[inline(never)]
+fn approach_terms<const W: usize>(
+    core: &Core,
+    sc: &Scratch,
+    lead_sc: &[(f64, f64); LANES],
+    a: Approach,
+    tracking: &mut Lanes,
+) {
+    let p = &core.params;
+    let lead = &sc.states[core.leader];
+    for (s, slot) in sc.states[..core.members].iter().zip(&core.slots) {
+        for l in 0..W {
+            let (dx, dy) = p.slot_frame.offset(slot, lead_sc[l].0, lead_sc[l].1);
+            let north_m = dx - (s.x[l] - lead.x[l]);
+            let east_m = dy - (s.y[l] - lead.y[l]);
+            tracking[l] += a.term(sin_cos(s.psi[l]), north_m, east_m);
         }
     }
 }
