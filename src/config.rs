@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::comm::CommMode;
-use crate::cost::{Approach, CostParams, LeaderReference, SlotFrame, SpeedBounds};
+use crate::cost::{Approach, CostParams, LeaderReference, Rollout, SlotFrame, SpeedBounds};
 use crate::de::DeParams;
 use crate::model::AircraftParams;
 use crate::rhc::{PlannerParams, Tolerances};
@@ -95,6 +95,20 @@ pub struct RhcSection {
     pub approach_weight: f64,
     /// Distance from its slot within which `approach_weight` adds nothing, m (default 60).
     pub approach_radius_m: f64,
+    /// Horizons each wingman's flight is continued past the prediction by a plain guidance
+    /// law while the formation forms (as for `d_safe_forming_margin_m`), each adding the
+    /// position and heading terms of `q_diag` (default 0: off): the slot flies on at the
+    /// leader's speed along its course, the wingman turns at most at full bank onto the slot's
+    /// track (see `rollout_lookahead_m`) and changes speed to close on the slot. It tells the
+    /// solver how much turn a wingman far from its slot still has to fly.
+    pub rollout_steps: usize,
+    /// How far ahead along the slot's track the rollout's guidance steers a wingman onto it,
+    /// m (default 100).
+    pub rollout_lookahead_m: f64,
+    /// Within this distance of its slot at the prediction's end a wingman has no rollout,
+    /// from twice it the whole, in between the fraction of the way, m (default 60): near its
+    /// slot the prediction alone flies it.
+    pub rollout_radius_m: f64,
     /// The solver keeps pairs this much farther apart than `d_safe_m`, m (default 0): room
     /// for what the prediction gets wrong on a real airframe. Dsafe itself is what the
     /// formation is checked against.
@@ -325,6 +339,9 @@ impl Default for RhcSection {
             roll_change_weight: 0.0,
             approach_weight: 0.0,
             approach_radius_m: 60.0,
+            rollout_steps: 0,
+            rollout_lookahead_m: 100.0,
+            rollout_radius_m: 60.0,
             d_safe_margin_m: 0.0,
             d_safe_forming_margin_m: None,
             comm: CommMode::AllPairs,
@@ -723,6 +740,14 @@ impl ControllerConfig {
             0.0,
             1e6,
         )?;
+        count_within("controller.rollout_steps", c.rollout_steps, 0, 1000)?;
+        within(
+            "controller.rollout_lookahead_m",
+            c.rollout_lookahead_m,
+            1.0,
+            1e6,
+        )?;
+        within("controller.rollout_radius_m", c.rollout_radius_m, 0.0, 1e6)?;
         if let Some(v) = c.speed_floor_mps {
             within("controller.speed_floor_mps", v, 0.01, 1e4)?;
         }
@@ -798,6 +823,11 @@ impl ControllerConfig {
                 approach: (c.approach_weight > 0.0).then_some(Approach {
                     weight_per_m: c.approach_weight,
                     radius_m: c.approach_radius_m,
+                }),
+                rollout: (c.rollout_steps > 0).then_some(Rollout {
+                    steps: c.rollout_steps,
+                    lookahead_m: c.rollout_lookahead_m,
+                    radius_m: c.rollout_radius_m,
                 }),
                 speed_bounds: c.speed_bounds(),
                 comm: c.comm,

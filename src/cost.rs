@@ -150,6 +150,29 @@ impl Approach {
     }
 }
 
+/// A cost to go past the prediction (paper: none): each wingman's flight is continued for
+/// `steps` more steps of `horizon_s` by a plain guidance law instead of controls the solver
+/// chooses, and each continued step adds the position and heading terms of `q_diag`, as a
+/// predicted step does, for a wingman beyond `radius_m` of its slot (see there). The slot
+/// flies on at the leader's speed at the prediction's end, along the leader's commanded course
+/// (as it turns) or, without one, along its course at the end. The wingman turns at most at
+/// its full-bank rate towards the slot's track, at an intercept angle that grows from
+/// `cross / lookahead_m` near the track to a right angle far from it (`cross` its distance to
+/// the right of the track), and changes speed, within the speed bounds and what full and least
+/// thrust give, to close on the slot along the track in 5 s. A few seconds of prediction
+/// cannot tell a wingman that meets its slot head-on, or turns away from it, that the turn it
+/// still has to fly is long; the continued flight does (the rollout of a base policy:
+/// Bertsekas, *Rollout, Policy Iteration, and Distributed Reinforcement Learning*, 2020). Not a
+/// plan: nothing checks the continued flights for Dsafe.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rollout {
+    pub steps: usize,
+    pub lookahead_m: f64,
+    /// Within this distance of its slot at the prediction's end a wingman has no rollout,
+    /// from twice it the whole, in between the fraction of the way, m.
+    pub radius_m: f64,
+}
+
 /// Weights and limits of the cost.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CostParams {
@@ -179,6 +202,8 @@ pub struct CostParams {
     pub roll_change_weight: f64,
     /// A far wingman's terminal cost for pointing away from its slot (paper: none).
     pub approach: Option<Approach>,
+    /// The wingmen's flight continued past the prediction by a guidance law (paper: none).
+    pub rollout: Option<Rollout>,
     /// Which pairs must stay within Dcom (paper: all pairs).
     pub comm: CommMode,
     /// Threads that evaluate a population at once (paper: 1). The results are the same bits
@@ -212,6 +237,7 @@ impl CostParams {
             leader_fixed: None,
             roll_change_weight: 0.0,
             approach: None,
+            rollout: None,
             comm: CommMode::AllPairs,
             threads: 1,
         }
@@ -999,9 +1025,12 @@ fn end_tracking<const W: usize>(core: &Core, sc: &Scratch, step: usize, tracking
                 + p.q_diag[3] * e3 * e3;
         }
     }
-    if let Some(a) = p.approach {
-        if step + 1 == p.prediction_steps {
+    if step + 1 == p.prediction_steps {
+        if let Some(a) = p.approach {
             approach_terms::<W>(core, sc, &lead_sc, a, tracking);
+        }
+        if let Some(r) = p.rollout {
+            rollout_terms::<W>(core, sc, r, tracking);
         }
     }
     if let Some(r) = p.leader_reference {
@@ -1035,6 +1064,113 @@ fn approach_terms<const W: usize>(
             tracking[l] += a.term(sin_cos(s.psi[l]), north_m, east_m);
         }
     }
+}
+
+/// The rollout's terms ([`Rollout`]) of the members at the prediction's end (`states`) into
+/// `tracking`. Out of line, as [`approach_terms`]; lane by lane, with the same operations in
+/// every build (so the same bits).
+#[inline(never)]
+fn rollout_terms<const W: usize>(core: &Core, sc: &Scratch, r: Rollout, tracking: &mut Lanes) {
+    let p = &core.params;
+    let h = p.horizon_s;
+    let t_end = p.prediction_steps as f64 * h;
+    let a = &core.aircraft;
+    // The largest turn rate times speed (full bank), as the model turns.
+    let turn_max = a.turn_gain * a.turn_numerator(a.roll_max_rad);
+    let (floor, ceiling) = match p.speed_bounds {
+        Some(b) => (b.floor_mps, b.ceiling_mps),
+        None => (a.speed_min_mps, f64::INFINITY),
+    };
+    let lead = &sc.states[core.leader];
+    // The slot's track, `t` after the prediction's end: the leader's commanded course (the
+    // same in every lane), or its course at the end, held.
+    let (mut held_sin, mut held_cos) = ([0.0; LANES], [0.0; LANES]);
+    for l in 0..W {
+        (held_sin[l], held_cos[l]) = sin_cos(lead.psi[l]);
+    }
+    let track = |t: f64| -> (Lanes, (Lanes, Lanes)) {
+        match p.leader_reference {
+            Some(rf) => {
+                let c = rf.course_at(t_end + t);
+                let (s, k) = sin_cos(c);
+                ([c; LANES], ([s; LANES], [k; LANES]))
+            }
+            None => (lead.psi, (held_sin, held_cos)),
+        }
+    };
+    let members = sc.states[..core.members].iter().zip(&core.slots);
+    for (i, (s, slot)) in members.enumerate() {
+        if i == core.leader {
+            continue;
+        }
+        let (mut lx, mut ly, u) = (lead.x, lead.y, lead.v);
+        let (mut x, mut y, mut v, mut psi) = (s.x, s.y, s.v, s.psi);
+        let (mut course, mut now) = track(0.0);
+        // Near its slot the prediction alone flies the wingman: the rollout's share is 0
+        // within the radius, and 1 from twice the radius on.
+        let mut share = [0.0; LANES];
+        for l in 0..W {
+            let (dx, dy) = p.slot_frame.offset(slot, now.0[l], now.1[l]);
+            let d = (x[l] - lx[l] - dx).hypot(y[l] - ly[l] - dy);
+            share[l] = ((d - r.radius_m) / r.radius_m.max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+        }
+        if share[..W].iter().all(|&f| f == 0.0) {
+            continue;
+        }
+        let mut cost = [0.0; LANES];
+        for k in 1..=r.steps {
+            let t = k as f64 * h;
+            let (_, mid) = track(t - 0.5 * h);
+            let (next, then) = track(t);
+            for l in 0..W {
+                // Where the wingman is from its slot's track: ahead along it and to its
+                // right; the heading that steers onto it, and the speed that closes on the
+                // slot in `ROLLOUT_CLOSE_S`.
+                let (s0, c0) = (now.0[l], now.1[l]);
+                let (dx, dy) = p.slot_frame.offset(slot, s0, c0);
+                let (ex, ey) = (x[l] - lx[l] - dx, y[l] - ly[l] - dy);
+                let (ahead, cross) = (ex * c0 + ey * s0, -ex * s0 + ey * c0);
+                let want = course[l] - intercept(cross / r.lookahead_m);
+                let rate = turn_max / v[l].max(a.speed_min_mps) * h;
+                let turn = wrap_pi(want - psi[l]).clamp(-rate, rate);
+                let target = (u[l] - ahead / ROLLOUT_CLOSE_S).clamp(floor, ceiling);
+                let drag = a.drag_at(v[l]);
+                let most = a.g_mps2 * (a.thrust_max_n - drag) / a.weight_n * h;
+                let least = a.g_mps2 * (a.thrust_min_n - drag) / a.weight_n * h;
+                let dv = (target - v[l]).max(least).min(most);
+                let (sm, cm) = sin_cos(psi[l] + 0.5 * turn);
+                let vm = v[l] + 0.5 * dv;
+                x[l] += vm * h * cm;
+                y[l] += vm * h * sm;
+                v[l] += dv;
+                psi[l] += turn;
+                lx[l] += u[l] * h * mid.1[l];
+                ly[l] += u[l] * h * mid.0[l];
+                // The step's terms, as a predicted step's (the speed aside: the rollout's
+                // own law sets it).
+                let (dx, dy) = p.slot_frame.offset(slot, then.0[l], then.1[l]);
+                let e1 = wrap_pi(slot[1] - (psi[l] - next[l]));
+                let e2 = dx - (x[l] - lx[l]);
+                let e3 = dy - (y[l] - ly[l]);
+                cost[l] += p.q_diag[1] * e1 * e1 + p.q_diag[2] * e2 * e2 + p.q_diag[3] * e3 * e3;
+            }
+            (course, now) = (next, then);
+        }
+        for l in 0..W {
+            tracking[l] += share[l] * cost[l];
+        }
+    }
+}
+
+/// The rollout's wingman closes on its slot along the track in this time, s (see [`Rollout`]).
+const ROLLOUT_CLOSE_S: f64 = 5.0;
+
+/// The rollout's intercept angle for a cross-track distance of `z` lookaheads: `z` near the
+/// track, towards a right angle far from it (like `atan`, with a square root instead).
+#[inline(always)]
+fn intercept(z: f64) -> f64 {
+    const K: f64 = 2.0 / std::f64::consts::PI;
+    z / (1.0 + K * K * z * z).sqrt()
 }
 
 /// The tracking part of [`evaluate_lanes`]'s cost, the same bits, from each step's end state
@@ -1576,6 +1712,106 @@ mod tests {
         assert_eq!(without.to_bits(), with.to_bits());
     }
 
+    /// A wingman within the rollout's radius of its slot at the prediction's end has no
+    /// rollout ([`Rollout`]): the cost is the same bits with it and without, whatever its
+    /// heading.
+    #[test]
+    fn the_rollout_leaves_a_wingman_near_its_slot_alone() {
+        let p = AircraftParams::default();
+        let base = CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 1000.0);
+        let with = CostParams {
+            rollout: Some(Rollout {
+                steps: 20,
+                lookahead_m: 100.0,
+                radius_m: 60.0,
+            }),
+            ..base
+        };
+        let slots = vec![[0.0; 4], [0.0, 0.0, -100.0, 0.0]];
+        let row = [2000.0, 0.0, 2000.0, 0.0, 2000.0, 0.0, 2000.0, 0.0];
+        for psi in [0.0, 0.5 * PI, PI] {
+            // North at 20 m/s, the slot 100 m behind; after two steps straight on the wingman
+            // is 40 m beside it.
+            let (sin, cos) = psi.sin_cos();
+            let start = vec![
+                State::new(20.0, 0.0, 0.0, 0.0),
+                State::new(20.0, psi, -60.0 - 40.0 * cos, 40.0 - 40.0 * sin),
+            ];
+            let [without, with] = [base, with].map(|params| {
+                FormationCost::new(p, params, start.clone(), slots.clone(), 0)
+                    .breakdown(&row)
+                    .tracking
+            });
+            assert_eq!(without.to_bits(), with.to_bits(), "psi {psi}");
+        }
+    }
+
+    /// The rollout's terms are the guidance law's flight from the prediction's end, step by
+    /// step as [`Rollout`] says, here flown again in plain scalar code, and its share by the
+    /// distance from the slot: a wingman behind and beside its slot, one flying at it head-on
+    /// from ahead of it (both beyond twice the radius), and one between the radius and twice
+    /// it.
+    #[test]
+    fn the_rollout_flies_the_guidance_law_from_the_predictions_end() {
+        let p = AircraftParams::default();
+        let r = Rollout {
+            steps: 20,
+            lookahead_m: 100.0,
+            radius_m: 60.0,
+        };
+        let base = CostParams::paper(1.0, 2, 10, [1.0, 3.0, 1.0, 1.0], 1e10, 5.0, 1000.0);
+        let with = CostParams {
+            rollout: Some(r),
+            ..base
+        };
+        let slots = vec![[0.0; 4], [0.0, 0.0, -100.0, 0.0]];
+        let u = Control::new(2000.0, 0.0);
+        let row = [2000.0, 0.0, 2000.0, 0.0, 2000.0, 0.0, 2000.0, 0.0];
+        for wingman in [
+            State::new(20.0, 0.3, -260.0, 70.0),
+            State::new(20.0, PI, 100.0, 30.0),
+            State::new(20.0, 0.0, -160.0, 60.0),
+        ] {
+            let start = vec![State::new(20.0, 0.0, 0.0, 0.0), wingman];
+            let [without, with] = [base, with].map(|params| {
+                FormationCost::new(p, params, start.clone(), slots.clone(), 0)
+                    .breakdown(&row)
+                    .tracking
+            });
+            // The prediction's end: two steps, wings level, thrust against drag.
+            let (mut l, mut f) = (start[0], wingman);
+            for _ in 0..2 {
+                (l, f) = (p.propagate(&l, &u, 1.0), p.propagate(&f, &u, 1.0));
+            }
+            let d = (f.x_m - (l.x_m - 100.0)).hypot(f.y_m - l.y_m);
+            let share = ((d - r.radius_m) / r.radius_m).clamp(0.0, 1.0);
+            // The slot flies North at the leader's speed; the wingman turns onto its track.
+            let (mut want_cost, mut v) = (0.0, f.v_mps);
+            for _ in 0..r.steps {
+                let (ahead, cross) = (f.x_m - (l.x_m - 100.0), f.y_m - l.y_m);
+                let z = cross / r.lookahead_m;
+                let want = -z / (1.0 + (2.0 * z / PI).powi(2)).sqrt();
+                let rate = p.g_mps2 * p.roll_max_rad.sin() / v.max(p.speed_min_mps);
+                let dpsi = wrap_pi(want - f.psi_rad).clamp(-rate, rate);
+                let target = (l.v_mps - ahead / 5.0).max(p.speed_min_mps);
+                let dv = (target - v).clamp(-p.g_mps2 * 0.2, p.g_mps2 * 0.4);
+                let (vm, psi) = (v + 0.5 * dv, f.psi_rad + 0.5 * dpsi);
+                f.x_m += vm * psi.cos();
+                f.y_m += vm * psi.sin();
+                f.psi_rad += dpsi;
+                v += dv;
+                l.x_m += l.v_mps;
+                let e = [wrap_pi(f.psi_rad), l.x_m - 100.0 - f.x_m, l.y_m - f.y_m];
+                want_cost += 3.0 * e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
+            }
+            let (got, want_cost) = (with - without, share * want_cost);
+            assert!(
+                share > 0.0 && (got - want_cost).abs() < 1e-6 * want_cost,
+                "{wingman:?}: {got} vs {want_cost} (share {share})"
+            );
+        }
+    }
+
     #[test]
     fn a_fixed_leader_has_no_freedom_and_frames_rotate_slots() {
         let start = vec![
@@ -1664,11 +1900,17 @@ mod simd_tests {
             roll_tau_s: 0.3,
             ..AircraftParams::default()
         };
-        // From case 50 on with the approach term (every wingman beyond its radius here).
+        // From case 50 on with the approach term (every wingman beyond its radius here) and
+        // the rollout.
         let approach = CostParams {
             approach: Some(Approach {
                 weight_per_m: 7.0,
                 radius_m: 2.0,
+            }),
+            rollout: Some(Rollout {
+                steps: 6,
+                lookahead_m: 15.0,
+                radius_m: 3.0,
             }),
             ..params
         };
@@ -1750,8 +1992,8 @@ mod simd_tests {
 
     /// The lower bound is the cost's tracking part, bit for bit, so never above the cost:
     /// with the speed floor met mid-step, a reference course and speed for the leader, roll
-    /// changes weighed, the approach term, several steps, an obstacle, and in every build. Only
-    /// the paper's model has one.
+    /// changes weighed, the approach term, the rollout, several steps, an obstacle, and in every
+    /// build. Only the paper's model has one.
     #[test]
     fn the_lower_bound_is_the_tracking_part_bit_for_bit() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
@@ -1763,6 +2005,11 @@ mod simd_tests {
             params.approach = (k != 1).then_some(Approach {
                 weight_per_m: 5.0,
                 radius_m: 3.0,
+            });
+            params.rollout = (k != 0).then_some(Rollout {
+                steps: 4,
+                lookahead_m: 20.0,
+                radius_m: 5.0,
             });
             if k == 2 {
                 params.slot_frame = SlotFrame::Leader;

@@ -64,18 +64,22 @@ pub struct Planner {
     obstacles: Vec<Obstacle>,
     /// The cost's `d_safe_m` near the slots: `params.cost`'s as given.
     formed_keep_apart_m: f64,
+    /// The cost's rollout, used while the formation forms only (see [`Self::set_forming`]).
+    rollout: Option<crate::cost::Rollout>,
 }
 
 impl Planner {
     pub fn new(params: PlannerParams, fleet_size: usize) -> Self {
         let rng = ChaCha8Rng::seed_from_u64(params.seed);
         let formed_keep_apart_m = params.cost.d_safe_m;
+        let rollout = params.cost.rollout;
         Self {
             params,
             rng,
             previous: vec![None; fleet_size],
             obstacles: Vec::new(),
             formed_keep_apart_m,
+            rollout,
         }
     }
 
@@ -218,18 +222,29 @@ impl Planner {
         self.params.cost.leader_reference = r;
     }
 
-    /// Solve from the next horizon on keeping pairs as far apart as a forming formation
-    /// ([`PlannerParams::forming_keep_apart_m`], when given) or one near its slots.
+    /// Solve from the next horizon on as for a forming formation or one near its slots: keep
+    /// pairs as far apart as [`PlannerParams::forming_keep_apart_m`] says (when given), and
+    /// continue the wingmen's flights by the cost's rollout ([`crate::cost::Rollout`], when
+    /// given) while forming only. Near the slots the prediction alone flies the formation: the
+    /// rollout's plain law, many steps long, would outweigh it (in one ArduPlane SITL flight
+    /// with a rollout throughout and no radius, the held V's slot error was 8.0 m at the 95th
+    /// percentile, against 2.8 to 3.8 m in the flights without).
     pub fn set_forming(&mut self, forming: bool) {
         self.params.cost.d_safe_m = match self.params.forming_keep_apart_m {
             Some(d) if forming => d,
             _ => self.formed_keep_apart_m,
         };
+        self.params.cost.rollout = self.rollout.filter(|_| forming);
     }
 
     /// The distance the next solve keeps every pair apart, m.
     pub fn keep_apart_m(&self) -> f64 {
         self.params.cost.d_safe_m
+    }
+
+    /// Whether the next solve continues the wingmen's flights by the cost's rollout.
+    pub fn rolls_out(&self) -> bool {
+        self.params.cost.rollout.is_some()
     }
 
     /// Fix (or free) the leader's control over the whole prediction: a leader that flies on
