@@ -3,9 +3,11 @@
 //! plant. Five planes in a line abreast 120 m apart East to West, as the ArduPlane SITL rig
 //! launches them, all on the same loiter heading, the leader commanded North. On a heading of
 //! 75 degrees the outer right wingman starts 240 m to the leader's right flying away from its
-//! slot, and must turn round; with a 3 s prediction the planner alone takes the long way. The
-//! approach term (`[controller] approach_weight`, which the mission leaves off: on ArduPlane
-//! SITL it did not help, see the README) turns it the short way here.
+//! slot, and must turn round; with a 3 s prediction alone the planner takes the long way. The
+//! mission's rollout (`[controller] rollout_steps`: each wingman's flight continued by a plain
+//! guidance law while forming) turns it the short way, and so does the approach term
+//! (`approach_weight`, which the mission leaves off: on ArduPlane SITL it did not help, see
+//! the README).
 
 use std::path::PathBuf;
 
@@ -44,76 +46,85 @@ fn form(m: &MissionConfig, heading_deg: f64) -> RunRecord {
     wingman::plan::run(&cfg, &mut |_| {}).expect("plan runs")
 }
 
-/// The mission with the approach term: 3000 per m beyond 100 m.
+/// The mission without its rollout, and so with the prediction alone.
+fn without_rollout(m: &MissionConfig) -> MissionConfig {
+    let mut off = m.clone();
+    off.controller.rollout_steps = 0;
+    off
+}
+
+/// The mission with the approach term (3000 per m beyond 100 m) instead of its rollout.
 fn with_approach(m: &MissionConfig) -> MissionConfig {
-    let mut on = m.clone();
+    let mut on = without_rollout(m);
     on.controller.approach_weight = 3000.0;
     on.controller.approach_radius_m = 100.0;
     on
 }
 
-/// With the approach term the V is reached within 40 horizons, no pair below Dsafe; without
-/// it (printed, not asserted) this start took 63.
+fn closest(r: &RunRecord) -> f64 {
+    r.horizons
+        .iter()
+        .map(|h| h.min_pair_m)
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The V within 40 horizons with no pair below Dsafe.
+fn assert_formed(m: &MissionConfig, r: &RunRecord, what: &str) {
+    let n = r.horizons_to_reach;
+    assert!(
+        n.is_some_and(|n| n <= 40),
+        "{what}: the V after {n:?} horizons"
+    );
+    let c = closest(r);
+    assert!(c >= m.controller.d_safe_m, "{what}: a pair at {c:.1} m");
+}
+
+/// With the mission's rollout, and with the approach term instead, the V is reached within 40
+/// horizons, no pair below Dsafe; with neither (printed, not asserted) this start took 63.
 #[test]
 fn a_wingman_flying_away_from_its_slot_turns_round_the_short_way() {
     let m = mission();
-    let mut off = m.clone();
-    off.controller.approach_weight = 0.0;
-    let with = form(&with_approach(&m), 75.0);
-    let without = form(&off, 75.0);
-    let closest = |r: &RunRecord| {
-        r.horizons
-            .iter()
-            .map(|h| h.min_pair_m)
-            .fold(f64::INFINITY, f64::min)
-    };
+    assert!(
+        m.controller.rollout_steps > 0,
+        "the mission has its rollout"
+    );
+    let rollout = form(&m, 75.0);
+    let approach = form(&with_approach(&m), 75.0);
+    let neither = form(&without_rollout(&m), 75.0);
     eprintln!(
-        "V from a line abreast on 75 degrees: reached after {:?} horizons with the approach \
-         term (closest pair {:.1} m), {:?} without ({:.1} m)",
-        with.horizons_to_reach,
-        closest(&with),
-        without.horizons_to_reach,
-        closest(&without),
+        "V from a line abreast on 75 degrees: reached after {:?} horizons with the rollout \
+         (closest pair {:.1} m), {:?} with the approach term instead ({:.1} m), {:?} with \
+         neither ({:.1} m)",
+        rollout.horizons_to_reach,
+        closest(&rollout),
+        approach.horizons_to_reach,
+        closest(&approach),
+        neither.horizons_to_reach,
+        closest(&neither),
     );
-    assert!(
-        with.reached,
-        "not reached in {} horizons",
-        with.horizons.len()
-    );
-    let n = with.horizons_to_reach.expect("reached");
-    assert!(n <= 40, "the V after {n} horizons");
-    assert!(
-        closest(&with) >= m.controller.d_safe_m,
-        "a pair at {:.1} m",
-        closest(&with)
-    );
+    assert_formed(&m, &rollout, "with the rollout");
+    assert_formed(&m, &approach, "with the approach term");
 }
 
-/// Every loiter heading in steps of 15 degrees, with the approach term and without, printed
-/// (slow, about five minutes: `cargo test --release --test forming -- --ignored --nocapture`).
-/// Asserts only what holds for every heading with it: reached within 60 horizons (the SITL
-/// test's 60 s), no pair below Dsafe.
+/// Every loiter heading in steps of 15 degrees, the mission with its rollout and without,
+/// printed (slow, about five minutes: `cargo test --release --test forming -- --ignored
+/// --nocapture`). Asserts only what holds for every heading with it: reached within 60
+/// horizons (the SITL test's 60 s), no pair below Dsafe.
 #[test]
 #[ignore = "slow: every loiter heading, both ways"]
 fn forming_from_every_loiter_heading() {
     let m = mission();
-    let on = with_approach(&m);
-    let mut off = m.clone();
-    off.controller.approach_weight = 0.0;
+    let off = without_rollout(&m);
     let (mut with, mut without) = (Vec::new(), Vec::new());
     for heading in (0..360).step_by(15) {
-        let (a, b) = (form(&on, heading as f64), form(&off, heading as f64));
-        let closest = a
-            .horizons
-            .iter()
-            .map(|h| h.min_pair_m)
-            .fold(f64::INFINITY, f64::min);
+        let (a, b) = (form(&m, heading as f64), form(&off, heading as f64));
+        let c = closest(&a);
         eprintln!(
-            "heading {heading:3} deg: the V after {:?} horizons with the approach term, {:?} \
-             without; closest pair with it {closest:.1} m",
+            "heading {heading:3} deg: the V after {:?} horizons with the rollout, {:?} \
+             without; closest pair with it {c:.1} m",
             a.horizons_to_reach, b.horizons_to_reach
         );
-        assert!(closest >= m.controller.d_safe_m, "heading {heading}");
+        assert!(c >= m.controller.d_safe_m, "heading {heading}");
         with.push(a.horizons_to_reach.unwrap_or(usize::MAX));
         without.push(b.horizons_to_reach.unwrap_or(usize::MAX));
     }
@@ -122,10 +133,6 @@ fn forming_from_every_loiter_heading() {
         (v[v.len() / 2], v[v.len() - 1])
     };
     let (w, wo) = (summary(&mut with), summary(&mut without));
-    eprintln!("median and slowest: {w:?} with the approach term, {wo:?} without");
-    assert!(
-        w.1 <= 60,
-        "slowest with the approach term: {} horizons",
-        w.1
-    );
+    eprintln!("median and slowest: {w:?} with the rollout, {wo:?} without");
+    assert!(w.1 <= 60, "slowest with the rollout: {} horizons", w.1);
 }
