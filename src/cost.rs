@@ -166,7 +166,9 @@ impl Approach {
 /// plan: nothing checks the continued flights for Dsafe.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rollout {
+    /// Steps of `horizon_s` each wingman's flight is continued.
     pub steps: usize,
+    /// How far ahead along the slot's track the law steers onto it, m.
     pub lookahead_m: f64,
     /// Within this distance of its slot at the prediction's end a wingman has no rollout,
     /// from twice it the whole, in between the fraction of the way, m.
