@@ -4,10 +4,10 @@
 //! launches them, all on the same loiter heading, the leader commanded North. On a heading of
 //! 75 degrees the outer right wingman starts 240 m to the leader's right flying away from its
 //! slot, and must turn round; with a 3 s prediction alone the planner takes the long way. The
-//! mission's rollout (`[controller] rollout_steps`: each wingman's flight continued by a plain
-//! guidance law while forming) turns it the short way, and so does the approach term
-//! (`approach_weight`, which the mission leaves off: on ArduPlane SITL it did not help, see
-//! the README).
+//! rollout (`[controller] rollout_steps`: each wingman's flight continued by a plain guidance
+//! law while forming) turns it the short way, and so does the approach term
+//! (`approach_weight`). The mission leaves both off (on ArduPlane SITL the approach term did
+//! not help, and the rollout formed sooner but came closer; see the README).
 
 use std::path::PathBuf;
 
@@ -46,16 +46,16 @@ fn form(m: &MissionConfig, heading_deg: f64) -> RunRecord {
     wingman::plan::run(&cfg, &mut |_| {}).expect("plan runs")
 }
 
-/// The mission without its rollout, and so with the prediction alone.
-fn without_rollout(m: &MissionConfig) -> MissionConfig {
-    let mut off = m.clone();
-    off.controller.rollout_steps = 0;
-    off
+/// The mission with a rollout of 30 horizons (radius 60 m) while forming.
+fn with_rollout(m: &MissionConfig) -> MissionConfig {
+    let mut on = m.clone();
+    on.controller.rollout_steps = 30;
+    on
 }
 
-/// The mission with the approach term (3000 per m beyond 100 m) instead of its rollout.
+/// The mission with the approach term (3000 per m beyond 100 m).
 fn with_approach(m: &MissionConfig) -> MissionConfig {
-    let mut on = without_rollout(m);
+    let mut on = m.clone();
     on.controller.approach_weight = 3000.0;
     on.controller.approach_radius_m = 100.0;
     on
@@ -79,18 +79,19 @@ fn assert_formed(m: &MissionConfig, r: &RunRecord, what: &str) {
     assert!(c >= m.controller.d_safe_m, "{what}: a pair at {c:.1} m");
 }
 
-/// With the mission's rollout, and with the approach term instead, the V is reached within 40
-/// horizons, no pair below Dsafe; with neither (printed, not asserted) this start took 63.
+/// With the rollout, and with the approach term instead, the V is reached within 40 horizons,
+/// no pair below Dsafe; with neither (the mission as shipped; printed, not asserted) this
+/// start took 63.
 #[test]
 fn a_wingman_flying_away_from_its_slot_turns_round_the_short_way() {
     let m = mission();
-    assert!(
-        m.controller.rollout_steps > 0,
-        "the mission has its rollout"
+    assert_eq!(
+        m.controller.rollout_steps, 0,
+        "the mission leaves the rollout off"
     );
-    let rollout = form(&m, 75.0);
+    let rollout = form(&with_rollout(&m), 75.0);
     let approach = form(&with_approach(&m), 75.0);
-    let neither = form(&without_rollout(&m), 75.0);
+    let neither = form(&m, 75.0);
     eprintln!(
         "V from a line abreast on 75 degrees: reached after {:?} horizons with the rollout \
          (closest pair {:.1} m), {:?} with the approach term instead ({:.1} m), {:?} with \
@@ -106,7 +107,7 @@ fn a_wingman_flying_away_from_its_slot_turns_round_the_short_way() {
     assert_formed(&m, &approach, "with the approach term");
 }
 
-/// Every loiter heading in steps of 15 degrees, the mission with its rollout and without,
+/// Every loiter heading in steps of 15 degrees, the mission with a rollout and without,
 /// printed (slow, about five minutes: `cargo test --release --test forming -- --ignored
 /// --nocapture`). Asserts only what holds for every heading with it: reached within 60
 /// horizons (the SITL test's 60 s), no pair below Dsafe.
@@ -114,10 +115,10 @@ fn a_wingman_flying_away_from_its_slot_turns_round_the_short_way() {
 #[ignore = "slow: every loiter heading, both ways"]
 fn forming_from_every_loiter_heading() {
     let m = mission();
-    let off = without_rollout(&m);
+    let on = with_rollout(&m);
     let (mut with, mut without) = (Vec::new(), Vec::new());
     for heading in (0..360).step_by(15) {
-        let (a, b) = (form(&m, heading as f64), form(&off, heading as f64));
+        let (a, b) = (form(&on, heading as f64), form(&m, heading as f64));
         let c = closest(&a);
         eprintln!(
             "heading {heading:3} deg: the V after {:?} horizons with the rollout, {:?} \
