@@ -1,12 +1,13 @@
 //! DE/rand/1/bin's trials ([`Generations::trials`]) in vectors, chosen at run time: AVX-512,
 //! eight coordinates a register, or AVX2, four. Each does the portable loop's operations lane
 //! by lane, in the same order and with the same roundings, so every build makes the same bits;
-//! the tests check that against the portable loop. Not here: the picks of r1, r2, r3 (shared,
-//! [`Generations::picks`]), the costs and the selection.
+//! the tests check that against the portable loop. The AVX-512 build also draws each chunk's
+//! picks of r1, r2, r3 eight members at once ([`picks_avx512`]); the others share
+//! [`Generations::picks`]. Not here: the costs and the selection.
 
 #[cfg(test)]
 use super::Span;
-use super::{Generations, TrialStream, SPAN};
+use super::{Generations, TrialStream, CHUNK, SPAN};
 
 /// The build that makes the trials.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -68,7 +69,7 @@ pub(super) unsafe fn trials_avx512(
     use std::arch::x86_64::*;
     let (dim, stride) = (g.dim, g.stride);
     let src = g.view(round as usize + 1);
-    let picks = g.picks(round, first, count, src);
+    let picks = picks_avx512(g, round, first, count, src);
     for (l, row) in out.chunks_exact_mut(dim).take(count).enumerate() {
         let (s, r1, r2, r3, forced) = picks[l];
         let rows = [first + l, r1, r2, r3].map(|m| src[m * stride..][..stride].as_ptr());
@@ -104,8 +105,78 @@ pub(super) unsafe fn trials_avx512(
     }
 }
 
+/// [`Generations::picks`] of the `count` members from `first` in AVX-512 vectors, one member
+/// a lane, the same numbers: each member's stream, its first two words, and r1, r2, r3 and the
+/// forced coordinate from them. The rows each trial mixes are prefetched as there.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
+#[inline]
+unsafe fn picks_avx512(
+    g: &Generations,
+    round: u64,
+    first: usize,
+    count: usize,
+    src: &[f64],
+) -> [super::Pick; CHUNK] {
+    use std::arch::x86_64::*;
+    let set = |x: u64| _mm512_set1_epi64(x as i64);
+    let lanes = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
+    let member = _mm512_add_epi64(set(first as u64), lanes);
+    // TrialStream::new: two SplitMix64 finalizers (`mix64`).
+    let mix = |z: __m512i| {
+        let z = _mm512_xor_si512(z, _mm512_srli_epi64::<30>(z));
+        let z = _mm512_mullo_epi64(z, set(0xbf58_476d_1ce4_e5b9));
+        let z = _mm512_xor_si512(z, _mm512_srli_epi64::<27>(z));
+        let z = _mm512_mullo_epi64(z, set(0x94d0_49bb_1331_11eb));
+        _mm512_xor_si512(z, _mm512_srli_epi64::<31>(z))
+    };
+    let s = mix(_mm512_xor_si512(
+        set(g.key),
+        mix(_mm512_xor_si512(set(round << 32), member)),
+    ));
+    let word = |k: u64| {
+        fold_avx512(_mm512_add_epi64(
+            s,
+            set((k + 1).wrapping_mul(TrialStream::P0)),
+        ))
+    };
+    let (w0, w1) = (word(0), word(1));
+    // `below`: the high 32 bits of a 32-bit number times n; the low halves of w0 and w1 are
+    // the low 32 bits `_mm512_mul_epu32` reads.
+    let below =
+        |bits: __m512i, n: usize| _mm512_srli_epi64::<32>(_mm512_mul_epu32(bits, set(n as u64)));
+    // Add 1 where `r >= e`: r mapped past the excluded index e.
+    let past =
+        |r: __m512i, e: __m512i| _mm512_mask_add_epi64(r, _mm512_cmpge_epu64_mask(r, e), r, set(1));
+    let np = g.np;
+    let r1 = past(below(_mm512_srli_epi64::<32>(w0), np - 1), member);
+    let (a, b) = (_mm512_min_epu64(member, r1), _mm512_max_epu64(member, r1));
+    let r2 = past(past(below(w0, np - 2), a), b);
+    // {a, b, r2} in increasing order (a < b, and r2 is neither).
+    let e0 = _mm512_min_epu64(a, r2);
+    let e1 = _mm512_max_epu64(a, _mm512_min_epu64(b, r2));
+    let e2 = _mm512_max_epu64(b, r2);
+    let r3 = past(
+        past(past(below(_mm512_srli_epi64::<32>(w1), np - 3), e0), e1),
+        e2,
+    );
+    let forced = below(w1, g.dim);
+    let out = |v: __m512i| -> [u64; CHUNK] { std::mem::transmute(v) };
+    let (s, r1, r2, r3, forced) = (out(s), out(r1), out(r2), out(r3), out(forced));
+    let mut picks = [(TrialStream(0), 0, 0, 0, 0); CHUNK];
+    let stride = g.stride;
+    for (l, p) in picks.iter_mut().enumerate().take(count) {
+        let (r1, r2, r3) = (r1[l] as usize, r2[l] as usize, r3[l] as usize);
+        *p = (TrialStream(s[l]), r1, r2, r3, forced[l] as usize);
+        for m in [first + l, r1, r2, r3] {
+            super::prefetch(&src[m * stride..][..stride]);
+        }
+    }
+    picks
+}
+
 /// Words of stream `s` in AVX-512 vectors: lane `j` is [`TrialStream::word`]`(k)` where
-/// `keys[j] = (k + 1) * P0`, its 128-bit product made of four 32-bit ones.
+/// `keys[j] = (k + 1) * P0`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
 #[inline]
@@ -114,7 +185,16 @@ unsafe fn words_avx512(
     keys: std::arch::x86_64::__m512i,
 ) -> std::arch::x86_64::__m512i {
     use std::arch::x86_64::*;
-    let a = _mm512_add_epi64(_mm512_set1_epi64(s.0 as i64), keys);
+    fold_avx512(_mm512_add_epi64(_mm512_set1_epi64(s.0 as i64), keys))
+}
+
+/// The rest of [`TrialStream::word`] in AVX-512 vectors, from `a` (the seed plus `(k + 1) *
+/// P0`): the 128-bit product of `a` and `a ^ P1`, made of four 32-bit ones, its halves xored.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
+#[inline]
+unsafe fn fold_avx512(a: std::arch::x86_64::__m512i) -> std::arch::x86_64::__m512i {
+    use std::arch::x86_64::*;
     let b = _mm512_xor_si512(a, _mm512_set1_epi64(TrialStream::P1 as i64));
     let (ah, bh) = (_mm512_srli_epi64::<32>(a), _mm512_srli_epi64::<32>(b));
     // a b = hh 2^64 + (lh + hl) 2^32 + ll, each product of two 32-bit halves.
