@@ -118,6 +118,17 @@ pub struct RhcSection {
     /// (at the start, after a change of formation). Forming turns and crosses, and a real
     /// airframe strays from the prediction more than near its slot.
     pub d_safe_forming_margin_m: Option<f64>,
+    /// Each prediction step in which a pair comes closer than the distance kept (`d_safe_m`
+    /// plus the margin in force) adds `omega` times this times how far inside at the pair's
+    /// closest, s (default 0: the paper's integral alone). The integral prices a pass at 2 m
+    /// lasting a fraction of a second below a long one at 20 m: when no plan keeps every pair
+    /// apart, this makes the solver take the one that passes widest.
+    pub closest_approach_weight_s: f64,
+    /// While forming, the distance kept grows along the prediction by this, m/s (default 0:
+    /// the same all along): from `d_safe_m` plus the forming margin at the prediction's start
+    /// to that plus this times the prediction's length at its end. A turning airframe strays
+    /// from its prediction the more the further ahead it is predicted.
+    pub d_safe_forming_growth_mps: f64,
     /// Which pairs must stay within `d_com_m`: `"all-pairs"` (default, the paper's eq. 5),
     /// `"leader"` (each aircraft and the leader) or `"graph"` (the pairs of
     /// `comm_neighbours`, or without them the minimum spanning tree of the positions at the
@@ -344,6 +355,8 @@ impl Default for RhcSection {
             rollout_radius_m: 60.0,
             d_safe_margin_m: 0.0,
             d_safe_forming_margin_m: None,
+            closest_approach_weight_s: 0.0,
+            d_safe_forming_growth_mps: 0.0,
             comm: CommMode::AllPairs,
             comm_neighbours: Vec::new(),
         }
@@ -728,6 +741,18 @@ impl ControllerConfig {
         within("controller.d_com_m", c.d_com_m, 1e-3, 1e7)?;
         within("controller.d_safe_margin_m", c.d_safe_margin_m, 0.0, 1e6)?;
         within(
+            "controller.d_safe_forming_growth_mps",
+            c.d_safe_forming_growth_mps,
+            0.0,
+            1e3,
+        )?;
+        within(
+            "controller.closest_approach_weight_s",
+            c.closest_approach_weight_s,
+            0.0,
+            1e6,
+        )?;
+        within(
             "controller.roll_change_weight",
             c.roll_change_weight,
             0.0,
@@ -820,6 +845,7 @@ impl ControllerConfig {
                 leader_reference: None,
                 leader_fixed: None,
                 roll_change_weight: c.roll_change_weight,
+                closest_weight_s: c.closest_approach_weight_s,
                 approach: (c.approach_weight > 0.0).then_some(Approach {
                     weight_per_m: c.approach_weight,
                     radius_m: c.approach_radius_m,
@@ -852,6 +878,7 @@ impl ControllerConfig {
                 .map(|&[a, b]| (a - 1, b - 1))
                 .collect(),
             forming_keep_apart_m: c.forming_keep_apart_m(),
+            forming_growth_mps: c.d_safe_forming_growth_mps,
         })
     }
 }

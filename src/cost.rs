@@ -189,6 +189,13 @@ pub struct CostParams {
     /// Penalty weight omega.
     pub omega: f64,
     pub d_safe_m: f64,
+    /// Each step in which a pair comes within the distance kept adds `omega` times this, s,
+    /// times how far inside at its deepest (twice, like the integral; paper: 0). The integral
+    /// alone prices a brief pass at 2 m below a long one at 20 m.
+    pub closest_weight_s: f64,
+    /// How fast the distance kept grows along the prediction, m/s (paper: 0): `d_safe_m` is
+    /// kept at the prediction's end, `growth (T - t)` less at `t` into a prediction `T` long.
+    pub d_safe_growth_mps: f64,
     pub d_com_m: f64,
     /// Frame of the slots' positions (paper: earth).
     pub slot_frame: SlotFrame,
@@ -232,6 +239,8 @@ impl CostParams {
             q_diag,
             omega,
             d_safe_m,
+            closest_weight_s: 0.0,
+            d_safe_growth_mps: 0.0,
             d_com_m,
             slot_frame: SlotFrame::Earth,
             leader_reference: None,
@@ -1245,13 +1254,13 @@ fn evaluate_lanes<const STATS: bool, const W: usize>(
             }
         }
         for pc in pairs {
-            pair_terms::<STATS, W>(&p, sc, pc, dt, &mut penalty, &mut min2, &mut max2);
+            pair_terms::<STATS, W>(&p, sc, pc, step, &mut penalty, &mut min2, &mut max2);
         }
     }
     [tracking, penalty, min2, max2]
 }
 
-/// The penalty terms of pair `pc` in the current step into `penalty` (and its distance
+/// The penalty terms of pair `pc` in step `step` into `penalty` (and its distance
 /// statistics into `min2`/`max2` with `STATS`), from the samples in `sc`, for
 /// [`evaluate_lanes`] and [`rest::rest_lanes`].
 #[inline(always)]
@@ -1259,13 +1268,18 @@ fn pair_terms<const STATS: bool, const W: usize>(
     p: &CostParams,
     sc: &Scratch,
     pc: &PairCheck,
-    dt: f64,
+    step: usize,
     penalty: &mut Lanes,
     min2: &mut Lanes,
     max2: &mut Lanes,
 ) {
     let stride = p.samples_per_step + 1;
-    let safe2 = p.d_safe_m * p.d_safe_m;
+    let dt = p.horizon_s / p.samples_per_step as f64;
+    // The distance kept at the end of sample interval q (`d_safe_m` throughout without a
+    // growth: `growth * x` is then 0 and the subtraction exact).
+    let t_end = p.horizon_s * p.prediction_steps as f64;
+    let t_step = p.horizon_s * step as f64;
+    let keep_at = |q: usize| p.d_safe_m - p.d_safe_growth_mps * (t_end - (t_step + q as f64 * dt));
     let com2 = p.d_com_m * p.d_com_m;
     let (a, b) = (pc.a, pc.b);
     let (xa, xb) = (
@@ -1336,7 +1350,10 @@ fn pair_terms<const STATS: bool, const W: usize>(
         for l in 0..W {
             (rx0[l], ry0[l]) = (xa[0][l] - xb[0][l], ya[0][l] - yb[0][l]);
         }
+        let mut depth = [0.0f64; LANES];
         for q in 1..stride {
+            let keep = keep_at(q);
+            let keep2 = keep * keep;
             for l in 0..W {
                 let (rx1, ry1) = (xa[q][l] - xb[q][l], ya[q][l] - yb[q][l]);
                 // Closest approach on the segment from r0 to r1.
@@ -1350,9 +1367,20 @@ fn pair_terms<const STATS: bool, const W: usize>(
                 if STATS {
                     min2[l] = if exact[l] { min2[l].min(c2) } else { min2[l] };
                 }
-                let term = 2.0 * (p.d_safe_m - c2.sqrt()) * dt;
-                penalty[l] += if exact[l] && c2 < safe2 { term } else { 0.0 };
+                let inside = keep - c2.sqrt();
+                let hit = exact[l] && c2 < keep2;
+                penalty[l] += if hit { 2.0 * inside * dt } else { 0.0 };
+                depth[l] = if hit && inside > depth[l] {
+                    inside
+                } else {
+                    depth[l]
+                };
                 (rx0[l], ry0[l]) = (rx1, ry1);
+            }
+        }
+        if p.closest_weight_s > 0.0 {
+            for l in 0..W {
+                penalty[l] += 2.0 * depth[l] * p.closest_weight_s;
             }
         }
     }
@@ -1539,6 +1567,11 @@ mod tests {
     /// so that at every sample instant they are 6 m or more apart along the line: the crossing
     /// falls between samples 4 and 5.
     fn head_on(lateral: f64) -> (FormationCost, Vec<f64>) {
+        head_on_weighed(lateral, 0.0)
+    }
+
+    /// [`head_on`] with the closest approach weighed at `w` s.
+    fn head_on_weighed(lateral: f64, w: f64) -> (FormationCost, Vec<f64>) {
         let start = vec![
             State::new(60.0, 0.0, -27.0, 0.0),
             State::new(60.0, PI, 27.0, lateral),
@@ -1547,6 +1580,7 @@ mod tests {
         // They end 66 m apart: keep Dcom out of the way.
         let p = CostParams {
             d_com_m: 1000.0,
+            closest_weight_s: w,
             ..params()
         };
         let cost = FormationCost::new(AircraftParams::default(), p, start, slots, 0);
@@ -1570,6 +1604,81 @@ mod tests {
         let b = cost.breakdown(&x);
         assert_eq!(b.penalty_integral, 0.0, "{b:?}");
         assert!((b.min_pair_m - 6.0).abs() < 1e-6, "{b:?}");
+    }
+
+    /// The closest-approach term adds `2 w (Dsafe - closest)` per step on top of the integral:
+    /// here the head-on pass at 2 m, between samples, in the first and only step.
+    #[test]
+    fn the_closest_approach_is_weighed_on_top_of_the_integral() {
+        let (mut plain, x) = head_on(2.0);
+        let integral = plain.breakdown(&x).penalty_integral;
+        assert!((integral - 2.0 * 3.0 * 0.1).abs() < 1e-9, "{integral}");
+        let (mut weighed, _) = head_on_weighed(2.0, 4.0);
+        let b = weighed.breakdown(&x);
+        assert!((b.min_pair_m - 2.0).abs() < 1e-6, "{b:?}");
+        let want = integral + 2.0 * 4.0 * (5.0 - 2.0);
+        assert!((b.penalty_integral - want).abs() < 1e-9, "{b:?}");
+    }
+
+    /// The paper's integral prices a brief pass at 1 m below a second side by side at 4 m;
+    /// with the closest approach weighed at 1 s the pass costs more.
+    #[test]
+    fn weighed_closest_approaches_make_a_deep_pass_cost_more_than_a_shallow_shadow() {
+        let penalty = |start: Vec<State>, w: f64| {
+            let slots = vec![[0.0; 4]; 2];
+            let p = CostParams {
+                d_com_m: 1000.0,
+                closest_weight_s: w,
+                ..params()
+            };
+            let mut c = FormationCost::new(AircraftParams::default(), p, start, slots, 0);
+            c.breakdown(&[2000.0, 0.0, 2000.0, 0.0]).penalty_integral
+        };
+        let pass = || {
+            vec![
+                State::new(60.0, 0.0, -27.0, 0.0),
+                State::new(60.0, PI, 27.0, 1.0),
+            ]
+        };
+        let shadow = || {
+            vec![
+                State::new(60.0, 0.0, 0.0, 0.0),
+                State::new(60.0, 0.0, 0.0, 4.0),
+            ]
+        };
+        assert!(penalty(pass(), 0.0) < penalty(shadow(), 0.0));
+        assert!(penalty(pass(), 1.0) > penalty(shadow(), 1.0));
+    }
+
+    /// With a growth of 2 m/s the 10 m kept at the end of a 2 s prediction is 6 m at its
+    /// start: two aircraft side by side 8 m apart are inside it only in the second half.
+    #[test]
+    fn the_distance_kept_grows_along_the_prediction() {
+        let penalty = |growth: f64| {
+            let start = vec![
+                State::new(60.0, 0.0, 0.0, 0.0),
+                State::new(60.0, 0.0, 0.0, 8.0),
+            ];
+            let p = CostParams {
+                d_safe_m: 10.0,
+                d_safe_growth_mps: growth,
+                d_com_m: 1000.0,
+                ..CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 50.0)
+            };
+            let mut c =
+                FormationCost::new(AircraftParams::default(), p, start, vec![[0.0; 4]; 2], 0);
+            let trim = [2000.0, 0.0, 2000.0, 0.0];
+            c.breakdown(&[trim, trim].concat()).penalty_integral
+        };
+        // 2 m inside for 2 s, both orderings.
+        assert!((penalty(0.0) - 2.0 * 2.0 * 2.0).abs() < 1e-9);
+        // Inside by 2 t - 2 at the end t of each 0.1 s interval past 1 s: 0.2, 0.4, .. 2.0.
+        let want: f64 = (1..=10).map(|q| 2.0 * 0.2 * q as f64 * 0.1).sum();
+        assert!(
+            (penalty(2.0) - want).abs() < 1e-9,
+            "{} {want}",
+            penalty(2.0)
+        );
     }
 
     #[test]

@@ -334,13 +334,15 @@ fn the_optimal_deal_is_made_in_the_commanded_course_frame() {
 }
 
 #[test]
-fn pairs_are_kept_farther_apart_and_rolled_out_while_far_from_the_slots_and_after_new_slots() {
+fn pairs_are_kept_farther_apart_growing_and_rolled_out_while_far_from_the_slots_and_after_new_slots(
+) {
     let mut cc = ControllerConfig::default();
     cc.solver.population = 20;
     cc.solver.generations = 5;
     cc.controller.d_safe_margin_m = 1.0;
     cc.controller.d_safe_forming_margin_m = Some(3.0);
     cc.controller.rollout_steps = 3;
+    cc.controller.d_safe_forming_growth_mps = 2.0;
     let setup = DriverSetup::paper(
         cc.planner_params().expect("valid"),
         vec![[0.0; 4], [0.0, 0.0, 0.0, -10.0]],
@@ -350,7 +352,8 @@ fn pairs_are_kept_farther_apart_and_rolled_out_while_far_from_the_slots_and_afte
         false,
     );
     let formed = cc.controller.d_safe_m + 1.0;
-    let forming = cc.controller.d_safe_m + 3.0;
+    // At the end of the 1 s prediction, grown by 2 m/s from the margin while forming only.
+    let forming = cc.controller.d_safe_m + 3.0 + 2.0;
     let mut d = Driver::new(setup, 2);
     let (mut kept, mut rolled) = (Vec::new(), Vec::new());
     // 20 m East of the slot at the first two boundaries, then in it; then new slots 20 m

@@ -50,7 +50,8 @@ pub struct HorizonRecord {
     #[serde(default)]
     pub leader: usize,
     /// The distance the solve kept every pair apart, m: `d_safe_m` plus the margin, or plus
-    /// the forming margin while the formation forms (0 in records older than this field).
+    /// the forming margin while the formation forms, at the prediction's end when it grows
+    /// along it (`d_safe_forming_growth_mps`; 0 in records older than this field).
     #[serde(default)]
     pub keep_apart_m: f64,
 }

@@ -36,6 +36,9 @@ pub struct PlannerParams {
     /// any horizon has ended): turns and crossings, which a short prediction of a real
     /// airframe gets wrong by more than it does near the slots.
     pub forming_keep_apart_m: Option<f64>,
+    /// While forming, the distance kept grows along the prediction by this, m/s, from the
+    /// forming distance at its start (default 0: the same all along).
+    pub forming_growth_mps: f64,
 }
 
 /// One horizon's solution.
@@ -230,14 +233,23 @@ impl Planner {
     /// with a rollout throughout and no radius, the held V's slot error was 8.0 m at the 95th
     /// percentile, against 2.8 to 3.8 m in the flights without).
     pub fn set_forming(&mut self, forming: bool) {
-        self.params.cost.d_safe_m = match self.params.forming_keep_apart_m {
+        let start = match self.params.forming_keep_apart_m {
             Some(d) if forming => d,
             _ => self.formed_keep_apart_m,
         };
+        let growth = if forming {
+            self.params.forming_growth_mps
+        } else {
+            0.0
+        };
+        let c = &mut self.params.cost;
+        c.d_safe_growth_mps = growth;
+        c.d_safe_m = start + growth * c.horizon_s * c.prediction_steps as f64;
         self.params.cost.rollout = self.rollout.filter(|_| forming);
     }
 
-    /// The distance the next solve keeps every pair apart, m.
+    /// The distance the next solve keeps every pair apart, m (at the prediction's end, when
+    /// it grows along it).
     pub fn keep_apart_m(&self) -> f64 {
         self.params.cost.d_safe_m
     }

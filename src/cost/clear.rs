@@ -138,6 +138,9 @@ pub(super) mod tests {
                     ceiling_mps: 8.0,
                 });
             }
+            if fleet % 7 == 4 {
+                params.closest_weight_s = 2.5;
+            }
             let slots = vec![[0.0; 4]; n];
             let mut cost = FormationCost::new(aircraft, params, start, slots, 0);
             if fleet % 3 == 2 {

@@ -85,7 +85,7 @@ pub(super) fn rest_lanes<const W: usize>(
             sample_one::<BLOCK, W>(core, sc, step, p.samples_per_step, dt, i);
         }
         for pc in pairs {
-            pair_terms::<false, W>(&p, sc, pc, dt, &mut penalty, &mut min2, &mut max2);
+            pair_terms::<false, W>(&p, sc, pc, step, &mut penalty, &mut min2, &mut max2);
         }
     }
     [[0.0; LANES], penalty, [0.0; LANES], [0.0; LANES]]
