@@ -127,7 +127,9 @@ pub struct RhcSection {
     /// While forming, the distance kept grows along the prediction by this, m/s (default 0:
     /// the same all along): from `d_safe_m` plus the forming margin at the prediction's start
     /// to that plus this times the prediction's length at its end. A turning airframe strays
-    /// from its prediction the more the further ahead it is predicted.
+    /// from its prediction the more the further ahead it is predicted. It grows for every
+    /// pair, also for wingmen whose slots are closer than that: it then holds them off their
+    /// slots (one ArduPlane SITL flight, README).
     pub d_safe_forming_growth_mps: f64,
     /// Which pairs must stay within `d_com_m`: `"all-pairs"` (default, the paper's eq. 5),
     /// `"leader"` (each aircraft and the leader) or `"graph"` (the pairs of
