@@ -84,16 +84,6 @@ impl Noise {
     }
 }
 
-fn closest(states: &[State]) -> f64 {
-    let mut d = f64::INFINITY;
-    for (i, a) in states.iter().enumerate() {
-        for b in &states[i + 1..] {
-            d = d.min((a.x_m - b.x_m).hypot(a.y_m - b.y_m));
-        }
-    }
-    d
-}
-
 /// The closest pair of one run from `start`, recorded at mission time `t_s`.
 fn run(
     a: &Args,
@@ -124,7 +114,7 @@ fn run(
             .collect();
         for q in 1..=20 {
             let at: Vec<State> = flights.iter().map(|f| f.at(0.05 * q as f64)).collect();
-            near = near.min(closest(&at));
+            near = near.min(wingman::closest::pair_range(&at).0);
         }
         states = flights.iter().map(|f| f.at(1.0)).collect();
         t += 1.0;
