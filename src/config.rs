@@ -127,9 +127,11 @@ pub struct RhcSection {
     /// While forming, the distance kept grows along the prediction by this, m/s (default 0:
     /// the same all along): from `d_safe_m` plus the forming margin at the prediction's start
     /// to that plus this times the prediction's length at its end. A turning airframe strays
-    /// from its prediction the more the further ahead it is predicted. It grows for every
-    /// pair, also for wingmen whose slots are closer than that: it then holds them off their
-    /// slots (one ArduPlane SITL flight, README).
+    /// from its prediction the more the further ahead it is predicted. For two wingmen it
+    /// grows no further than their slots' distance less twice `tolerance.tolerance_m` (and
+    /// not at all for neighbours whose slots are closer than that to the forming distance):
+    /// grown for every pair, it held neighbours off their slots (one ArduPlane SITL flight,
+    /// README).
     pub d_safe_forming_growth_mps: f64,
     /// Which pairs must stay within `d_com_m`: `"all-pairs"` (default, the paper's eq. 5),
     /// `"leader"` (each aircraft and the leader) or `"graph"` (the pairs of
@@ -848,6 +850,8 @@ impl ControllerConfig {
                 leader_fixed: None,
                 roll_change_weight: c.roll_change_weight,
                 closest_weight_s: c.closest_approach_weight_s,
+                // Forming ends with every plane within twice the tolerance of its slot.
+                d_safe_growth_slack_m: 2.0 * self.tolerance.tolerance_m,
                 approach: (c.approach_weight > 0.0).then_some(Approach {
                     weight_per_m: c.approach_weight,
                     radius_m: c.approach_radius_m,

@@ -196,6 +196,11 @@ pub struct CostParams {
     /// How fast the distance kept grows along the prediction, m/s (paper: 0): `d_safe_m` is
     /// kept at the prediction's end, `growth (T - t)` less at `t` into a prediction `T` long.
     pub d_safe_growth_mps: f64,
+    /// While it grows, the distance kept between two members grows no further than their
+    /// slots' distance less this, m (and never below where it starts; paper: 0, unused).
+    /// Two planes each within half of this of their slots are then never held apart:
+    /// neighbours whose slots are closer than the grown distance keep their start distance.
+    pub d_safe_growth_slack_m: f64,
     pub d_com_m: f64,
     /// Frame of the slots' positions (paper: earth).
     pub slot_frame: SlotFrame,
@@ -241,6 +246,7 @@ impl CostParams {
             d_safe_m,
             closest_weight_s: 0.0,
             d_safe_growth_mps: 0.0,
+            d_safe_growth_slack_m: 0.0,
             d_com_m,
             slot_frame: SlotFrame::Earth,
             leader_reference: None,
@@ -303,7 +309,7 @@ impl Isa {
 }
 
 /// One pair of aircraft the cost looks at, and for which terms.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct PairCheck {
     a: usize,
     b: usize,
@@ -311,6 +317,9 @@ struct PairCheck {
     safe: bool,
     /// The pair is under the communication constraint and may get beyond Dcom.
     com: bool,
+    /// The most the distance kept grows to for this pair, m (infinite: as far as
+    /// [`CostParams::d_safe_m`]; see [`CostParams::d_safe_growth_slack_m`]).
+    keep_max_m: f64,
 }
 
 /// The pairs the cost looks at among `start` (members `0..members`, the rest obstacles): every
@@ -320,6 +329,7 @@ fn pairs(
     aircraft: &AircraftParams,
     params: &CostParams,
     start: &[State],
+    slots: &[[f64; 4]],
     leader: usize,
     neighbours: &[(usize, usize)],
     members: usize,
@@ -331,6 +341,17 @@ fn pairs(
         .iter()
         .map(|s| FormationCost::reach_m(aircraft, params, s))
         .collect();
+    // A growing distance kept stops, for two members, at their slots' distance less the
+    // slack (no lower than it starts); from an obstacle it grows all the way.
+    let grown = params.d_safe_growth_mps * params.horizon_s * params.prediction_steps as f64;
+    let keep_max = |a: usize, b: usize| -> f64 {
+        if params.d_safe_growth_mps == 0.0 || b >= members {
+            return f64::INFINITY;
+        }
+        let (sa, sb) = (&slots[a], &slots[b]);
+        let apart = (sa[2] - sb[2]).hypot(sa[3] - sb[3]);
+        (apart - params.d_safe_growth_slack_m).max(params.d_safe_m - grown)
+    };
     let mut all_pairs = Vec::with_capacity(n * n.saturating_sub(1) / 2);
     let mut pruned = Vec::new();
     for a in 0..members {
@@ -338,11 +359,13 @@ fn pairs(
             // A pair with an obstacle keeps only Dsafe (Dcom must not pull anyone towards a
             // vehicle nobody commands).
             let com = b < members && comm.binary_search(&(a, b)).is_ok();
+            let keep_max_m = keep_max(a, b);
             all_pairs.push(PairCheck {
                 a,
                 b,
                 safe: true,
                 com,
+                keep_max_m,
             });
             let d0 = (positions[a].0 - positions[b].0).hypot(positions[a].1 - positions[b].1);
             // Both may close (or open) the distance by at most their reach; a small
@@ -353,6 +376,7 @@ fn pairs(
                 b,
                 safe: d0 - r < params.d_safe_m,
                 com: com && d0 + r > params.d_com_m,
+                keep_max_m,
             };
             if check.safe || check.com {
                 pruned.push(check);
@@ -512,7 +536,7 @@ impl FormationCost {
                 (lo[k + 1], hi[k + 1]) = (u.roll_rad, u.roll_rad);
             }
         }
-        let (all_pairs, pruned) = pairs(&aircraft, &params, &start, leader, neighbours, n);
+        let (all_pairs, pruned) = pairs(&aircraft, &params, &start, &slots, leader, neighbours, n);
         let start_sin_cos = start.iter().map(|s| sin_cos(s.psi_rad)).collect();
         let start_lanes = start.iter().map(|&s| StateLanes::splat(s)).collect();
         let stride = params.samples_per_step + 1;
@@ -617,6 +641,7 @@ impl FormationCost {
             &c.aircraft,
             &c.params,
             &c.start,
+            &c.slots,
             c.leader,
             &c.neighbours,
             members,
@@ -1276,10 +1301,13 @@ fn pair_terms<const STATS: bool, const W: usize>(
     let stride = p.samples_per_step + 1;
     let dt = p.horizon_s / p.samples_per_step as f64;
     // The distance kept at the end of sample interval q (`d_safe_m` throughout without a
-    // growth: `growth * x` is then 0 and the subtraction exact).
+    // growth: `growth * x` is then 0, the subtraction exact and the pair's most infinite).
     let t_end = p.horizon_s * p.prediction_steps as f64;
     let t_step = p.horizon_s * step as f64;
-    let keep_at = |q: usize| p.d_safe_m - p.d_safe_growth_mps * (t_end - (t_step + q as f64 * dt));
+    let keep_at = |q: usize| {
+        let grown = p.d_safe_m - p.d_safe_growth_mps * (t_end - (t_step + q as f64 * dt));
+        grown.min(pc.keep_max_m)
+    };
     let com2 = p.d_com_m * p.d_com_m;
     let (a, b) = (pc.a, pc.b);
     let (xa, xb) = (
@@ -1665,8 +1693,9 @@ mod tests {
                 d_com_m: 1000.0,
                 ..CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 50.0)
             };
-            let mut c =
-                FormationCost::new(AircraftParams::default(), p, start, vec![[0.0; 4]; 2], 0);
+            // Slots far apart: the growth is not stopped by them.
+            let slots = vec![[0.0; 4], [0.0, 0.0, 0.0, 100.0]];
+            let mut c = FormationCost::new(AircraftParams::default(), p, start, slots, 0);
             let trim = [2000.0, 0.0, 2000.0, 0.0];
             c.breakdown(&[trim, trim].concat()).penalty_integral
         };
@@ -1679,6 +1708,49 @@ mod tests {
             "{} {want}",
             penalty(2.0)
         );
+    }
+
+    /// The same growth, 6 m at the start to 10 m at the end, for two members whose slots
+    /// are `apart` m apart (4 m of slack): it stops at `apart - 4`, and never below 6 m. From
+    /// an obstacle it grows all the way, whatever the slots.
+    #[test]
+    fn the_distance_kept_grows_no_further_than_the_slots_less_the_slack() {
+        let penalty = |apart: f64, obstacle: bool| {
+            let start = vec![
+                State::new(60.0, 0.0, 0.0, 0.0),
+                State::new(60.0, 0.0, 0.0, 8.0),
+            ];
+            let p = CostParams {
+                d_safe_m: 10.0,
+                d_safe_growth_mps: 2.0,
+                d_safe_growth_slack_m: 4.0,
+                d_com_m: 1000.0,
+                ..CostParams::paper(1.0, 2, 10, [1.0; 4], 1e10, 5.0, 50.0)
+            };
+            let slots = vec![[0.0; 4], [0.0, 0.0, 0.0, apart]];
+            let c = FormationCost::new(AircraftParams::default(), p, start, slots, 0);
+            let trim = Control::new(2000.0, 0.0);
+            let mut c = if obstacle {
+                c.with_obstacle_plans(1, &[vec![trim; 2]])
+            } else {
+                c
+            };
+            let u = [2000.0, 0.0, 2000.0, 0.0];
+            c.breakdown(&[u, u].concat()).penalty_integral
+        };
+        // Slots 11 m apart: at most 7 m kept, and the two are 8 m apart.
+        assert_eq!(penalty(11.0, false), 0.0);
+        // Slots 3 m apart: 6 m kept throughout (not -1 m).
+        assert_eq!(penalty(3.0, false), 0.0);
+        // Slots 13 m apart: 9 m at most, reached at 1.5 s; inside by 2 t - 2 from 1 s, then
+        // by 1 m: 0.2, 0.4, .. 1.0 and five times 1.0, twice, over 0.1 s each.
+        let want = (0.2 + 0.4 + 0.6 + 0.8 + 1.0 + 5.0) * 2.0 * 0.1;
+        let got = penalty(13.0, false);
+        assert!((got - want).abs() < 1e-9, "{got} {want}");
+        // From an obstacle: as without the slots (the test above).
+        let full: f64 = (1..=10).map(|q| 2.0 * 0.2 * q as f64 * 0.1).sum();
+        let got = penalty(11.0, true);
+        assert!((got - full).abs() < 1e-9, "{got} {full}");
     }
 
     #[test]
