@@ -63,6 +63,11 @@ pub struct RhcSection {
     pub horizon_s: f64,
     /// Prediction length p, in horizons.
     pub prediction_steps: usize,
+    /// Prediction length while the formation forms, in horizons (default:
+    /// `prediction_steps`): while the last horizon ended with a vehicle more than twice
+    /// `tolerance.tolerance_m` from its slot. A longer prediction sees a crossing sooner;
+    /// near the slots the shorter one holds the formation steadier through latency.
+    pub forming_prediction_steps: Option<usize>,
     /// Horizons applied per solve, m (0 < m <= p).
     pub apply_steps: usize,
     /// Distance samples per horizon for the penalty integral (>= 10).
@@ -342,6 +347,7 @@ impl Default for RhcSection {
         Self {
             horizon_s: 1.0,
             prediction_steps: 1,
+            forming_prediction_steps: None,
             apply_steps: 1,
             samples_per_horizon: 10,
             q_diag: [1.0; 4],
@@ -568,6 +574,13 @@ impl ControllerConfig {
                 "must satisfy 0 < apply_steps <= prediction_steps",
             ));
         }
+        if let Some(p) = c.forming_prediction_steps.filter(|&p| p < c.apply_steps) {
+            return Err(Invalid::new(
+                "controller.forming_prediction_steps",
+                p,
+                "must be >= apply_steps",
+            ));
+        }
         if c.samples_per_horizon < 10 {
             return Err(Invalid::new(
                 "controller.samples_per_horizon",
@@ -731,6 +744,9 @@ impl ControllerConfig {
         let c = &self.controller;
         within("controller.horizon_s", c.horizon_s, 0.01, 3600.0)?;
         count_within("controller.prediction_steps", c.prediction_steps, 1, 1000)?;
+        if let Some(p) = c.forming_prediction_steps {
+            count_within("controller.forming_prediction_steps", p, 1, 1000)?;
+        }
         count_within(
             "controller.samples_per_horizon",
             c.samples_per_horizon,
@@ -885,6 +901,7 @@ impl ControllerConfig {
                 .collect(),
             forming_keep_apart_m: c.forming_keep_apart_m(),
             forming_growth_mps: c.d_safe_forming_growth_mps,
+            forming_prediction_steps: c.forming_prediction_steps,
         })
     }
 }

@@ -240,7 +240,6 @@ impl Driver {
                 snap = self.prepare(&views, now_s);
             }
         }
-        let planned = self.planning_slots(now_s);
         let closed = self.close(snap.as_ref());
         let reached_stop =
             self.setup.stop_when_reached && closed.as_ref().is_some_and(|r| r.within_tolerance);
@@ -253,6 +252,8 @@ impl Driver {
         let near = 2.0 * self.setup.tolerances.position_m;
         let forming = !closed.as_ref().is_some_and(|r| r.max_slot_error_m <= near);
         self.planner.set_forming(forming);
+        // After `set_forming`: the prediction's length may follow it.
+        let planned = self.planning_slots(now_s);
         let k = self.k;
         self.k += 1;
         let step = match snap {
@@ -329,7 +330,7 @@ impl Driver {
         let at = crate::obstacle::Prediction {
             apply_at_s: now_s,
             step_s: self.setup.params.cost.horizon_s,
-            steps: self.setup.params.cost.prediction_steps,
+            steps: self.planner.prediction_steps(),
             keep_s: self.obstacle_prediction_s,
             fallback_roll_rad: self
                 .fallback_roll_rad
@@ -578,8 +579,11 @@ impl Driver {
     /// configured leader): the setup's, or on the way to them while a change is under way,
     /// taken at the end of the prediction's middle step (where the plan is centred).
     fn planning_slots(&mut self, now_s: f64) -> Vec<[f64; 4]> {
-        let c = &self.setup.params.cost;
-        let at_s = now_s + c.horizon_s * (c.prediction_steps + 1) as f64 / 2.0;
+        let (h, p) = (
+            self.setup.params.cost.horizon_s,
+            self.planner.prediction_steps(),
+        );
+        let at_s = now_s + h * (p + 1) as f64 / 2.0;
         let moving = self
             .change
             .as_mut()

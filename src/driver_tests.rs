@@ -334,7 +334,7 @@ fn the_optimal_deal_is_made_in_the_commanded_course_frame() {
 }
 
 #[test]
-fn pairs_are_kept_farther_apart_growing_and_rolled_out_while_far_from_the_slots_and_after_new_slots(
+fn pairs_are_kept_farther_apart_growing_predicted_longer_and_rolled_out_while_far_from_the_slots_and_after_new_slots(
 ) {
     let mut cc = ControllerConfig::default();
     cc.solver.population = 20;
@@ -343,6 +343,7 @@ fn pairs_are_kept_farther_apart_growing_and_rolled_out_while_far_from_the_slots_
     cc.controller.d_safe_forming_margin_m = Some(3.0);
     cc.controller.rollout_steps = 3;
     cc.controller.d_safe_forming_growth_mps = 2.0;
+    cc.controller.forming_prediction_steps = Some(2);
     let setup = DriverSetup::paper(
         cc.planner_params().expect("valid"),
         vec![[0.0; 4], [0.0, 0.0, 0.0, -10.0]],
@@ -352,10 +353,11 @@ fn pairs_are_kept_farther_apart_growing_and_rolled_out_while_far_from_the_slots_
         false,
     );
     let formed = cc.controller.d_safe_m + 1.0;
-    // At the end of the 1 s prediction, grown by 2 m/s from the margin while forming only.
-    let forming = cc.controller.d_safe_m + 3.0 + 2.0;
+    // At the end of the prediction, 2 s long while forming, grown by 2 m/s from the margin
+    // while forming only.
+    let forming = cc.controller.d_safe_m + 3.0 + 2.0 * 2.0;
     let mut d = Driver::new(setup, 2);
-    let (mut kept, mut rolled) = (Vec::new(), Vec::new());
+    let (mut kept, mut rolled, mut steps) = (Vec::new(), Vec::new(), Vec::new());
     // 20 m East of the slot at the first two boundaries, then in it; then new slots 20 m
     // farther West. A horizon is closed (and judged) at the next boundary; forming is more
     // than twice the position tolerance from a slot.
@@ -375,9 +377,11 @@ fn pairs_are_kept_farther_apart_growing_and_rolled_out_while_far_from_the_slots_
                 .keep_apart_m,
         );
         rolled.push(d.planner.rolls_out());
+        steps.push(d.planner.prediction_steps());
     }
     // Horizon 1 is solved after horizon 0 ended out of tolerance, horizon 2 after horizon 1
     // ended in the slot, horizon 4 after the change. The rollout is on while forming only.
     assert_eq!(kept, [forming, forming, formed, formed, forming]);
     assert_eq!(rolled, [true, true, false, false, true]);
+    assert_eq!(steps, [2, 2, 1, 1, 2]);
 }

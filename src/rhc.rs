@@ -39,6 +39,9 @@ pub struct PlannerParams {
     /// While forming, the distance kept grows along the prediction by this, m/s, from the
     /// forming distance at its start (default 0: the same all along).
     pub forming_growth_mps: f64,
+    /// The prediction's length in steps while the formation forms, when it differs from
+    /// `cost`'s (default none: the same throughout).
+    pub forming_prediction_steps: Option<usize>,
 }
 
 /// One horizon's solution.
@@ -67,6 +70,8 @@ pub struct Planner {
     obstacles: Vec<Obstacle>,
     /// The cost's `d_safe_m` near the slots: `params.cost`'s as given.
     formed_keep_apart_m: f64,
+    /// The cost's prediction length near the slots: `params.cost`'s as given.
+    formed_prediction_steps: usize,
     /// The cost's rollout, used while the formation forms only (see [`Self::set_forming`]).
     rollout: Option<crate::cost::Rollout>,
 }
@@ -75,6 +80,7 @@ impl Planner {
     pub fn new(params: PlannerParams, fleet_size: usize) -> Self {
         let rng = ChaCha8Rng::seed_from_u64(params.seed);
         let formed_keep_apart_m = params.cost.d_safe_m;
+        let formed_prediction_steps = params.cost.prediction_steps;
         let rollout = params.cost.rollout;
         Self {
             params,
@@ -82,6 +88,7 @@ impl Planner {
             previous: vec![None; fleet_size],
             obstacles: Vec::new(),
             formed_keep_apart_m,
+            formed_prediction_steps,
             rollout,
         }
     }
@@ -226,8 +233,8 @@ impl Planner {
     }
 
     /// Solve from the next horizon on as for a forming formation or one near its slots: keep
-    /// pairs as far apart as [`PlannerParams::forming_keep_apart_m`] says (when given), and
-    /// continue the wingmen's flights by the cost's rollout ([`crate::cost::Rollout`], when
+    /// pairs as far apart as [`PlannerParams::forming_keep_apart_m`] says (when given), predict
+    /// [`PlannerParams::forming_prediction_steps`] (when given), and continue the wingmen's flights by the cost's rollout ([`crate::cost::Rollout`], when
     /// given) while forming only. Near the slots the prediction alone flies the formation: the
     /// rollout's plain law, many steps long, would outweigh it (in one ArduPlane SITL flight
     /// with a rollout throughout and no radius, the held V's slot error was 8.0 m at the 95th
@@ -242,10 +249,20 @@ impl Planner {
         } else {
             0.0
         };
+        let steps = match self.params.forming_prediction_steps {
+            Some(p) if forming => p,
+            _ => self.formed_prediction_steps,
+        };
         let c = &mut self.params.cost;
+        c.prediction_steps = steps;
         c.d_safe_growth_mps = growth;
         c.d_safe_m = start + growth * c.horizon_s * c.prediction_steps as f64;
         self.params.cost.rollout = self.rollout.filter(|_| forming);
+    }
+
+    /// The steps the next solve predicts (see [`Self::set_forming`]).
+    pub fn prediction_steps(&self) -> usize {
+        self.params.cost.prediction_steps
     }
 
     /// The distance the next solve keeps every pair apart, m (at the prediction's end, when
