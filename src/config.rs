@@ -133,8 +133,8 @@ pub struct RhcSection {
     /// the same all along): from `d_safe_m` plus the forming margin at the prediction's start
     /// to that plus this times the prediction's length at its end. A turning airframe strays
     /// from its prediction the more the further ahead it is predicted. For two wingmen it
-    /// grows no further than their slots' distance less twice `tolerance.tolerance_m` (and
-    /// not at all for neighbours whose slots are closer than that to the forming distance):
+    /// grows no further than their slots' distance less twice `tolerance.tolerance_m`, and
+    /// never below the forming distance (so not at all for neighbours closer than that):
     /// grown for every pair, it held neighbours off their slots (one ArduPlane SITL flight,
     /// README).
     pub d_safe_forming_growth_mps: f64,

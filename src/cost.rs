@@ -1715,10 +1715,10 @@ mod tests {
     /// an obstacle it grows all the way, whatever the slots.
     #[test]
     fn the_distance_kept_grows_no_further_than_the_slots_less_the_slack() {
-        let penalty = |apart: f64, obstacle: bool| {
+        let penalty_at = |lateral: f64, apart: f64, obstacle: bool| {
             let start = vec![
                 State::new(60.0, 0.0, 0.0, 0.0),
-                State::new(60.0, 0.0, 0.0, 8.0),
+                State::new(60.0, 0.0, 0.0, lateral),
             ];
             let p = CostParams {
                 d_safe_m: 10.0,
@@ -1738,10 +1738,14 @@ mod tests {
             let u = [2000.0, 0.0, 2000.0, 0.0];
             c.breakdown(&[u, u].concat()).penalty_integral
         };
+        let penalty = |apart: f64, obstacle: bool| penalty_at(8.0, apart, obstacle);
         // Slots 11 m apart: at most 7 m kept, and the two are 8 m apart.
         assert_eq!(penalty(11.0, false), 0.0);
-        // Slots 3 m apart: 6 m kept throughout (not -1 m).
+        // Slots 3 m apart: 6 m kept throughout (not -1 m): two planes 5 m apart are 1 m
+        // inside it for the whole 2 s.
         assert_eq!(penalty(3.0, false), 0.0);
+        let got = penalty_at(5.0, 3.0, false);
+        assert!((got - 2.0 * 1.0 * 2.0).abs() < 1e-9, "{got}");
         // Slots 13 m apart: 9 m at most, reached at 1.5 s; inside by 2 t - 2 from 1 s, then
         // by 1 m: 0.2, 0.4, .. 1.0 and five times 1.0, twice, over 0.1 s each.
         let want = (0.2 + 0.4 + 0.6 + 0.8 + 1.0 + 5.0) * 2.0 * 0.1;
