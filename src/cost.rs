@@ -470,7 +470,7 @@ pub struct FormationCost {
     /// Skip pairs that cannot contribute (on by default; bit-identical costs either way).
     prune: bool,
     /// Workers beside the calling thread (with `threads` > 1).
-    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+    pool: Option<std::sync::Arc<crate::pool::Workers>>,
     /// Costs as the threads store them (bits), then copied out.
     results: Vec<AtomicU64>,
 }
@@ -1575,6 +1575,9 @@ impl Problem for FormationCost {
             }
             work(scratch(first));
         });
+        if let Some(p) = &self.pool {
+            p.linger();
+        }
         // The scope has waited for every worker: their stores are visible here.
         for (o, r) in out.iter_mut().zip(results) {
             *o = f64::from_bits(r.load(Ordering::Relaxed));

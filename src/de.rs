@@ -1052,6 +1052,7 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                 }
                 rounds.stop();
             });
+            pool.linger();
             true
         }
         _ => false,
