@@ -49,26 +49,35 @@ impl Workers {
     /// while they linger only moves the end.
     pub fn linger(self: &Arc<Self>) {
         let until = now_ns().saturating_add(LINGER.as_nanos() as u64);
-        self.awake_until_ns.store(until, Ordering::Relaxed);
-        if self.lingering.load(Ordering::Relaxed) > 0 {
+        // SeqCst here and in `stay_awake`: either this call sees a worker still lingering,
+        // and that worker then sees the new end, or it sees none and starts them again.
+        self.awake_until_ns.store(until, Ordering::SeqCst);
+        if self.lingering.load(Ordering::SeqCst) > 0 {
             return;
         }
         self.lingering
-            .fetch_add(self.pool.current_num_threads(), Ordering::Relaxed);
+            .fetch_add(self.pool.current_num_threads(), Ordering::SeqCst);
         let me = Arc::clone(self);
         self.pool.spawn_broadcast(move |_| me.stay_awake());
     }
 
-    /// On each worker: run the pool's jobs as they come until the end set by `linger`.
+    /// On each worker: run the pool's jobs as they come until the end set by `linger`, and
+    /// on again if a `linger` moved the end as this worker was leaving.
     fn stay_awake(&self) {
-        while now_ns() < self.awake_until_ns.load(Ordering::Relaxed) {
-            if rayon::yield_now() != Some(Yield::Executed) {
-                for _ in 0..SPINS {
-                    spin_loop();
+        loop {
+            while now_ns() < self.awake_until_ns.load(Ordering::Relaxed) {
+                if rayon::yield_now() != Some(Yield::Executed) {
+                    for _ in 0..SPINS {
+                        spin_loop();
+                    }
                 }
             }
+            self.lingering.fetch_sub(1, Ordering::SeqCst);
+            if now_ns() >= self.awake_until_ns.load(Ordering::SeqCst) {
+                return;
+            }
+            self.lingering.fetch_add(1, Ordering::SeqCst);
         }
-        self.lingering.fetch_sub(1, Ordering::Relaxed);
     }
 
     /// How many workers are lingering now.
