@@ -29,6 +29,8 @@ const SPINS: u32 = 32;
 /// A pool of worker threads, and how long they stay awake after work.
 pub struct Workers {
     pool: ThreadPool,
+    /// How long they stay awake after work, ns ([`LINGER`]).
+    linger_ns: u64,
     /// Until when (nanoseconds since [`epoch`]) the workers stay awake.
     awake_until_ns: AtomicU64,
     /// Workers in the loop of [`Workers::linger`] (or about to enter it).
@@ -48,7 +50,7 @@ impl Workers {
     /// given meanwhile (its next run) at once, instead of being woken for it. A second call
     /// while they linger only moves the end.
     pub fn linger(self: &Arc<Self>) {
-        let until = now_ns().saturating_add(LINGER.as_nanos() as u64);
+        let until = now_ns().saturating_add(self.linger_ns);
         // SeqCst here and in `stay_awake`: either this call sees a worker still lingering,
         // and that worker then sees the new end, or it sees none and starts them again.
         self.awake_until_ns.store(until, Ordering::SeqCst);
@@ -114,6 +116,7 @@ pub fn workers(count: usize) -> Option<Arc<Workers>> {
         .ok()?;
     let workers = Arc::new(Workers {
         pool,
+        linger_ns: u64::try_from(LINGER.as_nanos()).unwrap_or(u64::MAX),
         awake_until_ns: AtomicU64::new(0),
         lingering: AtomicUsize::new(0),
     });
@@ -130,12 +133,14 @@ mod tests {
     /// the end has passed the worker leaves the loop.
     #[test]
     fn a_lingering_worker_runs_the_next_job_itself() {
-        // A pool of its own (not `workers`), so that no other test's work is in it.
+        // A pool of its own (not `workers`), so that no other test's work is in it, lingering
+        // far longer than a worker can take to wake up (on a busy VM, milliseconds).
         let w = Arc::new(Workers {
             pool: ThreadPoolBuilder::new()
                 .num_threads(1)
                 .build()
                 .expect("a pool of one"),
+            linger_ns: 600_000_000_000,
             awake_until_ns: AtomicU64::new(0),
             lingering: AtomicUsize::new(0),
         });
@@ -151,6 +156,8 @@ mod tests {
             .recv_timeout(Duration::from_secs(10))
             .expect("the job runs");
         assert_eq!(during, 1, "the job ran inside the lingering loop");
+        // The end, brought forward to now.
+        w.awake_until_ns.store(0, Ordering::SeqCst);
         let start = Instant::now();
         while w.lingering() > 0 && start.elapsed() < Duration::from_secs(10) {
             std::thread::yield_now();
