@@ -1523,7 +1523,7 @@ impl Problem for FormationCost {
         let dim = core.lo.len();
         let groups = out.len().div_ceil(LANES);
         let tasks = self.scratch.len().min(groups).max(1);
-        let pool = self.pool.as_deref().filter(|_| tasks > 1);
+        let pool = self.pool.as_ref().filter(|_| tasks > 1);
         let Some(pool) = pool else {
             evaluate_rows(
                 isa,
@@ -1575,9 +1575,6 @@ impl Problem for FormationCost {
             }
             work(scratch(first));
         });
-        if let Some(p) = &self.pool {
-            p.linger();
-        }
         // The scope has waited for every worker: their stores are visible here.
         for (o, r) in out.iter_mut().zip(results) {
             *o = f64::from_bits(r.load(Ordering::Relaxed));

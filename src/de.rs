@@ -1052,7 +1052,6 @@ fn rand1bin<P: Problem + ?Sized, R: Rng + ?Sized>(
                 }
                 rounds.stop();
             });
-            pool.linger();
             true
         }
         _ => false,

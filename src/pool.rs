@@ -2,7 +2,7 @@
 //! DE/rand/1/bin run (one rayon job per worker per run, see `de::team`), or per generation for
 //! jDE and SHADE ([`crate::cost::FormationCost`]'s `cost_population`). One rayon pool per
 //! worker count, built on first use and kept for the life of the process. After work, its
-//! workers stay awake for a short while ([`Workers::linger`]), as OpenMP runtimes' do. Only
+//! workers stay awake for a short while ([`Workers::in_place_scope`]), as OpenMP runtimes' do. Only
 //! where work runs; what is computed never depends on it.
 
 use std::hint::spin_loop;
@@ -33,7 +33,7 @@ pub struct Workers {
     linger_ns: u64,
     /// Until when (nanoseconds since [`epoch`]) the workers stay awake.
     awake_until_ns: AtomicU64,
-    /// Workers in the loop of [`Workers::linger`] (or about to enter it).
+    /// Workers in the loop of `Workers::linger` (or about to enter it).
     lingering: AtomicUsize,
 }
 
@@ -46,10 +46,22 @@ impl Deref for Workers {
 }
 
 impl Workers {
+    /// The pool's `in_place_scope` (rayon's: `op` and the jobs it spawns, all done on return),
+    /// then `linger` (below): the one way work is given to the workers, so each run
+    /// leaves them awake for the next.
+    pub fn in_place_scope<'scope, OP, R>(self: &Arc<Self>, op: OP) -> R
+    where
+        OP: FnOnce(&rayon::Scope<'scope>) -> R,
+    {
+        let r = self.pool.in_place_scope(op);
+        self.linger();
+        r
+    }
+
     /// Keep every worker awake for [`LINGER`] from now: each runs whatever work the pool is
     /// given meanwhile (its next run) at once, instead of being woken for it. A second call
     /// while they linger only moves the end.
-    pub fn linger(self: &Arc<Self>) {
+    fn linger(self: &Arc<Self>) {
         let until = now_ns().saturating_add(self.linger_ns);
         // SeqCst here and in `stay_awake`: either this call sees a worker still lingering,
         // and that worker then sees the new end, or it sees none and starts them again.

@@ -235,10 +235,11 @@ impl Planner {
     /// Solve from the next horizon on as for a forming formation or one near its slots: keep
     /// pairs as far apart as [`PlannerParams::forming_keep_apart_m`] says (when given), predict
     /// [`PlannerParams::forming_prediction_steps`] (when given), and continue the wingmen's
-    /// flights by the cost's rollout ([`crate::cost::Rollout`], when given) while forming only. Near the slots the prediction alone flies the formation: the
-    /// rollout's plain law, many steps long, would outweigh it (in one ArduPlane SITL flight
-    /// with a rollout throughout and no radius, the held V's slot error was 8.0 m at the 95th
-    /// percentile, against 2.8 to 3.8 m in the flights without).
+    /// flights by the cost's rollout ([`crate::cost::Rollout`], when given) while forming
+    /// only. Near the slots the prediction alone flies the formation: the rollout's plain law,
+    /// many steps long, would outweigh it (in one ArduPlane SITL flight with a rollout
+    /// throughout and no radius, the held V's slot error was 8.0 m at the 95th percentile,
+    /// against 2.8 to 3.8 m in the flights without).
     pub fn set_forming(&mut self, forming: bool) {
         let start = match self.params.forming_keep_apart_m {
             Some(d) if forming => d,
